@@ -1,0 +1,127 @@
+"""Typed, validated configurations of the two envs.
+
+Every option is a dataclass field; ``from_options`` rejects unknown names, and
+``__post_init__`` resolves names (``topology="paper"``, ``reference="circle"`` …) into
+objects and checks every number, so a bad configuration fails at construction.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional, Union
+
+import numpy as np
+
+from ._validation import build_dataclass, positive, positive_int
+from .disturbances import Disturbance, make_disturbance
+from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
+from .topology import Topology
+
+__all__ = ["WMRConfig", "HMASConfig", "make_topology"]
+
+
+def make_topology(spec, n: Optional[int], seed: int = 0) -> Topology:
+    """A ``Topology`` from a preset name (``paper``, ``chain``, ``ring``, ``random``) or
+    an instance; presets other than ``paper`` need ``n_followers``."""
+    if isinstance(spec, Topology):
+        if n is not None and n != spec.n:
+            raise ValueError(f"n_followers={n} contradicts the given topology with {spec.n} followers")
+        return spec
+    if spec == "paper":
+        if n not in (None, 3):
+            raise ValueError(f"the paper topology has 3 followers, got n_followers={n}")
+        return Topology.paper()
+    if spec in ("chain", "ring", "random"):
+        n = 3 if n is None else positive_int("n_followers", n)
+        if spec == "random":
+            return Topology.random(n, seed=seed)
+        return getattr(Topology, spec)(n)
+    raise ValueError(f"topology must be 'paper', 'chain', 'ring', 'random' or a Topology, got {spec!r}")
+
+
+@dataclass
+class _Common:
+    topology: Union[str, Topology] = "paper"
+    n_followers: Optional[int] = None
+    graph_seed: int = 0
+    formation: Any = "polygon"
+    formation_scale: float = 0.35
+    dt: float = 0.01
+    substeps: int = 2
+    max_cycles: int = 2000
+    message_dim: int = 0
+    message_bound: float = 100.0
+    team_reward: bool = False
+    render_mode: Optional[str] = None
+
+    def _validate_common(self, dim: int):
+        self.topology = make_topology(self.topology, self.n_followers, self.graph_seed)
+        self.n_followers = self.topology.n
+        self.dt = positive("dt", self.dt)
+        self.substeps = positive_int("substeps", self.substeps)
+        self.max_cycles = positive_int("max_cycles", self.max_cycles)
+        self.message_dim = positive_int("message_dim", self.message_dim, minimum=0)
+        self.message_bound = positive("message_bound", self.message_bound)
+        self.offsets = formation_offsets(self.formation, self.topology.n, self.formation_scale, dim)
+        if self.render_mode not in (None, "rgb_array", "human"):
+            raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {self.render_mode!r}")
+
+    @classmethod
+    def from_options(cls, **options):
+        return build_dataclass(cls, options, cls.__name__)
+
+
+@dataclass
+class WMRConfig(_Common):
+    """Options of ``wmr_formation_v0`` (see the env docstring for their meaning)."""
+
+    reference: Union[str, WMRReference] = "circle"
+    disturbance: Union[str, Disturbance] = "multisine"
+    max_angular_accel: float = 10.0
+    max_linear_accel: float = 5.0
+    init_position_spread: float = 0.25
+    init_heading_spread: float = 0.6
+    w_position: float = 1.0
+    w_heading: float = 0.2
+    w_effort: float = 0.01
+    divergence_radius: float = 5.0
+
+    def __post_init__(self):
+        self._validate_common(2)
+        self.reference = make_wmr_reference(self.reference)
+        self.disturbance = make_disturbance(self.disturbance)
+        for f in ("max_angular_accel", "max_linear_accel", "divergence_radius"):
+            setattr(self, f, positive(f, getattr(self, f)))
+        for f in ("init_position_spread", "init_heading_spread", "w_position", "w_heading", "w_effort"):
+            setattr(self, f, positive(f, getattr(self, f), allow_zero=True))
+        if self.init_heading_spread > math.pi:
+            raise ValueError(f"init_heading_spread must be <= pi, got {self.init_heading_spread}")
+
+
+@dataclass
+class HMASConfig(_Common):
+    """Options of ``hmas_formation_v0`` (see the env docstring for their meaning)."""
+
+    order: int = 3
+    dim: int = 2
+    reference: Union[str, HMASReference] = "sinusoid"
+    disturbance: Union[str, Disturbance] = "multisine"
+    disturbance_amplitude: float = 0.5
+    max_input: float = 50.0
+    init_spread: float = 1.0
+    w_position: float = 1.0
+    w_derivatives: float = 0.1
+    w_effort: float = 0.01
+    divergence_radius: float = 1e9
+
+    def __post_init__(self):
+        self.order = positive_int("order", self.order)
+        self.dim = positive_int("dim", self.dim)
+        self._validate_common(self.dim)
+        self.reference = make_hmas_reference(self.reference)
+        self.disturbance_amplitude = positive("disturbance_amplitude", self.disturbance_amplitude, allow_zero=True)
+        self.disturbance = make_disturbance(self.disturbance, default_amplitude=self.disturbance_amplitude)
+        for f in ("max_input", "divergence_radius"):
+            setattr(self, f, positive(f, getattr(self, f)))
+        for f in ("init_spread", "w_position", "w_derivatives", "w_effort"):
+            setattr(self, f, positive(f, getattr(self, f), allow_zero=True))

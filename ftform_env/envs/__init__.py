@@ -1,0 +1,1 @@
+"""PettingZoo parallel envs and their Gymnasium views."""

@@ -1,0 +1,183 @@
+"""PettingZoo ``ParallelEnv`` shared by both formation envs: the B = 1 view of a
+``TeamBatch``.  Dict conversion happens here only; the simulation stays batch-first."""
+from __future__ import annotations
+
+from typing import Any, Dict, Optional
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ..simulation import spawn_streams
+
+__all__ = ["FormationParallelEnv"]
+
+_TRAIL = 400  # rendered trail length in control steps
+
+
+class FormationParallelEnv(ParallelEnv):
+    """Base class; subclasses set ``config_cls``, ``batch_cls`` and ``metadata``."""
+
+    config_cls: Any = None
+    batch_cls: Any = None
+    reset_options = ("initial_state", "disturbance_seed")
+
+    def __init__(self, **options):
+        self.config = self.config_cls.from_options(**options)
+        self.core = self.batch_cls(self.config, batch=1)
+        self.render_mode = self.config.render_mode
+        n = self.core.n
+        self.possible_agents = [f"follower_{i}" for i in range(n)]
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.agents = []
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(self.core.obs_dim,), dtype=np.float32)
+        lo = np.concatenate([-np.ones(self.core.input_dim), -np.full(self.core.message_dim, self.config.message_bound)])
+        act_space = spaces.Box(lo.astype(np.float32), -lo.astype(np.float32), dtype=np.float32)
+        self.observation_spaces = {a: obs_space for a in self.possible_agents}
+        self.action_spaces = {a: act_space for a in self.possible_agents}
+        state_dim = self.core.state().shape[1]
+        self.state_space = spaces.Box(-np.inf, np.inf, shape=(state_dim,), dtype=np.float32)
+        self._streams = None
+        self._trail = []
+        self._viewer = None
+
+    # ------------------------------------------------------------------ spaces
+    def _agent_index(self, agent) -> int:
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
+
+    def observation_space(self, agent):
+        return self.observation_spaces[self.possible_agents[self._agent_index(agent)]]
+
+    def action_space(self, agent):
+        return self.action_spaces[self.possible_agents[self._agent_index(agent)]]
+
+    @property
+    def observation_layout(self) -> Dict[str, Any]:
+        """Named slices of an agent's observation vector."""
+        return dict(self.core.layout)
+
+    # ------------------------------------------------------------------ arrays API
+    def reset_arrays(self, seed=None, options=None):
+        """Reset and return ``obs (N, O)`` and the info arrays (leading axis N)."""
+        options = dict(options or {})
+        unknown = set(options) - set(self.reset_options)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {list(self.reset_options)}")
+        if seed is not None or self._streams is None:
+            self._streams = spawn_streams(seed)
+        init_rng, dist_rng = self._streams
+        if options.get("disturbance_seed") is not None:
+            dist_rng = np.random.default_rng(np.random.SeedSequence(options["disturbance_seed"]).spawn(2)[1])
+        init = options.get("initial_state")
+        if init is not None:
+            init = self._check_initial_state(init)
+        self.core.reset(None, [(init_rng, dist_rng)], None if init is None else [init])
+        self.agents = list(self.possible_agents)
+        self._trail = []
+        zeros = np.zeros(1, dtype=bool)
+        infos = self.core.infos(zeros, np.zeros((1, self.core.n)))
+        self._record_trail()
+        return self.core.observe()[0], {k: v[0] for k, v in infos.items()}
+
+    def _check_initial_state(self, init):
+        want = self.core.initial_state(np.random.default_rng(0)).shape
+        arr = np.asarray(init, dtype=np.float64)
+        if arr.size != int(np.prod(want)):
+            raise ValueError(f"initial_state must have shape {want}, got {arr.shape}")
+        arr = arr.reshape(want)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("initial_state must be finite")
+        return arr
+
+    def step_arrays(self, actions: np.ndarray):
+        """Step with ``actions (N, A)``; returns arrays with leading axis N (rewards
+        (N,)), and team-level ``terminated``/``truncated`` booleans."""
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        obs, rew, term, trunc, infos = self.core.step(np.asarray(actions)[None])
+        self._record_trail()
+        done = bool(term[0] or trunc[0])
+        if done:
+            self.agents = []
+        return obs[0], rew[0], bool(term[0]), bool(trunc[0]), {k: v[0] for k, v in infos.items()}
+
+    # ------------------------------------------------------------------ PettingZoo API
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        obs, infos = self.reset_arrays(seed, options)
+        return self._per_agent(obs), self._info_dicts(infos)
+
+    def step(self, actions: Dict[str, Any]):
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict keyed by agent name, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise KeyError(f"unknown agent(s) {unknown} in actions; agents are {self.possible_agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise KeyError(f"missing action for agent(s) {missing}")
+        shape = self.action_spaces[self.possible_agents[0]].shape
+        acts = np.empty((self.core.n,) + shape)
+        for a, v in actions.items():
+            v = np.asarray(v, dtype=np.float64)
+            if v.shape != shape:
+                raise ValueError(f"action for {a} must have shape {shape}, got {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"non-finite action for {a}: {v}")
+            acts[self._index[a]] = v
+        agents = list(self.agents)
+        obs, rew, term, trunc, infos = self.step_arrays(acts)
+        idx = [self._index[a] for a in agents]
+        return (
+            {a: obs[i].copy() for a, i in zip(agents, idx)},
+            {a: float(rew[i]) for a, i in zip(agents, idx)},
+            {a: term for a in agents},
+            {a: trunc for a in agents},
+            {a: {k: _info_value(v[i]) for k, v in infos.items()} for a, i in zip(agents, idx)},
+        )
+
+    def _per_agent(self, obs):
+        return {a: obs[i].copy() for i, a in enumerate(self.possible_agents)}
+
+    def _info_dicts(self, infos):
+        return {a: {k: _info_value(v[i]) for k, v in infos.items()} for i, a in enumerate(self.possible_agents)}
+
+    def state(self) -> np.ndarray:
+        return self.core.state()[0].astype(np.float32)
+
+    # ------------------------------------------------------------------ render
+    def _record_trail(self):
+        if self.render_mode is not None:
+            self._trail.append(self._render_points())
+            if len(self._trail) > _TRAIL:
+                self._trail.pop(0)
+
+    def render(self, mode: Optional[str] = None):
+        """Render a frame; ``mode`` is accepted for RLlib and ignored (render_mode wins)."""
+        if self.render_mode is None:
+            import warnings
+
+            warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._frame()
+        if self.render_mode == "human":
+            from ..render import show_human
+
+            show_human(frame)
+            return None
+        return frame
+
+    def close(self):
+        self._viewer = None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_viewer"] = None
+        return d
+
+
+def _info_value(v):
+    v = np.asarray(v)
+    return float(v) if v.ndim == 0 else v.copy()

@@ -1,0 +1,128 @@
+"""Batch-first simulation of the high-order multi-agent system (§2.3, eq 1–2).
+
+Each follower is an m-th order integrator chain per planar axis: ``q`` has shape
+``(B, N, m, dim)`` with q[..., k, a] the k-th derivative (0-based) of axis a.  The
+leader's chain q0(t), u0(t) is analytic.  A formation shifts follower i's first
+component by δ_i: the tracking error is q̃_i − q0 with q̃_i = q_i − [δ_i, 0, …, 0].
+"""
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+from .config import HMASConfig
+from .dynamics import hmas_rhs, rk4
+from .simulation import TeamBatch
+
+__all__ = ["HMASBatch", "hmas_observation_layout"]
+
+
+def hmas_observation_layout(order: int, dim: int, max_in_degree: int, message_dim: int) -> Dict[str, slice]:
+    layout, pos = {}, 0
+    for name, size in (("own", order * dim), ("leader", order * dim), ("leader_input", dim), ("pinned", 1)):
+        layout[name] = slice(pos, pos + size)
+        pos += size
+    per = order * dim + message_dim + 1
+    layout["neighbors"] = slice(pos, pos + max_in_degree * per)
+    layout["neighbor_size"] = per  # type: ignore[assignment]
+    layout["size"] = pos + max_in_degree * per  # type: ignore[assignment]
+    return layout
+
+
+class HMASBatch(TeamBatch):
+    def __init__(self, config: HMASConfig, batch: int = 1):
+        self.input_dim = config.dim
+        super().__init__(config, batch)
+        self.m, self.dim = config.order, config.dim
+        self.reference = config.reference
+        self.disturbance = config.disturbance
+        self.shift = np.zeros((self.n, self.m, self.dim))
+        self.shift[:, 0, :] = config.offsets
+        self.K = self.neighbors.shape[1]
+        self.layout = hmas_observation_layout(self.m, self.dim, self.K, self.message_dim)
+        self.obs_dim = self.layout["size"]
+        self.q = np.zeros((self.batch, self.n, self.m, self.dim))
+        self._dist = None
+        self.pinned = self.topology.is_pinned.astype(np.float64)
+
+    def input_scale(self):
+        return np.full(self.dim, self.config.max_input)
+
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """q_i,1 = q0,1(0) + δ_i + U(±init_spread) per axis; higher derivatives at rest."""
+        q0, _ = self.reference.evaluate(np.zeros(1), self.m, self.dim)
+        q = np.zeros((self.n, self.m, self.dim))
+        q[:, 0, :] = q0[0, 0] + self.shift[:, 0, :] + rng.uniform(-1, 1, size=(self.n, self.dim)) * self.config.init_spread
+        return q
+
+    def _reset_model(self, ids, streams, initial_states):
+        for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
+            s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
+            self.q[b] = np.asarray(s, dtype=np.float64).reshape(self.n, self.m, self.dim)
+            params = self.disturbance.sample(dist_rng, 1, self.n, self.dim, self.horizon)
+            if self._dist is None:
+                self._dist = {k: np.zeros((self.batch,) + v.shape[1:]) for k, v in params.items()}
+            for k, v in params.items():
+                self._dist[k][b] = v[0]
+
+    def disturbance_at(self, t):
+        return self.disturbance.evaluate(self._dist, t)
+
+    def leader_state(self, t=None):
+        return self.reference.evaluate(self.t if t is None else t, self.m, self.dim)
+
+    def _rhs(self, t, y):
+        return (hmas_rhs(y[0], self._u, self.disturbance_at(t)),)
+
+    def _integrate(self, u):
+        self._u = u
+        h = self.config.dt / self.config.substeps
+        (q,) = rk4(self._rhs, self.t, (self.q,), h, self.config.substeps)
+        q0, _ = self.leader_state(self.t + self.config.dt)
+        err = (q - self.shift)[:, :, 0, :] - q0[:, None, 0, :]
+        bad = ~np.isfinite(q).all(axis=(1, 2, 3))
+        bad |= (np.einsum("bna,bna->bn", err, err) > self.config.divergence_radius**2).any(axis=1)
+        keep = ~bad
+        self.q[keep] = q[keep]
+        return bad
+
+    def formation_error(self) -> np.ndarray:
+        """q̃_i − q0, (B, N, m, dim)."""
+        q0, _ = self.leader_state()
+        return self.q - self.shift - q0[:, None]
+
+    def _cost(self, u_norm):
+        c = self.config
+        e = self.formation_error()
+        pos = np.linalg.norm(e[:, :, 0, :], axis=-1)
+        der = np.linalg.norm(e[:, :, 1:, :].reshape(self.batch, self.n, -1), axis=-1)
+        return c.w_position * pos + c.w_derivatives * der + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
+
+    def _observe(self):
+        b, n = self.batch, self.n
+        own = (self.q - self.shift).reshape(b, n, -1)
+        q0, u0 = self.leader_state()
+        lead = np.concatenate([q0.reshape(b, -1), u0], axis=-1)[:, None, :] * self.pinned[None, :, None]
+        pin = np.broadcast_to(self.pinned[None, :, None], (b, n, 1))
+        valid = np.broadcast_to(self.neighbor_mask[None, :, :, None], (b, n, self.K, 1)).astype(np.float64)
+        nb = self.received(np.concatenate([own, self.messages], axis=-1))
+        nb = np.concatenate([nb, valid], axis=-1).reshape(b, n, -1)
+        return np.concatenate([own, lead, pin, nb], axis=-1)
+
+    def infos(self, diverged, rewards):
+        b = self.batch
+        e = self.formation_error()
+        return {
+            "tracking_error": e[:, :, 0, :].copy(),
+            "formation_error": e.reshape(b, self.n, -1),
+            "disturbance": self.disturbance_at(self.t),
+            "applied_input": self.applied.copy(),
+            "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
+            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),
+        }
+
+    def state(self):
+        q0, u0 = self.leader_state()
+        b = self.batch
+        return np.concatenate([self.q.reshape(b, -1), q0.reshape(b, -1), u0, self.t[:, None]], axis=1)

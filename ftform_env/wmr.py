@@ -1,0 +1,170 @@
+"""Batch-first simulation of a team of disturbed WMRs tracking a virtual leader (§4).
+
+State per team: followers ``(N, 5)`` = [x, y, θ, ω, v] (eq 14), leader pose
+``(3,)`` = [x0, y0, θ0] (eq 15) with ω0(t), v0(t) from the reference.  Follower i's
+desired slot is the leader translated by δ_i (eq 16): p_i* = p0 + δ_i, heading θ0.
+"""
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+from .config import WMRConfig
+from .dynamics import leader_rhs, rk4, wmr_rhs
+from .simulation import TeamBatch
+
+__all__ = ["WMRBatch", "wrap", "wmr_observation_layout"]
+
+STATE_DIM = 5
+REF_KEYS = ("omega0", "domega0", "ddomega0", "v0", "dv0")
+
+
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Angle to [−π, π)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def wmr_observation_layout(max_in_degree: int, message_dim: int) -> Dict[str, slice]:
+    """Named slices of one agent's observation vector (see the env docstring)."""
+    layout, pos = {}, 0
+    for name, size in (("own", 5), ("reference", 7), ("pinned", 1)):
+        layout[name] = slice(pos, pos + size)
+        pos += size
+    per = 5 + message_dim + 1
+    layout["neighbors"] = slice(pos, pos + max_in_degree * per)
+    layout["neighbor_size"] = per  # type: ignore[assignment]
+    layout["size"] = pos + max_in_degree * per  # type: ignore[assignment]
+    return layout
+
+
+class WMRBatch(TeamBatch):
+    input_dim = 2
+
+    def __init__(self, config: WMRConfig, batch: int = 1):
+        super().__init__(config, batch)
+        self.reference = config.reference
+        self.disturbance = config.disturbance
+        self.offsets = np.asarray(config.offsets, dtype=np.float64)  # (N, 2)
+        self.K = self.neighbors.shape[1]
+        self.layout = wmr_observation_layout(self.K, self.message_dim)
+        self.obs_dim = self.layout["size"]
+        self.x = np.zeros((self.batch, self.n, STATE_DIM))
+        self.leader = np.tile(np.asarray(self.reference.start_pose, dtype=np.float64), (self.batch, 1))
+        self._dist = None  # disturbance realisation, dict of (B, N, 2, ...) arrays
+        self._scale = np.array([config.max_angular_accel, config.max_linear_accel])
+        self.pinned = self.topology.is_pinned.astype(np.float64)  # (N,)
+
+    def input_scale(self):
+        return self._scale
+
+    # ------------------------------------------------------------------ reset
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """Followers near their slots at t = 0 (an irregular polygon): position offset
+        uniform in a disk of radius ``init_position_spread``, heading θ0 + U(±spread),
+        at rest (ω = v = 0)."""
+        c = self.config
+        x0, y0, th0 = self.reference.start_pose
+        r = c.init_position_spread * np.sqrt(rng.uniform(size=self.n))
+        phi = rng.uniform(0, 2 * np.pi, size=self.n)
+        s = np.zeros((self.n, STATE_DIM))
+        s[:, 0] = x0 + self.offsets[:, 0] + r * np.cos(phi)
+        s[:, 1] = y0 + self.offsets[:, 1] + r * np.sin(phi)
+        s[:, 2] = th0 + rng.uniform(-c.init_heading_spread, c.init_heading_spread, size=self.n)
+        return s
+
+    def _reset_model(self, ids, streams, initial_states):
+        for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
+            s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
+            self.x[b] = s
+            params = self.disturbance.sample(dist_rng, 1, self.n, 2, self.horizon)
+            if self._dist is None:
+                self._dist = {k: np.zeros((self.batch,) + v.shape[1:]) for k, v in params.items()}
+            for k, v in params.items():
+                self._dist[k][b] = v[0]
+        self.leader[ids] = np.asarray(self.reference.start_pose, dtype=np.float64)
+
+    # ------------------------------------------------------------------ dynamics
+    def disturbance_at(self, t: np.ndarray) -> np.ndarray:
+        return self.disturbance.evaluate(self._dist, t)
+
+    def reference_rates(self, t=None) -> Dict[str, np.ndarray]:
+        return self.reference.rates(self.t if t is None else t)
+
+    def _rhs(self, t, y):
+        x, lead = y
+        r = self.reference.rates(t)
+        return wmr_rhs(x, self._u, self.disturbance_at(t)), leader_rhs(lead, r["omega0"], r["v0"])
+
+    def _integrate(self, u):
+        self._u = u
+        h = self.config.dt / self.config.substeps
+        x, lead = rk4(self._rhs, self.t, (self.x, self.leader), h, self.config.substeps)
+        p_err = x[..., :2] - lead[:, None, :2] - self.offsets
+        bad = ~np.isfinite(x).all(axis=(1, 2)) | ~np.isfinite(lead).all(axis=1)
+        bad |= (np.einsum("bnk,bnk->bn", p_err, p_err) > self.config.divergence_radius**2).any(axis=1)
+        # A diverged team keeps its last finite state so no NaN/inf ever reaches a learner.
+        keep = ~bad
+        self.x[keep] = x[keep]
+        self.leader[keep] = lead[keep]
+        return bad
+
+    # ------------------------------------------------------------------ errors
+    def formation_error(self) -> np.ndarray:
+        """World-frame slot error P_i = p_i − p0 − δ_i and heading error θ_i − θ0, (B,N,3)."""
+        p = self.x[..., :2] - self.leader[:, None, :2] - self.offsets
+        th = wrap(self.x[..., 2] - self.leader[:, None, 2])
+        return np.concatenate([p, th[..., None]], axis=-1)
+
+    def tracking_error(self) -> np.ndarray:
+        """Kanayama errors [x_e, y_e, θ_e] = [R(θ_i)ᵀ(p0 + δ_i − p_i), θ0 − θ_i], (B,N,3)."""
+        fe = self.formation_error()
+        th = self.x[..., 2]
+        c, s = np.cos(th), np.sin(th)
+        xe = -(c * fe[..., 0] + s * fe[..., 1])
+        ye = -(-s * fe[..., 0] + c * fe[..., 1])
+        return np.stack([xe, ye, -fe[..., 2]], axis=-1)
+
+    def _cost(self, u_norm):
+        c = self.config
+        fe = self.formation_error()
+        pos = np.sqrt(np.einsum("bnk,bnk->bn", fe[..., :2], fe[..., :2]))
+        return c.w_position * pos + c.w_heading * np.abs(fe[..., 2]) + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
+
+    # ------------------------------------------------------------------ observation
+    def own_block(self) -> np.ndarray:
+        fe = self.formation_error()
+        return np.concatenate([fe, self.x[..., 3:5]], axis=-1)  # (B,N,5)
+
+    def _observe(self):
+        own = self.own_block()
+        r = self.reference_rates()
+        th0 = self.leader[:, 2]
+        ref = np.stack([np.cos(th0), np.sin(th0)] + [r[k] for k in REF_KEYS], axis=-1)  # (B,7)
+        ref = np.broadcast_to(ref[:, None, :], (self.batch, self.n, 7))
+        pin = np.broadcast_to(self.pinned[None, :, None], (self.batch, self.n, 1))
+        valid = np.broadcast_to(self.neighbor_mask[None, :, :, None], (self.batch, self.n, self.K, 1)).astype(np.float64)
+        nb = self.received(np.concatenate([own, self.messages], axis=-1))  # (B,N,K,5+M)
+        nb = np.concatenate([nb, valid], axis=-1).reshape(self.batch, self.n, -1)
+        return np.concatenate([own, ref, pin, nb], axis=-1)
+
+    def infos(self, diverged, rewards):
+        b = self.batch
+        return {
+            "tracking_error": self.tracking_error(),
+            "formation_error": self.formation_error(),
+            "disturbance": self.disturbance_at(self.t),
+            "applied_input": self.applied.copy(),
+            "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
+            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),
+        }
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics, (B, 5N + 6): followers' [x, y, θ, ω, v]
+        (θ wrapped), leader [x0, y0, θ0 (wrapped)], ω0, v0 and t."""
+        x = self.x.copy()
+        x[..., 2] = wrap(x[..., 2])
+        r = self.reference_rates()
+        lead = self.leader.copy()
+        lead[:, 2] = wrap(lead[:, 2])
+        return np.concatenate([x.reshape(self.batch, -1), lead, r["omega0"][:, None], r["v0"][:, None], self.t[:, None]], axis=1)

@@ -1,0 +1,25 @@
+"""``wmr_formation_v0``: the disturbed WMR formation team (see ``WMRFormationEnv``)."""
+from .envs.joint import JointFormationEnv
+from .envs.wmr_formation import WMRFormationEnv
+
+__all__ = ["parallel_env", "env", "raw_env", "gym_env", "WMRFormationEnv"]
+
+
+def parallel_env(**config) -> WMRFormationEnv:
+    """The PettingZoo parallel env; ``config`` as documented on ``WMRFormationEnv``."""
+    return WMRFormationEnv(**config)
+
+
+def raw_env(**config):
+    """AEC version (PettingZoo convention) via ``parallel_to_aec``."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(**config))
+
+
+env = raw_env
+
+
+def gym_env(**config) -> JointFormationEnv:
+    """Joint single-agent Gymnasium view (registered as ``ftform/WMRFormation-v0``)."""
+    return JointFormationEnv(WMRFormationEnv, **config)
