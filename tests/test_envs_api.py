@@ -1,0 +1,215 @@
+"""The envs against PettingZoo's, Gymnasium's and SB3's own checkers and client needs."""
+import pickle
+
+import gymnasium
+import numpy as np
+import pytest
+from pettingzoo.test import max_cycles_test, parallel_api_test, render_test
+from pettingzoo.test.state_test import test_parallel_env as pz_state_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import ftform_env
+from ftform_env import hmas_formation_v0, wmr_formation_v0
+
+MODULES = [wmr_formation_v0, hmas_formation_v0]
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_parallel_api(mod):
+    for env in (mod.parallel_env(max_cycles=60), mod.parallel_env(max_cycles=60, message_dim=2, topology="random", n_followers=6)):
+        parallel_api_test(_tolerate_api_probe(env), num_cycles=100)
+
+
+def _tolerate_api_probe(env):
+    """parallel_api_test probes ``reset(options={"options": 1})``; our envs reject unknown
+    reset options on purpose (see test_unknown_reset_option_rejected), so drop just that probe."""
+    strict = env.reset
+
+    def reset(seed=None, options=None):
+        if options == {"options": 1}:
+            options = None
+        return strict(seed=seed, options=options)
+
+    env.reset = reset
+    return env
+
+
+def test_unknown_reset_option_rejected():
+    env = wmr_formation_v0.parallel_env()
+    with pytest.raises(ValueError, match="initial_stat"):
+        env.reset(seed=0, options={"initial_stat": np.zeros((3, 5))})
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_render_through_aec(mod):
+    import os
+
+    def make(render_mode=None):
+        env = mod.parallel_env(render_mode=render_mode, max_cycles=20)
+        if not os.environ.get("DISPLAY"):  # 'human' needs a window; tested headless below
+            env.metadata = dict(env.metadata, render_modes=["rgb_array"])
+        return parallel_to_aec(env)
+
+    render_test(make)
+    env = mod.parallel_env(render_mode="rgb_array", max_cycles=20)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    frame = env.render("ignored-positional-mode")  # RLlib passes one
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0
+
+
+class _MaxCyclesModule:
+    def __init__(self, mod):
+        self.mod = mod
+
+    def parallel_env(self, max_cycles):
+        return self.mod.parallel_env(max_cycles=max_cycles)
+
+    def env(self, max_cycles):
+        return self.mod.raw_env(max_cycles=max_cycles)
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_max_cycles(mod):
+    max_cycles_test(_MaxCyclesModule(mod))
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_state(mod):
+    env = mod.parallel_env(max_cycles=30)
+    pz_state_test(env)
+    # state() also holds after every step, not only after reset
+    while env.agents:
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+        s = env.state()
+        assert env.state_space.contains(s) and np.all(np.isfinite(s))
+
+
+def test_human_mode_without_display_says_why(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    env = wmr_formation_v0.parallel_env(render_mode="human")
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="display"):
+        env.render()
+
+
+def test_final_step_has_every_entry_and_agents_list():
+    env = wmr_formation_v0.parallel_env(max_cycles=3)
+    env.reset(seed=0)
+    for k in range(3):
+        assert env.agents == env.possible_agents
+        out = env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        for d in out:
+            assert set(d) == set(env.possible_agents)
+    assert all(out[3].values()) and not any(out[2].values())
+    assert env.agents == []
+    assert all(isinstance(r, float) for r in out[1].values())
+
+
+def test_infos_fixed_at_reset():
+    env = wmr_formation_v0.parallel_env(max_cycles=5)
+    _, info0 = env.reset(seed=0)
+    _, _, _, _, info1 = env.step({a: np.zeros(2) for a in env.agents})
+    for a in env.possible_agents:
+        assert info0[a].keys() == info1[a].keys()
+        for k in info0[a]:
+            assert np.shape(info0[a][k]) == np.shape(info1[a][k])
+            assert np.issubdtype(np.asarray(info1[a][k]).dtype, np.number)
+
+
+def test_fresh_info_dicts_every_step():
+    env = wmr_formation_v0.parallel_env(max_cycles=5)
+    env.reset(seed=0)
+    i1 = env.step({a: np.zeros(2) for a in env.agents})[4]
+    i1["follower_0"]["terminal_observation"] = 1
+    i2 = env.step({a: np.zeros(2) for a in env.agents})[4]
+    assert "terminal_observation" not in i2["follower_0"]
+
+
+@pytest.mark.parametrize("env_id", list(ftform_env.ENV_IDS))
+def test_gymnasium_joint_view_checkers(env_id):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gymnasium.make(env_id, max_cycles=50, render_mode="rgb_array")
+    # 'human' needs a display, so the render check runs on the rgb_array env only.
+    check_env(env.unwrapped, skip_render_check=True)
+    from gymnasium.utils.passive_env_checker import env_render_passive_checker
+
+    env.reset(seed=0)
+    env_render_passive_checker(env.unwrapped)
+    sb3_check_env(gymnasium.make(env_id, max_cycles=50).unwrapped)
+    assert "rgb_array" in env.metadata["render_modes"]
+
+
+def test_make_passes_config_and_no_import_form():
+    env = gymnasium.make("ftform_env:ftform/WMRFormation-v0", topology="chain", n_followers=4, message_dim=2)
+    assert env.observation_space.shape[0] == 4 * env.unwrapped.parallel.core.obs_dim
+    assert env.action_space.shape == (16,)
+
+
+def test_make_vec_sync_reset_reproducible():
+    venv = gymnasium.make_vec("ftform/WMRFormation-v0", num_envs=4, vectorization_mode="sync")
+    o1, _ = venv.reset(seed=0)
+    o2, _ = venv.reset(seed=0)
+    np.testing.assert_array_equal(o1, o2)
+    assert not np.allclose(o1[0], o1[1])  # each sub-env gets its own seed
+    venv.close()
+
+
+def test_pettingzoo_registry():
+    import pettingzoo
+
+    if not hasattr(pettingzoo, "make"):
+        pytest.skip("pettingzoo without registry")
+    env = pettingzoo.make("parallel", "ftform/WMRFormation-v0", max_cycles=10)
+    assert env.metadata["name"] == "wmr_formation_v0"
+    assert env.config.max_cycles == 10
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_pickle_round_trip(mod):
+    env = mod.parallel_env(max_cycles=20, render_mode="rgb_array")
+    env.reset(seed=3)
+    acts = {a: np.full(env.action_space(a).shape, 0.3) for a in env.agents}
+    env.step(acts)
+    clone = pickle.loads(pickle.dumps(env))
+    o1 = env.step(acts)[0]
+    o2 = clone.step(acts)[0]
+    for a in o1:
+        np.testing.assert_array_equal(o1[a], o2[a])
+    pickle.loads(pickle.dumps(env.observation_space("follower_0")))
+    g = gymnasium.make("ftform/HMASFormation-v0").unwrapped
+    pickle.loads(pickle.dumps(g))
+
+
+def test_returned_arrays_are_copies():
+    env = wmr_formation_v0.parallel_env()
+    obs, info = env.reset(seed=0)
+    obs["follower_0"][:] = 123.0
+    info["follower_0"]["disturbance"][:] = 5.0
+    s = env.state()
+    s[:] = 7.0
+    o2 = env.step({a: np.zeros(2) for a in env.agents})[0]
+    assert not np.any(o2["follower_0"] == 123.0)
+    assert not np.any(env.state() == 7.0)
+
+
+def test_observations_inside_space_and_float32():
+    env = hmas_formation_v0.parallel_env(message_dim=3, topology="random", n_followers=5)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        for a, o in obs.items():
+            assert o.dtype == np.float32 and env.observation_space(a).contains(o)
+        obs = env.step({a: env.action_space(a).sample() for a in env.agents})[0]
+
+
+def test_import_is_light():
+    import subprocess
+    import sys
+
+    code = "import sys, ftform_env; bad=[m for m in ('torch','stable_baselines3','matplotlib') if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
