@@ -1,0 +1,322 @@
+"""Distributed scripted policies: the paper's fixed-time observer + integral sliding mode
+protocol (§3 eq 8–10, §4 eq 22–26 corrected, see docs/derivation.md) and a linear
+consensus protocol with the same observer and the same linearisation.
+
+A policy is built from the env it controls and called with that env's observations::
+
+    policy = FixedTimeWMRPolicy(env, params=WMRParams.default())
+    policy.reset(seed=0)
+    actions = policy(observations)        # dict in, dict out (PettingZoo)
+    actions = policy(obs_array)           # (B, N, O) in, (B, N, A) out (batched)
+
+Agent i's action uses row i of the observation only, plus agent i's own link weights
+a_ij and b_i (row i of the graph, which agent i knows).  The implicit loop of the
+compact protocol (10) — u_i + d̂_i depends on the neighbours' u_j + d̂_j — is closed
+with the values the neighbours sent in the env's message channel at the previous step
+(``mode="distributed"``); ``mode="centralized"`` solves u + d̂ = H⁻¹ r exactly with
+everybody's r (a reference, not a distributed controller).
+"""
+from __future__ import annotations
+
+from typing import Dict, Optional
+
+import numpy as np
+
+from .fixed_time import FixedTimeObserver, sig, variable_gain_reaching
+from .params import HMASParams, WMRParams
+from .wmr_transform import check_turning, transformed_state, x5_drift
+
+__all__ = ["FixedTimeHMASPolicy", "FixedTimeWMRPolicy", "LinearConsensusPolicy", "LinearConsensusWMRPolicy"]
+
+
+def _chain_term(e, surface, linear: bool):
+    """Σ_j k_j (⌈e_j⌋^{p_j} + ⌈e_j⌋^{q_j}) over the chain axis (axis −2 of e (..., m, c)),
+    or its linearisation Σ_j 2 k_j e_j."""
+    k = np.asarray(surface.k)[:, None]
+    if linear:
+        return np.sum(2.0 * k * e, axis=-2)
+    p, q = np.asarray(surface.p)[:, None], np.asarray(surface.q)[:, None]
+    return np.sum(k * (sig(e, p) + sig(e, q)), axis=-2)
+
+
+def _reaching_term(s, reaching, linear: bool):
+    """W(s) + a3⌈s⌋^{b3} + ρ sign(s) of (10), or the linear −c·s with c = a1 + a2 + a3
+    (the nonlinear law's magnitude at |s| = 1 without the e^{-1} factor)."""
+    r = reaching
+    if linear:
+        return (r.a1 + r.a2 + r.a3) * s
+    return variable_gain_reaching(s, r.a1, r.a2, r.b1, r.b2) + r.a3 * sig(s, r.b3) + r.rho * np.sign(s)
+
+
+class _DistributedPolicy:
+    """Shared machinery: obs parsing, per-agent link weights, message loop, batching."""
+
+    need_messages: int = 0
+
+    def __init__(self, env, mode: str = "distributed", observer: bool = True, linear: bool = False):
+        if mode not in ("distributed", "centralized"):
+            raise ValueError(f"mode must be 'distributed' or 'centralized', got {mode!r}")
+        core = getattr(env, "core", None) or getattr(getattr(env, "unwrapped", None), "core", None)
+        if core is None:
+            raise TypeError("policies are built from an ftform env (its .core batch simulation)")
+        self.core = core
+        self.mode, self.use_observer, self.linear = mode, bool(observer), bool(linear)
+        self.n, self.dt = core.n, core.config.dt
+        topo = core.topology
+        self.weights = np.asarray(topo.neighbor_weights, dtype=np.float64)  # (N, K): a_ij of row i
+        self.b = np.asarray(topo.b, dtype=np.float64)
+        self.D = np.asarray(topo.D, dtype=np.float64)
+        self.H = np.asarray(topo.H, dtype=np.float64)
+        self.K = self.weights.shape[1]
+        self.layout = core.layout
+        self.message_dim = core.message_dim
+        self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
+        self.agents = [f"follower_{i}" for i in range(self.n)]
+        if mode == "distributed" and self.message_dim < self.need_messages:
+            raise ValueError(
+                f"{type(self).__name__} in distributed mode shares u_j + d̂_j over the message channel and needs "
+                f"message_dim >= {self.need_messages}; build the env with message_dim={self.need_messages} "
+                f"(got {self.message_dim}) or use mode='centralized'"
+            )
+        self.last: Dict[str, np.ndarray] = {}
+        self._state = None
+
+    # ------------------------------------------------------------------ public API
+    def reset(self, seed: Optional[int] = None, ids=None) -> None:
+        """Forget the internal state (observer σ, surface integrals).  The policies are
+        deterministic; ``seed`` is accepted for a uniform interface.  ``ids`` resets only
+        those batch rows (they re-initialise from their next observation)."""
+        if ids is None or self._state is None:
+            self._state = None
+            self._fresh = None
+        else:
+            self._fresh[np.asarray(ids)] = True
+
+    def __call__(self, observations):
+        if isinstance(observations, dict):
+            obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in self.agents])[None]
+            act = self.act(obs)[0]
+            return {a: act[i] for i, a in enumerate(self.agents)}
+        obs = np.asarray(observations, dtype=np.float64)
+        squeeze = obs.ndim == 2
+        act = self.act(obs[None] if squeeze else obs)
+        return act[0] if squeeze else act
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages)."""
+        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout["size"]):
+            raise ValueError(f"observations must have shape (B, {self.n}, {self.layout['size']}), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("non-finite observation given to the policy")
+        B = obs.shape[0]
+        if self._state is None or self._state["B"] != B:
+            self._state = {"B": B}
+            self._fresh = np.ones(B, dtype=bool)
+        w, d_hat, y = self._protocol(obs)  # w = u + d̂ (plus the local drift for the WMR)
+        u = w - d_hat - self._local_offset()
+        a = np.clip(u / self.input_scale, -1.0, 1.0)
+        u_applied = a * self.input_scale
+        if self.use_observer:
+            self._observer.update(y, u_applied, self.dt)
+        self._integrate_surfaces()
+        out = np.zeros((B, self.n, self.input_dim + self.message_dim))
+        out[..., : self.input_dim] = a
+        if self.message_dim:
+            out[..., self.input_dim : self.input_dim + w.shape[-1]] = w
+        self.last.update(u=u, u_applied=u_applied, d_hat=d_hat, message=w)
+        return out
+
+    # ------------------------------------------------------------------ helpers
+    def _neighbors(self, obs, size):
+        """In-neighbour blocks (B, N, K, neighbor_size) from agent i's own observation."""
+        return obs[..., self.layout["neighbors"]].reshape(obs.shape[0], self.n, self.K, size)
+
+    def _consensus(self, own, nbr, leader_term):
+        """e_i = Σ_j a_ij (x_i − x_j) + b_i (x_i − x_0) with x_0 given via leader_term
+        (= x_i − x_0).  own (B,N,k), nbr (B,N,K,k)."""
+        w = self.weights[None, :, :, None]
+        return np.sum(w * (own[:, :, None, :] - nbr), axis=2) + self.b[None, :, None] * leader_term
+
+    def _close_loop(self, r, msg):
+        """u + d̂ from r of the compact law: distributed (previous-step messages) or exact."""
+        if self.mode == "centralized":
+            B, N, c = r.shape
+            sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
+            return sol.reshape(N, B, c).transpose(1, 0, 2)
+        return (r + np.sum(self.weights[None, :, :, None] * msg, axis=2)) / self.D[None, :, None]
+
+    def _init_observer(self, y, params):
+        if not self.use_observer:
+            return
+        if self._fresh.all() or not hasattr(self, "_observer"):
+            self._observer = FixedTimeObserver(params, dt=self.dt)
+            self._observer.reset(y)
+        elif self._fresh.any():
+            self._observer.reset(y, mask=self._fresh)
+
+    def _d_hat(self, y):
+        return self._observer.estimate(y) if self.use_observer else np.zeros_like(y)
+
+    def _integral(self, name, shape):
+        st = self._state
+        if name not in st:
+            st[name] = np.zeros(shape)
+        st[name][self._fresh] = 0.0
+        return st[name]
+
+    def _integrate_surfaces(self):
+        for name, rate in self._pending.items():
+            self._state[name] += self.dt * rate
+        self._pending = {}
+        self._fresh[:] = False
+
+
+class FixedTimeHMASPolicy(_DistributedPolicy):
+    """Fixed-time protocol (9)/(10) with observer (5)/(6) for ``hmas_formation_v0``.
+
+    s_i = e_{i,m} + ∫ Σ_j k_j(⌈e_{i,j}⌋^{p_j} + ⌈e_{i,j}⌋^{q_j}) (8), and
+    u_i + d̂_i = (1/D_i)[Σ_j a_ij (u_j + d̂_j) + b_i u0 − Σ_j k_j(…) − W(s_i) − a3⌈s_i⌋^{b3}
+    − ρ0 sign(s_i)], the element-wise form of (10) (the printed (9) omits d̂_j).
+    """
+
+    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True, linear=False):
+        core = getattr(env, "core", None) or env.unwrapped.core
+        self.input_dim = core.dim
+        self.need_messages = core.dim
+        super().__init__(env, mode, observer, linear)
+        self.m, self.dim = core.m, core.dim
+        self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(core.config.disturbance.bound(1)[0]), 1e-3) * 1.0 + 1e-9)
+        if self.params.m != self.m:
+            raise ValueError(f"params are for order m = {self.params.m}, the env has order {self.m}")
+        if observer:
+            self.params.observer.check_bound(float(np.max(core.config.disturbance.bound(self.dim))))
+
+    def _local_offset(self):
+        return 0.0
+
+    def _protocol(self, obs):
+        L, B, m, c = self.layout, obs.shape[0], self.m, self.dim
+        own = obs[..., L["own"]].reshape(B, self.n, m, c)
+        q0 = obs[..., L["leader"]].reshape(B, self.n, m, c)
+        u0 = obs[..., L["leader_input"]]
+        nb = self._neighbors(obs, L["neighbor_size"])
+        nq = nb[..., : m * c].reshape(B, self.n, self.K, m, c)
+        msg = nb[..., m * c : m * c + c] if self.mode == "distributed" else None
+        e = self._consensus(own.reshape(B, self.n, -1), nq.reshape(B, self.n, self.K, -1), (own - q0).reshape(B, self.n, -1))
+        e = e.reshape(B, self.n, m, c)
+        y = own[:, :, m - 1, :]
+        self._init_observer(y, self.params.observer)
+        d_hat = self._d_hat(y)
+        I = self._integral("I", (B, self.n, c))
+        g = _chain_term(e, self.params.surface, self.linear)
+        s = e[:, :, m - 1, :] + I
+        r = self.b[None, :, None] * u0 - g - _reaching_term(s, self.params.reaching, self.linear)
+        self._pending = {"I": g}
+        self.last.update(e=e, s=s)
+        return self._close_loop(r, msg), d_hat, y
+
+
+class FixedTimeWMRPolicy(_DistributedPolicy):
+    """Fixed-time formation protocol for ``wmr_formation_v0``: observers (20)/(21),
+    attitude law (23) and position law (26), both corrected (docs/derivation.md).
+
+    Attitude (19a), with θ̃ = θ_i − θ0 and ω̃ = ω_i − ω0 (the consensus errors of §4.2):
+    e1 = Σ a_ij(θ̃_i − θ̃_j) + b_i θ̃_i, e2 likewise with ω̃, s1 = e2 + ∫Σ_{j=1,2}k_j(…),
+    u_i1 + d̂_i1 = (1/D_i)[Σ_j a_ij (u_j1 + d̂_j1) + b_i ω̇0 − Σk(…) − W(s1) − m3⌈s1⌋^{α3} − ρ1 sign s1].
+
+    Position (19b) with x3…x5 of the corrected transformation, e3..5 = Σ a_ij(x_i − x_j)
+    + b_i x_i, s2 = e5 + ∫Σ_{j=3..5}k_j(…), drift F_i (ẋ5 = F_i + ω0(u_i2 + d_i2), the
+    full (19b) coupling included, so the law is exact before the attitude has settled),
+    w_i = u_i2 + d̂_i2 + F_i/ω0 = (1/D_i)[Σ_j a_ij w_j − (Σk(…) + W(s2) + m6⌈s2⌋^{β3}
+    + ρ2 sign s2)/ω0].  Messages carry (u_j1 + d̂_j1, w_j).
+    """
+
+    input_dim = 2
+    need_messages = 2
+
+    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True, linear=False):
+        super().__init__(env, mode, observer, linear)
+        core = self.core
+        self.params = params if params is not None else WMRParams.default()
+        ref = core.config.reference
+        if ref.omega0_min < self.params.omega0_min:
+            raise ValueError(
+                f"the reference's |ω0| can fall to {ref.omega0_min:g} rad/s, below omega0_min = {self.params.omega0_min:g}: "
+                "every law of §4 divides by ω0 (transformation (19), law (26)), so the virtual leader must keep turning; "
+                "use a circle or the 'varying' reference"
+            )
+        if observer:
+            kb = core.config.disturbance.bound(2)
+            self.params.observer_angular.check_bound(float(kb[0]))
+            self.params.observer_linear.check_bound(float(kb[1]))
+        self._F = None
+
+    def _local_offset(self):
+        off = np.zeros_like(self._F_over_w0)
+        off[..., 1] = self._F_over_w0[..., 1]
+        return off
+
+    def _xs(self, block, th0, rates):
+        """Transformed state x1..x5 from an agent block [P_x, P_y, θ−θ0, ω, v]."""
+        th = th0 + block[..., 2]
+        c, s = np.cos(th), np.sin(th)
+        xe = -(c * block[..., 0] + s * block[..., 1])
+        ye = s * block[..., 0] - c * block[..., 1]
+        w0, dw0, v0 = rates
+        return transformed_state(xe, ye, -block[..., 2], block[..., 3], block[..., 4], w0, dw0, v0)
+
+    def _protocol(self, obs):
+        L, B, P = self.layout, obs.shape[0], self.params
+        own = obs[..., L["own"]]
+        ref = obs[..., L["reference"]]
+        th0 = np.arctan2(ref[..., 1], ref[..., 0])
+        w0, dw0, ddw0, v0, dv0 = (ref[..., k] for k in range(2, 7))
+        check_turning(w0, P.omega0_min)
+        nb = self._neighbors(obs, L["neighbor_size"])
+        nblk = nb[..., :5]
+        msg = nb[..., 5:7] if self.mode == "distributed" else None
+        # attitude subsystem (19a): consensus of θ̃ and ω̃
+        tw_own = np.stack([own[..., 2], own[..., 3] - w0], axis=-1)
+        tw_nb = np.stack([nblk[..., 2], nblk[..., 3] - w0[..., None]], axis=-1)
+        diff = own[:, :, None, 2] - nblk[..., 2]
+        tw_diff = np.stack([(diff + np.pi) % (2 * np.pi) - np.pi, tw_own[:, :, None, 1] - tw_nb[..., 1]], axis=-1)
+        e12 = np.sum(self.weights[None, :, :, None] * tw_diff, axis=2) + self.b[None, :, None] * tw_own
+        # position subsystem (19b): consensus of x3, x4, x5
+        rates = (w0, dw0, v0)
+        xs = self._xs(own, th0, rates)
+        xs_nb = self._xs(nblk, th0[..., None], (w0[..., None], dw0[..., None], v0[..., None]))
+        xs_nb = np.where(self.weights[None, :, :, None] > 0, xs_nb, 0.0)
+        e345 = self._consensus(xs[..., 2:5], xs_nb[..., 2:5], xs[..., 2:5])
+        F = x5_drift(xs, w0, dw0, ddw0, v0, dv0)
+        y = own[..., 3:5]
+        self._init_observer(y, P.observers)
+        d_hat = self._d_hat(y)
+        I1 = self._integral("I1", (B, self.n))
+        I2 = self._integral("I2", (B, self.n))
+        g1 = _chain_term(e12[..., None], P.surface_attitude, self.linear)[..., 0]
+        g2 = _chain_term(e345[..., None], P.surface_position, self.linear)[..., 0]
+        s1 = e12[..., 1] + I1
+        s2 = e345[..., 2] + I2
+        r1 = self.b[None] * dw0 - g1 - _reaching_term(s1, P.reaching_attitude, self.linear)
+        r2 = -(g2 + _reaching_term(s2, P.reaching_position, self.linear)) / w0
+        w = self._close_loop(np.stack([r1, r2], axis=-1), msg)
+        self._F_over_w0 = np.stack([np.zeros_like(F), F / w0], axis=-1)
+        self._pending = {"I1": g1, "I2": g2}
+        self.last.update(e_attitude=e12, e_position=e345, s=np.stack([s1, s2], axis=-1), xs=xs)
+        return w, d_hat, y
+
+
+class LinearConsensusPolicy(FixedTimeHMASPolicy):
+    """HMAS comparison: the same observer and structure with the linearised laws
+    (surface Σ 2k_j e_j, reaching (a1 + a2 + a3)·s, no sign term)."""
+
+    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True):
+        super().__init__(env, params, mode, observer, linear=True)
+
+
+class LinearConsensusWMRPolicy(FixedTimeWMRPolicy):
+    """WMR comparison: the same observers, transformation and structure with the
+    linearised surface and reaching laws."""
+
+    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True):
+        super().__init__(env, params, mode, observer, linear=True)
