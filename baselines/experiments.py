@@ -1,0 +1,124 @@
+"""Rollouts and metrics of the paper's experiment (§5) and of the baseline studies.
+
+Everything here is plain numpy; figures live in ``baselines.figures`` (matplotlib,
+imported only by the commands that draw)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from ftform_env import wmr_formation_v0
+
+from .policies import FixedTimeWMRPolicy
+
+__all__ = ["PAPER_SETUP", "run_wmr", "wmr_metrics", "settling_time", "chattering_index"]
+
+#: The experiment of §5: 3 followers on the paper graph, equilateral triangle, circle of
+#: radius 0.4 m (0.15 m/s), bounded multi-sine disturbances, irregular initial triangle.
+PAPER_SETUP = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
+
+TOL = 0.01  # m / rad, the settling threshold of the targets
+
+
+def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, duration: float = 30.0, dt: float = 0.01,
+            env_options: Optional[dict] = None, policy_options: Optional[dict] = None, frames_every: int = 0) -> Dict[str, np.ndarray]:
+    """Roll out one WMR episode and record everything the figures and metrics need.
+
+    Returns arrays with a leading time axis T+1 (reset included): ``t``, ``pose``
+    (T+1, N, 5), ``leader`` (T+1, 3), ``slots`` (T+1, N, 2), ``tracking_error``
+    (T+1, N, 3), and with T entries: ``u`` (commanded physical input), ``d`` (true
+    disturbance over the step), ``d_hat``, ``s`` (sliding variables); ``frames`` if asked.
+    """
+    opts = dict(PAPER_SETUP, dt=dt, max_cycles=int(round(duration / dt)))
+    opts.update(env_options or {})
+    env = wmr_formation_v0.parallel_env(render_mode="rgb_array" if frames_every else None, **opts)
+    policy = policy_factory(env, **(policy_options or {}))
+    obs, info = env.reset(seed=seed)
+    policy.reset(seed=seed)
+    core = env.core
+    rec = {k: [] for k in ("t", "pose", "leader", "slots", "tracking_error", "u", "d", "d_hat", "s")}
+    frames = []
+
+    def snap(info):
+        rec["t"].append(core.t[0])
+        rec["pose"].append(core.x[0].copy())
+        rec["leader"].append(core.leader[0].copy())
+        rec["slots"].append(core.leader[0, :2] + core.offsets)
+        rec["tracking_error"].append(core.tracking_error()[0])
+
+    snap(info)
+    diverged = False
+    k = 0
+    while env.agents:
+        d_now = core.disturbance_at(core.t)[0]
+        act = policy(obs)
+        rec["u"].append(policy.last["u_applied"][0].copy())
+        rec["d_hat"].append(policy.last["d_hat"][0].copy())
+        rec["s"].append(policy.last["s"][0].copy())
+        rec["d"].append(d_now)
+        obs, rew, term, trunc, info = env.step(act)
+        diverged = diverged or any(term.values())
+        snap(info)
+        k += 1
+        if frames_every and k % frames_every == 0:
+            frames.append(env.render())
+    out = {k: np.asarray(v) for k, v in rec.items()}
+    out["diverged"] = np.array(diverged)
+    out["dt"] = np.array(dt)
+    if frames_every:
+        out["frames"] = np.asarray(frames)
+    return out
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, tol: float = TOL) -> float:
+    """Last time any component of ``err`` (T, …) exceeds ``tol`` (0 if never; inf if at the end)."""
+    over = np.abs(err.reshape(len(t), -1)).max(axis=1) > tol
+    if not over.any():
+        return 0.0
+    last = int(np.flatnonzero(over)[-1])
+    return float("inf") if last == len(t) - 1 else float(t[last + 1])
+
+
+def chattering_index(u: np.ndarray, dt: float, window: float = 0.2) -> np.ndarray:
+    """RMS of u minus its centred moving average over ``window`` seconds, per component."""
+    w = max(int(round(window / dt)), 1)
+    kernel = np.ones(w) / w
+    flat = u.reshape(len(u), -1)
+    smooth = np.stack([np.convolve(flat[:, j], kernel, mode="same") for j in range(flat.shape[1])], axis=1)
+    half = w // 2 + 1
+    diff = (flat - smooth)[half:-half] if len(flat) > 2 * half else flat - smooth
+    return np.sqrt(np.mean(diff**2, axis=0)).reshape(u.shape[1:])
+
+
+def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: float = 2.0) -> Dict[str, float]:
+    """The numbers of docs/results.md for one rollout (see the docstrings of the terms)."""
+    t, e = r["t"], r["tracking_error"]
+    dt = float(r["dt"])
+    ts = settling_time(t, e, tol)
+    after = t >= (ts if np.isfinite(ts) else t[-1])
+    pos = np.linalg.norm(e[..., :2], axis=-1)
+    late = t[:-1] >= t[-1] - 5.0
+    u = r["u"]
+    obs_mask = t[:-1] >= observer_after
+    dt_err = r["d"][obs_mask] - r["d_hat"][obs_mask]
+    d_rms = np.sqrt(np.mean(r["d"][obs_mask] ** 2, axis=(0, 1)))
+    speed = np.abs(r["pose"][..., 4])
+    chat = chattering_index(u, dt)
+    return {
+        "settling_time_s": ts,
+        "residual_position_error_max_m": float(pos[after].max()) if after.any() else float("nan"),
+        "residual_position_error_rms_m": float(np.sqrt(np.mean(pos[after] ** 2))) if after.any() else float("nan"),
+        "residual_heading_error_max_rad": float(np.abs(e[after][..., 2]).max()) if after.any() else float("nan"),
+        "peak_angular_accel_rad_s2": float(np.abs(u[..., 0]).max()),
+        "peak_linear_accel_m_s2": float(np.abs(u[..., 1]).max()),
+        "late_angular_accel_rms_rad_s2": float(np.sqrt(np.mean(u[late][..., 0] ** 2))),
+        "late_linear_accel_rms_m_s2": float(np.sqrt(np.mean(u[late][..., 1] ** 2))),
+        "observer_rms_error_ratio_angular": float(np.sqrt(np.mean(dt_err[..., 0] ** 2)) / d_rms[0]),
+        "observer_rms_error_ratio_linear": float(np.sqrt(np.mean(dt_err[..., 1] ** 2)) / d_rms[1]),
+        "chattering_angular_rad_s2": float(chat[..., 0].mean()),
+        "chattering_linear_m_s2": float(chat[..., 1].mean()),
+        "peak_speed_m_s": float(speed.max()),
+        "diverged": bool(r["diverged"]),
+    }
