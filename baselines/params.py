@@ -536,29 +536,31 @@ class WMRParams:
         k_bar_linear: float = 0.3,
         bandwidth_attitude: float = 2.5,
         bandwidth_position: float = 1.5,
-        eps: float = 0.1,
+        eps: float = 0.05,
         omega0_min: float = 0.05,
     ) -> "WMRParams":
         """Defaults for a QBot-2e-sized robot on a 0.4 m circle at ~0.15 m/s.
 
         * observers: ``ObserverParams.default(k_bar)`` per channel
-          (l1 = 1.5 k_bar, l2 = l3 = k_bar, eps = 0.1, gamma = (1.0, 0.2, 1.2));
+          (l1 = 1.5 k_bar, l2 = l3 = k_bar, eps = 0.05, gamma = (1.0, 0.2, 1.2));
         * surfaces: homogeneous (kappa_p = -0.1, kappa_q = 0.1), linearised
           poles all at -2.5 rad/s (attitude, m = 2: k = (3.125, 2.5)) and
           -1.5 rad/s (position, m = 3: k = (1.6875, 3.375, 2.25)); the
           attitude loop is faster because §4 assumes it settles first (T1);
         * reaching (23): m1 = 1, m2 = 2, m3 = 1, alpha = (1.0, 0.2, 1.2),
-          rho1 = 0.05;  (26): m4 = 0.5, m5 = 1, m6 = 0.5,
-          beta = (1.0, 0.2, 1.2), rho2 = 0.02 (s_i2 is scaled by omega0 ~ 0.375,
-          hence smaller).
+          rho1 = 0.01;  (26): m4 = 0.5, m5 = 1, m6 = 0.5,
+          beta = (1.0, 0.2, 1.2), rho2 = 0.005 (s_i2 is scaled by omega0 ~ 0.375,
+          hence smaller).  The sign terms are kept small: at a 100 Hz control
+          rate rho·sign(s) is the main source of chattering (docs/results.md),
+          and eps = 0.05 halves the observer's lag against eps = 0.1.
         """
         return cls(
             ObserverParams.default(k_bar_angular, eps=eps),
             ObserverParams.default(k_bar_linear, eps=eps),
             SurfaceParams.homogeneous(2, bandwidth=bandwidth_attitude),
             SurfaceParams.homogeneous(3, bandwidth=bandwidth_position),
-            ReachingParams.from_wmr_attitude(1.0, 2.0, 1.0, 1.0, 0.2, 1.2, 0.05),
-            ReachingParams.from_wmr_position(0.5, 1.0, 0.5, 1.0, 0.2, 1.2, 0.02),
+            ReachingParams.from_wmr_attitude(1.0, 2.0, 1.0, 1.0, 0.2, 1.2, 0.01),
+            ReachingParams.from_wmr_position(0.5, 1.0, 0.5, 1.0, 0.2, 1.2, 0.005),
             omega0_min=omega0_min,
         )
 
