@@ -1,0 +1,17 @@
+"""baselines: the paper's distributed fixed-time observer + integral-sliding-mode protocol
+as scripted policies for the ftform envs, a linear comparison, and the studies."""
+from .params import HMASParams, ObserverParams, ReachingParams, SurfaceParams, WMRParams, paper_printed_wmr_params
+from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
+
+__all__ = [
+    "FixedTimeHMASPolicy",
+    "FixedTimeWMRPolicy",
+    "LinearConsensusPolicy",
+    "LinearConsensusWMRPolicy",
+    "HMASParams",
+    "WMRParams",
+    "ObserverParams",
+    "SurfaceParams",
+    "ReachingParams",
+    "paper_printed_wmr_params",
+]

@@ -1,0 +1,128 @@
+"""``ftform paper``, ``ftform fixed-time`` and ``ftform control-rate``: the baseline
+studies, each writing JSON, a markdown table and PNG figures into ``--out``."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+
+def _progress(it, desc=""):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # progress bars are a nicety, not a dependency of the core
+        return it
+    return tqdm(it, desc=desc)
+
+
+def _dump(path: Path, obj) -> None:
+    def clean(o):
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, float) and not math.isfinite(o):
+            return None if math.isnan(o) else ("inf" if o > 0 else "-inf")
+        if hasattr(o, "item"):
+            return clean(o.item())
+        return o
+
+    path.write_text(json.dumps(clean(obj), indent=2) + "\n")
+
+
+def _cmd_paper(args) -> int:
+    from .experiments import run_wmr, wmr_metrics
+    from .figures import plot_all, save_gif
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at {1 / args.dt:g} Hz")
+    r = run_wmr(seed=args.seed, duration=args.duration, dt=args.dt, frames_every=0 if args.no_gif else 10)
+    m = wmr_metrics(r)
+    m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, wall_time_s=time.perf_counter() - t0)
+    _dump(out / "metrics.json", m)
+    paths = plot_all(r, out)
+    if not args.no_gif:
+        save_gif(r["frames"], out / "formation.gif", fps=10)
+        paths.append(out / "formation.gif")
+    for k in ("settling_time_s", "residual_position_error_max_m", "observer_rms_error_ratio_angular",
+              "observer_rms_error_ratio_linear", "peak_speed_m_s", "chattering_angular_rad_s2"):
+        print(f"  {k:36s} {m[k]:.4g}")
+    print(f"wrote {out / 'metrics.json'} and {len(paths)} figures to {out}")
+    return 0 if not m["diverged"] else 1
+
+
+def _cmd_fixed_time(args) -> int:
+    from .figures import plot_lines
+    from .studies import fixed_time_study
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scales = [10.0**k for k in range(args.max_decade + 1)]
+    res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode, progress=_progress)
+    _dump(out / "fixed_time.json", res)
+    lines = ["| m | scale | fixed-time settling [s] | linear settling [s] | fixed-time reaching of s [s] | Theorem 2 bound [s] |",
+             "|---|---|---|---|---|---|"]
+    series = {}
+    for m in args.orders:
+        rows = {(r["policy"], r["scale"]): r for r in res["rows"] if r["order"] == m}
+        for s in scales:
+            ft, li = rows[("fixed_time", s)], rows[("linear", s)]
+            lines.append(f"| {m} | {s:.0e} | {ft['settling_time_s']:.2f} | {li['settling_time_s']:.2f} | {ft['reaching_time_s']:.2f} | {ft['theorem2_bound_s']:.1f} |")
+        for name in ("fixed_time", "linear"):
+            series[f"{name}, m={m}"] = [rows[(name, s)]["settling_time_s"] for s in scales]
+    (out / "fixed_time.md").write_text("\n".join(lines) + "\n")
+    plot_lines(scales, series, out / "fixed_time_settling.png", xlabel="initial error scale", ylabel="settling time of ||e|| < 0.01 [s]",
+               title=f"Fixed-time vs linear protocol ({res['graph']}, {args.mode})", logx=True)
+    print("\n".join(lines))
+    return 0
+
+
+def _cmd_control_rate(args) -> int:
+    import numpy as np
+
+    from .figures import plot_lines
+    from .studies import control_rate_study
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = control_rate_study(rates_hz=args.rates, seeds=range(args.seeds), duration=args.duration, progress=_progress)
+    _dump(out / "control_rate.json", res)
+    keys = ("settling_time_s", "residual_position_error_rms_m", "chattering_angular_rad_s2", "chattering_linear_m_s2", "observer_rms_error_ratio_linear")
+    lines = ["| rate [Hz] | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    summary = {}
+    for hz in args.rates:
+        rows = [r for r in res["rows"] if r["rate_hz"] == hz]
+        vals = {k: np.array([r[k] for r in rows], dtype=float) for k in keys}
+        summary[hz] = {k: float(np.mean(v)) for k, v in vals.items()}
+        lines.append(f"| {hz:g} | " + " | ".join(f"{v.mean():.4g} ± {v.std():.2g}" for v in vals.values()) + " |")
+    (out / "control_rate.md").write_text("\n".join(lines) + "\n")
+    plot_lines(list(args.rates), {k: [summary[hz][k] for hz in args.rates] for k in keys[2:4]}, out / "control_rate_chattering.png",
+               xlabel="control rate [Hz]", ylabel="chattering index", title="Chattering vs control rate (fixed-time WMR)", logx=True)
+    print("\n".join(lines))
+    return 0
+
+
+def add_commands(sub) -> None:
+    s = sub.add_parser("paper", help="the paper's WMR experiment (§5): figures 4-9 as PNG, GIF, metrics.json")
+    s.add_argument("--out", default="out/paper")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--duration", type=float, default=30.0)
+    s.add_argument("--dt", type=float, default=0.01)
+    s.add_argument("--no-gif", action="store_true")
+    s.set_defaults(func=_cmd_paper)
+    s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear")
+    s.add_argument("--out", default="out/fixed_time")
+    s.add_argument("--orders", type=int, nargs="+", default=[2, 3])
+    s.add_argument("--max-decade", type=int, default=6)
+    s.add_argument("--duration", type=float, default=60.0)
+    s.add_argument("--mode", choices=["centralized", "distributed"], default="centralized")
+    s.set_defaults(func=_cmd_fixed_time)
+    s = sub.add_parser("control-rate", help="the WMR experiment at several control rates")
+    s.add_argument("--out", default="out/control_rate")
+    s.add_argument("--rates", type=float, nargs="+", default=[1000, 200, 100, 50])
+    s.add_argument("--seeds", type=int, default=3)
+    s.add_argument("--duration", type=float, default=30.0)
+    s.set_defaults(func=_cmd_control_rate)
