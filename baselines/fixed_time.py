@@ -5,7 +5,7 @@ Pure numpy/scipy, float64, batch-first: every array may have any leading shape
 per-channel observer parameters broadcast along the LAST axis.  No loops over
 agents or environments.
 
-Paper equations implemented (corrected forms in ``docs/derivation_observer.md``):
+Paper equations implemented (corrected forms in ``docs/derivation.md (section B)``):
 
 * ``sig(x, a) = |x|^a sign(x)`` -- the paper's ``⌈x⌋^a`` (Notation 1).
 * ``var_exp_power`` -- ``⌈x⌋^{g1 + g2 sign(|x|-1)}`` of (5), (6), (9), (20), (21), (23), (26).

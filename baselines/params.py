@@ -1,7 +1,7 @@
 """Typed, validated parameter sets of the fixed-time observer and protocols.
 
 Every class is a frozen dataclass whose ``__post_init__`` checks the paper's
-constraints (as corrected in ``docs/derivation_observer.md`` and the errata)
+constraints (as corrected in ``docs/derivation.md (section B)`` and the errata)
 and raises ``ValueError`` naming the first violated constraint, e.g.::
 
     ObserverParams: gamma3 = 1 violates gamma3 > 1 (eq. 5, Theorem 1)
@@ -182,7 +182,7 @@ def homogeneous_exponents(m: int, kappa: float) -> Tuple[float, ...]:
 
     With weights ``r_j = 1 + (j-1) kappa`` the chain ``e_j' = e_{j+1}``,
     ``e_m' = -sum_j k_j sig(e_j, alpha_j)`` is homogeneous of degree kappa
-    (derivation in ``docs/derivation_observer.md``).
+    (derivation in ``docs/derivation.md (section B)``).
     """
     if m < 1:
         raise ValueError(f"homogeneous_exponents: m = {m} must be >= 1")

@@ -18,7 +18,7 @@ delta_i: p_i* = p0 + delta_i with heading theta0 -- itself a feasible unicycle
 trajectory with the leader's omega0, v0.
 
 Conventions and corrections (each proven in ``tests/test_derivation_wmr.py``;
-the derivation is in ``docs/derivation_wmr.md``)
+the derivation is in ``docs/derivation.md (section C)``)
 ------------------------------------------------------------------------------
 * Errors, CORRECTED (16)-(17): Kanayama, reference-minus-follower,
   ``[x_e, y_e] = R(theta_i)^T (p0 + delta_i - p_i)``, ``theta_e = theta0 - theta_i``.
@@ -247,7 +247,7 @@ def x5_drift(xs, omega0, domega0, ddomega0, v0, dv0, coupling: bool = True,
     F contains everything in xdot5 that does not multiply (u2 + d2),
     including ``-omega0 dv0``.  ``coupling=False`` drops the bracket, which
     gives the drift of (24) (valid once x1 = x2 = 0, i.e. after T1).
-    The protocol (26) cancels F/omega0 locally; see docs/derivation_wmr.md
+    The protocol (26) cancels F/omega0 locally; see docs/derivation.md (section C)
     for why ``-omega0 dv0`` inside F is the same law as the paper's separate
     ``b_i dv0`` term.
     """

@@ -6,7 +6,7 @@ sympy proves the symbolic identities with a *time-varying* leader
 random points and against a scipy integration of (14)+(15).  Each test
 asserts an identity that a wrong sign / typo makes fail, and several assert
 that the paper's printed forms DO fail where the errata says they do.
-See docs/derivation_wmr.md for the derivation these tests back.
+See docs/derivation.md (section C) for the derivation these tests back.
 """
 
 import numpy as np
@@ -382,7 +382,7 @@ def test_inverse_roundtrip_and_turning_guard():
 
 
 # --------------------------------------------------------------------------
-# 7. Protocol algebra of docs/derivation_wmr.md (corrected (23) and (26)).
+# 7. Protocol algebra of docs/derivation.md (section C) (corrected (23) and (26)).
 # --------------------------------------------------------------------------
 # Directed graph with a cycle 1->2->3->1 and a spanning tree rooted at the
 # leader (only follower 0 hears the leader).  a_ij = 1: i receives from j.
