@@ -1,0 +1,44 @@
+"""Tiny smokes of the ``ftform`` commands (the full studies are run for docs/results.md)."""
+import json
+
+import pytest
+
+from agents.cli import main
+
+
+def test_envs_lists_every_id(capsys):
+    import ftform_env
+
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for env_id in ftform_env.ENV_IDS:
+        assert env_id in out
+
+
+def test_demo_writes_frame(tmp_path, capsys):
+    assert main(["demo", "--steps", "10", "--every", "5", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "frame.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "|P_0|" in capsys.readouterr().out
+
+
+def test_paper_smoke(tmp_path):
+    assert main(["paper", "--duration", "2", "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["diverged"] is False and m["peak_speed_m_s"] > 0
+    for name in ("fig4_trajectories.png", "fig5_Xe.png", "fig8_inputs.png", "fig9_disturbance_estimates.png", "formation.gif"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_fixed_time_smoke(tmp_path):
+    assert main(["fixed-time", "--orders", "2", "--max-decade", "1", "--duration", "12", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "fixed_time.json").read_text())
+    assert len(res["rows"]) == 4
+    ft = [r for r in res["rows"] if r["policy"] == "fixed_time"]
+    assert all(isinstance(r["settling_time_s"], float) and r["settling_time_s"] < 12 for r in ft)
+    assert (tmp_path / "fixed_time_settling.png").exists()
+
+
+def test_control_rate_smoke(tmp_path):
+    assert main(["control-rate", "--rates", "100", "50", "--seeds", "1", "--duration", "2", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "control_rate.json").read_text())
+    assert {r["rate_hz"] for r in res["rows"]} == {100, 50}
