@@ -92,12 +92,17 @@ def chattering_index(u: np.ndarray, dt: float, window: float = 0.2) -> np.ndarra
     return np.sqrt(np.mean(diff**2, axis=0)).reshape(u.shape[1:])
 
 
-def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: float = 2.0) -> Dict[str, float]:
-    """The numbers of docs/results.md for one rollout (see the docstrings of the terms)."""
+def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: float = 2.0, residual_window: float = 10.0) -> Dict[str, float]:
+    """The numbers of docs/results.md for one rollout.
+
+    settling time: last time any |X_e|, |Y_e|, |Θ_e| exceeds ``tol``; residual errors:
+    over the last ``residual_window`` seconds (steady state); peak inputs over the run,
+    late inputs over the last 5 s; observer error: RMS(d − d̂)/RMS(d) per channel after
+    ``observer_after`` seconds; chattering: RMS of u minus its 0.2 s moving average."""
     t, e = r["t"], r["tracking_error"]
     dt = float(r["dt"])
     ts = settling_time(t, e, tol)
-    after = t >= (ts if np.isfinite(ts) else t[-1])
+    after = t >= t[-1] - residual_window
     pos = np.linalg.norm(e[..., :2], axis=-1)
     late = t[:-1] >= t[-1] - 5.0
     u = r["u"]
