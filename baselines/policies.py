@@ -119,6 +119,13 @@ class _DistributedPolicy:
         if self.use_observer:
             self._observer.update(y, u_applied, self.dt)
         self._integrate_surfaces()
+        if self.mode == "distributed" and np.any(np.abs(w) > self.core.config.message_bound):
+            # The env clips messages to ±message_bound; a clipped u_j + d̂_j would close
+            # the protocol with wrong values, so say so instead of degrading silently.
+            raise ValueError(
+                f"protocol message |u + d̂| = {np.abs(w).max():.3g} exceeds the env's message_bound = "
+                f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
+            )
         out = np.zeros((B, self.n, self.input_dim + self.message_dim))
         out[..., : self.input_dim] = a
         if self.message_dim:
@@ -185,7 +192,7 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
         self.need_messages = core.dim
         super().__init__(env, mode, observer, linear)
         self.m, self.dim = core.m, core.dim
-        self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(core.config.disturbance.bound(1)[0]), 1e-3) * 1.0 + 1e-9)
+        self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(np.max(core.config.disturbance.bound(self.dim))), 1e-3))
         if self.params.m != self.m:
             raise ValueError(f"params are for order m = {self.params.m}, the env has order {self.m}")
         if observer:

@@ -40,7 +40,7 @@ def hmas_scale_run(policy_cls, m: int, scale: float, seed: int = 0, duration: fl
     (max_i ‖q̃_i,1 − q0,1‖ < TOL) and the reaching time of s (first max_i |s_i| < TOL)."""
     env = hmas_formation_v0.parallel_env(
         topology=study_graph(n), order=m, dim=2, message_dim=2, max_cycles=int(round(duration / dt)), dt=dt,
-        max_input=1e12, divergence_radius=1e15, disturbance="multisine", disturbance_amplitude=k_bar,
+        max_input=1e12, message_bound=1e15, divergence_radius=1e15, disturbance="multisine", disturbance_amplitude=k_bar,
     )
     params = params or study_params(m, k_bar)
     policy = policy_cls(env, params=params)
