@@ -56,15 +56,24 @@ def hmas_scale_run(policy_cls, m: int, scale: float, seed: int = 0, duration: fl
         return np.linalg.norm(core.formation_error()[0][:, 0, :], axis=-1).max()
 
     t, err, smax = [0.0], [pos_err()], []
+    diverged = False
     while env.agents:
-        act = policy(obs)
+        try:
+            act = policy(obs)
+        except ValueError:  # the protocol's messages blew past any bound: a divergence
+            diverged = True
+            break
         smax.append(np.abs(policy.last["s"]).max())
-        obs, *_ = env.step(act)
+        obs, _, term, _, _ = env.step(act)
+        diverged = diverged or any(term.values())
         t.append(float(core.t[0]))
         err.append(pos_err())
     t, err, smax = np.array(t), np.array(err), np.array(smax)
     below = np.flatnonzero(smax < TOL)
+    if diverged:
+        return {"settling_time_s": float("inf"), "reaching_time_s": float("inf"), "final_error": float("inf"), "diverged": True}
     return {
+        "diverged": False,
         "settling_time_s": settling_time(t, err[:, None]),
         "reaching_time_s": float(t[below[0]]) if len(below) else float("inf"),
         "final_error": float(err[-1]),
