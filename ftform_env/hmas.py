@@ -60,11 +60,7 @@ class HMASBatch(TeamBatch):
         for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
             s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
             self.q[b] = np.asarray(s, dtype=np.float64).reshape(self.n, self.m, self.dim)
-            params = self.disturbance.sample(dist_rng, 1, self.n, self.dim, self.horizon)
-            if self._dist is None:
-                self._dist = {k: np.zeros((self.batch,) + v.shape[1:]) for k, v in params.items()}
-            for k, v in params.items():
-                self._dist[k][b] = v[0]
+            self._draw_disturbance(b, dist_rng, self.dim)
 
     def disturbance_at(self, t):
         return self.disturbance.evaluate(self._dist, t)

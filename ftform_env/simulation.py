@@ -113,6 +113,14 @@ class TeamBatch:
         out = values[:, self._nbr_idx, :]
         return np.where(self.neighbor_mask[None, :, :, None], out, 0.0)
 
+    def _draw_disturbance(self, b: int, rng: np.random.Generator, channels: int) -> None:
+        """Draw team b's disturbance realisation from its own stream into ``self._dist``."""
+        params = self.disturbance.sample(rng, 1, self.n, channels, self.horizon)
+        if getattr(self, "_dist", None) is None:
+            self._dist = {k: np.zeros((self.batch,) + v.shape[1:]) for k, v in params.items()}
+        for k, v in params.items():
+            self._dist[k][b] = v[0]
+
     # ------------------------------------------------------------------ hooks
     def _reset_model(self, ids, streams, initial_states):
         raise NotImplementedError

@@ -77,11 +77,7 @@ class WMRBatch(TeamBatch):
         for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
             s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
             self.x[b] = s
-            params = self.disturbance.sample(dist_rng, 1, self.n, 2, self.horizon)
-            if self._dist is None:
-                self._dist = {k: np.zeros((self.batch,) + v.shape[1:]) for k, v in params.items()}
-            for k, v in params.items():
-                self._dist[k][b] = v[0]
+            self._draw_disturbance(b, dist_rng, 2)
         self.leader[ids] = np.asarray(self.reference.start_pose, dtype=np.float64)
 
     # ------------------------------------------------------------------ dynamics
