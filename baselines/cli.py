@@ -75,7 +75,7 @@ def _cmd_fixed_time(args) -> int:
             series[f"{name}, m={m}"] = [rows[(name, s)]["settling_time_s"] for s in scales]
     (out / "fixed_time.md").write_text("\n".join(lines) + "\n")
     plot_lines(scales, series, out / "fixed_time_settling.png", xlabel="initial error scale", ylabel="settling time of ||e|| < 0.01 [s]",
-               title=f"Fixed-time vs linear protocol ({res['graph']}, {args.mode})", logx=True)
+               title=f"Fixed-time vs linear ({res['n_followers']}-ring, 1 pinned, {args.mode})", logx=True)
     print("\n".join(lines))
     return 0
 
