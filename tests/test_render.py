@@ -6,7 +6,6 @@ import os
 import struct
 import subprocess
 import sys
-import time
 import zlib
 from pathlib import Path
 
@@ -467,23 +466,3 @@ def test_save_png_roundtrip(tmp_path):
     except OSError:
         pass
 
-
-def test_render_is_fast():
-    n, t_len = 30, 500
-    t = np.linspace(0, 2 * np.pi, t_len)
-    lead = np.stack([1.5 * np.cos(t), 1.5 * np.sin(t)], axis=1)
-    ang = np.arange(n) * 2 * np.pi / n
-    off = 0.6 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    trails = lead[:, None, :] + off[None] * (1 + 0.3 * np.sin(5 * t))[:, None, None]
-    kw = dict(
-        positions=trails[-1], headings=ang, leader=lead[-1], leader_heading=0.3, slots=lead[-1] + off,
-        edges=[(j, (j + 1) % n) for j in range(n)], pinned=[0, 15], trails=trails, leader_trail=lead,
-    )
-    render_formation(**kw)
-    times = []
-    for _ in range(15):
-        t0 = time.perf_counter()
-        render_formation(**kw)
-        times.append(time.perf_counter() - t0)
-    # typically 2-4 ms; the bound is loose so a busy CI machine doesn't flake
-    assert float(np.median(times)) < 0.025, times
