@@ -4,7 +4,6 @@ Everything here is plain numpy; figures live in ``baselines.figures`` (matplotli
 imported only by the commands that draw)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable, Dict, Optional
 
 import numpy as np

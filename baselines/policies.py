@@ -256,7 +256,6 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
             kb = core.config.disturbance.bound(2)
             self.params.observer_angular.check_bound(float(kb[0]))
             self.params.observer_linear.check_bound(float(kb[1]))
-        self._F = None
 
     def _local_offset(self):
         off = np.zeros_like(self._F_over_w0)

@@ -15,7 +15,6 @@ import time
 import gymnasium
 import numpy as np
 
-import ftform_env
 from ftform_env import wmr_formation_v0
 from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch

@@ -7,10 +7,9 @@ objects and checks every number, so a bad configuration fails at construction.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional, Union
 
-import numpy as np
 
 from ._validation import build_dataclass, positive, positive_int
 from .disturbances import Disturbance, make_disturbance

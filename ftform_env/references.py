@@ -10,10 +10,9 @@ All ``evaluate`` methods take ``t`` of shape ``(B,)`` and return arrays with a l
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Dict, Sequence, Tuple
+from typing import Dict, Tuple
 
 import numpy as np
 
