@@ -12,6 +12,8 @@ from typing import Any, Optional, Union
 
 
 from ._validation import build_dataclass, positive, positive_int
+from .channels import GraphSchedule
+from .conditions import ActuatorConfig, LinkConfig, MismatchConfig, SensingConfig, SwitchingConfig, check_reference_feasible, resolve_conditions
 from .disturbances import Disturbance, make_disturbance
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
@@ -52,8 +54,15 @@ class _Common:
     message_bound: float = 100.0
     team_reward: bool = False
     render_mode: Optional[str] = None
+    scenario: str = "ideal"
+    links: Union[None, dict, LinkConfig] = None
+    leader_link: Union[None, dict, LinkConfig] = None
+    switching: Union[None, dict, SwitchingConfig] = None
+    actuators: Union[None, dict, ActuatorConfig] = None
+    sensing: Union[None, dict, SensingConfig] = None
+    mismatch: Union[None, dict, MismatchConfig] = None
 
-    def _validate_common(self, dim: int):
+    def _validate_common(self, dim: int, model: str, order: int = 1):
         self.topology = make_topology(self.topology, self.n_followers, self.graph_seed)
         self.n_followers = self.topology.n
         self.dt = positive("dt", self.dt)
@@ -64,6 +73,13 @@ class _Common:
         self.offsets = formation_offsets(self.formation, self.topology.n, self.formation_scale, dim)
         if self.render_mode not in (None, "rgb_array", "human"):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {self.render_mode!r}")
+        resolve_conditions(self, model, order)
+        if self.switching is None:
+            self.schedule = GraphSchedule.single(self.topology)
+        else:
+            self.schedule = GraphSchedule.from_config(
+                self.switching, self.topology.n, lambda spec: make_topology(spec, self.topology.n, self.graph_seed), self.dt
+            )
 
     @classmethod
     def from_options(cls, **options):
@@ -86,7 +102,7 @@ class WMRConfig(_Common):
     divergence_radius: float = 5.0
 
     def __post_init__(self):
-        self._validate_common(2)
+        self._validate_common(2, "wmr")
         self.reference = make_wmr_reference(self.reference)
         self.disturbance = make_disturbance(self.disturbance)
         for f in ("max_angular_accel", "max_linear_accel", "divergence_radius"):
@@ -95,6 +111,7 @@ class WMRConfig(_Common):
             setattr(self, f, positive(f, getattr(self, f), allow_zero=True))
         if self.init_heading_spread > math.pi:
             raise ValueError(f"init_heading_spread must be <= pi, got {self.init_heading_spread}")
+        check_reference_feasible(self, self.reference, 2)
 
 
 @dataclass
@@ -116,7 +133,7 @@ class HMASConfig(_Common):
     def __post_init__(self):
         self.order = positive_int("order", self.order)
         self.dim = positive_int("dim", self.dim)
-        self._validate_common(self.dim)
+        self._validate_common(self.dim, "hmas", self.order)
         self.reference = make_hmas_reference(self.reference)
         self.disturbance_amplitude = positive("disturbance_amplitude", self.disturbance_amplitude, allow_zero=True)
         self.disturbance = make_disturbance(self.disturbance, default_amplitude=self.disturbance_amplitude)

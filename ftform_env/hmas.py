@@ -19,11 +19,12 @@ __all__ = ["HMASBatch", "hmas_observation_layout"]
 
 
 def hmas_observation_layout(order: int, dim: int, max_in_degree: int, message_dim: int) -> Dict[str, slice]:
+    """Named slices; a neighbour slot is [q̃_j (m·dim), message, a_ij, age]."""
     layout, pos = {}, 0
-    for name, size in (("own", order * dim), ("leader", order * dim), ("leader_input", dim), ("pinned", 1)):
+    for name, size in (("own", order * dim), ("leader", order * dim), ("leader_input", dim), ("pinned", 1), ("leader_age", 1)):
         layout[name] = slice(pos, pos + size)
         pos += size
-    per = order * dim + message_dim + 1
+    per = order * dim + message_dim + 2
     layout["neighbors"] = slice(pos, pos + max_in_degree * per)
     layout["neighbor_size"] = per  # type: ignore[assignment]
     layout["size"] = pos + max_in_degree * per  # type: ignore[assignment]
@@ -39,12 +40,18 @@ class HMASBatch(TeamBatch):
         self.disturbance = config.disturbance
         self.shift = np.zeros((self.n, self.m, self.dim))
         self.shift[:, 0, :] = config.offsets
-        self.K = self.neighbors.shape[1]
         self.layout = hmas_observation_layout(self.m, self.dim, self.K, self.message_dim)
         self.obs_dim = self.layout["size"]
         self.q = np.zeros((self.batch, self.n, self.m, self.dim))
         self._dist = None
-        self.pinned = self.topology.is_pinned.astype(np.float64)
+        self.packet_dim = self.m * self.dim + self.message_dim
+        self.leader_packet_dim = self.m * self.dim + self.dim
+        self.measured_components = self.m * self.dim
+        self._setup_conditions()
+
+    def _sensing_vectors(self):
+        noise, bias = self.config.sensing.vectors(self.m)  # per derivative order
+        return np.repeat(noise, self.dim), np.repeat(bias, self.dim)
 
     def input_scale(self):
         return np.full(self.dim, self.config.max_input)
@@ -57,13 +64,10 @@ class HMASBatch(TeamBatch):
         return q
 
     def _reset_model(self, ids, streams, initial_states):
-        for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
-            s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
+        for j, (b, st) in enumerate(zip(ids, streams)):
+            s = self.initial_state(st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
             self.q[b] = np.asarray(s, dtype=np.float64).reshape(self.n, self.m, self.dim)
-            self._draw_disturbance(b, dist_rng, self.dim)
-
-    def disturbance_at(self, t):
-        return self.disturbance.evaluate(self._dist, t)
+            self._draw_disturbance(b, st.disturbance, self.dim)
 
     def leader_state(self, t=None):
         return self.reference.evaluate(self.t if t is None else t, self.m, self.dim)
@@ -95,16 +99,23 @@ class HMASBatch(TeamBatch):
         der = np.linalg.norm(e[:, :, 1:, :].reshape(self.batch, self.n, -1), axis=-1)
         return c.w_position * pos + c.w_derivatives * der + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
 
+    def leader_packet(self) -> np.ndarray:
+        """The leader's broadcast [q0 (m·dim), u0 (dim)], (B, 1, ·)."""
+        q0, u0 = self.leader_state()
+        return np.concatenate([q0.reshape(self.batch, -1), u0], axis=-1)[:, None, :]
+
+    def own_block(self, leader_received):
+        """Measured q̃_i = q_i − [δ_i, 0, …], flattened (B, N, m·dim)."""
+        b, n = self.batch, self.n
+        return self.measure((self.q - self.shift).reshape(b, n, -1))
+
     def _observe(self):
         b, n = self.batch, self.n
-        own = (self.q - self.shift).reshape(b, n, -1)
-        q0, u0 = self.leader_state()
-        lead = np.concatenate([q0.reshape(b, -1), u0], axis=-1)[:, None, :] * self.pinned[None, :, None]
-        pin = np.broadcast_to(self.pinned[None, :, None], (b, n, 1))
-        valid = np.broadcast_to(self.neighbor_mask[None, :, :, None], (b, n, self.K, 1)).astype(np.float64)
-        nb = self.received(np.concatenate([own, self.messages], axis=-1))
-        nb = np.concatenate([nb, valid], axis=-1).reshape(b, n, -1)
-        return np.concatenate([own, lead, pin, nb], axis=-1)
+        _, _, _, pin = self.current_graph()
+        lead = self.leader_received * pin[..., None]  # only pinned followers hear the leader
+        age = self.leader_channel.age * (pin > 0)
+        nb = self.neighbor_slots().reshape(b, n, -1)
+        return np.concatenate([self._own, lead, pin[..., None], age[..., None], nb], axis=-1)
 
     def infos(self, diverged, rewards):
         b = self.batch
@@ -113,6 +124,7 @@ class HMASBatch(TeamBatch):
             "tracking_error": e[:, :, 0, :].copy(),
             "formation_error": e.reshape(b, self.n, -1),
             "disturbance": self.disturbance_at(self.t),
+            "commanded_input": self.commanded.copy(),
             "applied_input": self.applied.copy(),
             "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
             "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),

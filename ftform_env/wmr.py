@@ -26,12 +26,13 @@ def wrap(a: np.ndarray) -> np.ndarray:
 
 
 def wmr_observation_layout(max_in_degree: int, message_dim: int) -> Dict[str, slice]:
-    """Named slices of one agent's observation vector (see the env docstring)."""
+    """Named slices of one agent's observation vector (see the env docstring).
+    A neighbour slot is [block (5), message (message_dim), a_ij, age]."""
     layout, pos = {}, 0
-    for name, size in (("own", 5), ("reference", 7), ("pinned", 1)):
+    for name, size in (("own", 5), ("reference", 7), ("pinned", 1), ("leader_age", 1)):
         layout[name] = slice(pos, pos + size)
         pos += size
-    per = 5 + message_dim + 1
+    per = 5 + message_dim + 2
     layout["neighbors"] = slice(pos, pos + max_in_degree * per)
     layout["neighbor_size"] = per  # type: ignore[assignment]
     layout["size"] = pos + max_in_degree * per  # type: ignore[assignment]
@@ -46,14 +47,18 @@ class WMRBatch(TeamBatch):
         self.reference = config.reference
         self.disturbance = config.disturbance
         self.offsets = np.asarray(config.offsets, dtype=np.float64)  # (N, 2)
-        self.K = self.neighbors.shape[1]
         self.layout = wmr_observation_layout(self.K, self.message_dim)
         self.obs_dim = self.layout["size"]
         self.x = np.zeros((self.batch, self.n, STATE_DIM))
         self.leader = np.tile(np.asarray(self.reference.start_pose, dtype=np.float64), (self.batch, 1))
         self._dist = None  # disturbance realisation, dict of (B, N, 2, ...) arrays
         self._scale = np.array([config.max_angular_accel, config.max_linear_accel])
-        self.pinned = self.topology.is_pinned.astype(np.float64)  # (N,)
+        self.packet_dim = 5 + self.message_dim
+        self.leader_packet_dim = 8
+        self.measured_components = STATE_DIM
+        act = config.actuators
+        self._wheel = None if act.max_wheel_speed is None else (act.max_wheel_speed, act.wheel_base / 2)
+        self._setup_conditions()
 
     def input_scale(self):
         return self._scale
@@ -74,16 +79,13 @@ class WMRBatch(TeamBatch):
         return s
 
     def _reset_model(self, ids, streams, initial_states):
-        for j, (b, (init_rng, dist_rng)) in enumerate(zip(ids, streams)):
-            s = self.initial_state(init_rng) if initial_states is None or initial_states[j] is None else initial_states[j]
+        for j, (b, st) in enumerate(zip(ids, streams)):
+            s = self.initial_state(st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
             self.x[b] = s
-            self._draw_disturbance(b, dist_rng, 2)
+            self._draw_disturbance(b, st.disturbance, 2)
         self.leader[ids] = np.asarray(self.reference.start_pose, dtype=np.float64)
 
     # ------------------------------------------------------------------ dynamics
-    def disturbance_at(self, t: np.ndarray) -> np.ndarray:
-        return self.disturbance.evaluate(self._dist, t)
-
     def reference_rates(self, t=None) -> Dict[str, np.ndarray]:
         return self.reference.rates(self.t if t is None else t)
 
@@ -96,6 +98,8 @@ class WMRBatch(TeamBatch):
         self._u = u
         h = self.config.dt / self.config.substeps
         x, lead = rk4(self._rhs, self.t, (self.x, self.leader), h, self.config.substeps)
+        if self._wheel is not None:
+            x = self._limit_wheel_speeds(x)
         p_err = x[..., :2] - lead[:, None, :2] - self.offsets
         bad = ~np.isfinite(x).all(axis=(1, 2)) | ~np.isfinite(lead).all(axis=1)
         bad |= (np.einsum("bnk,bnk->bn", p_err, p_err) > self.config.divergence_radius**2).any(axis=1)
@@ -104,6 +108,22 @@ class WMRBatch(TeamBatch):
         self.x[keep] = x[keep]
         self.leader[keep] = lead[keep]
         return bad
+
+    def _limit_wheel_speeds(self, x):
+        """Project (ω, v) so that both rim speeds v ± ω·L/2 stay within the limit."""
+        vmax, half = self._wheel
+        w, v = x[..., 3], x[..., 4]
+        right = np.clip(v + w * half, -vmax, vmax)
+        left = np.clip(v - w * half, -vmax, vmax)
+        x = x.copy()
+        x[..., 3] = (right - left) / (2 * half)
+        x[..., 4] = (right + left) / 2
+        return x
+
+    def wheel_speeds(self) -> np.ndarray:
+        """(B, N, 2) rim speeds [right, left] = v ± ω·L/2 with the configured wheel base."""
+        half = self.config.actuators.wheel_base / 2
+        return np.stack([self.x[..., 4] + self.x[..., 3] * half, self.x[..., 4] - self.x[..., 3] * half], axis=-1)
 
     # ------------------------------------------------------------------ errors
     def formation_error(self) -> np.ndarray:
@@ -128,21 +148,25 @@ class WMRBatch(TeamBatch):
         return c.w_position * pos + c.w_heading * np.abs(fe[..., 2]) + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
 
     # ------------------------------------------------------------------ observation
-    def own_block(self) -> np.ndarray:
-        fe = self.formation_error()
-        return np.concatenate([fe, self.x[..., 3:5]], axis=-1)  # (B,N,5)
+    def leader_packet(self) -> np.ndarray:
+        """The host's broadcast [x0, y0, θ0, ω0, ω̇0, ω̈0, v0, v̇0], (B, 1, 8)."""
+        r = self.reference_rates()
+        return np.concatenate([self.leader, np.stack([r[k] for k in REF_KEYS], axis=-1)], axis=-1)[:, None, :]
+
+    def own_block(self, leader_received: np.ndarray) -> np.ndarray:
+        """[P_i, θ_i − θ0, ω_i, v_i] (B,N,5) from the measured pose and the leader
+        data the agent holds (equal to the true errors under ideal conditions)."""
+        x = self.measure(self.x)
+        p = x[..., :2] - leader_received[..., :2] - self.offsets
+        th = wrap(x[..., 2] - leader_received[..., 2])
+        return np.concatenate([p, th[..., None], x[..., 3:5]], axis=-1)
 
     def _observe(self):
-        own = self.own_block()
-        r = self.reference_rates()
-        th0 = self.leader[:, 2]
-        ref = np.stack([np.cos(th0), np.sin(th0)] + [r[k] for k in REF_KEYS], axis=-1)  # (B,7)
-        ref = np.broadcast_to(ref[:, None, :], (self.batch, self.n, 7))
-        pin = np.broadcast_to(self.pinned[None, :, None], (self.batch, self.n, 1))
-        valid = np.broadcast_to(self.neighbor_mask[None, :, :, None], (self.batch, self.n, self.K, 1)).astype(np.float64)
-        nb = self.received(np.concatenate([own, self.messages], axis=-1))  # (B,N,K,5+M)
-        nb = np.concatenate([nb, valid], axis=-1).reshape(self.batch, self.n, -1)
-        return np.concatenate([own, ref, pin, nb], axis=-1)
+        L = self.leader_received  # (B, N, 8)
+        ref = np.concatenate([np.cos(L[..., 2:3]), np.sin(L[..., 2:3]), L[..., 3:8]], axis=-1)
+        _, _, _, b = self.current_graph()
+        nb = self.neighbor_slots().reshape(self.batch, self.n, -1)
+        return np.concatenate([self._own, ref, b[..., None], self.leader_channel.age[..., None], nb], axis=-1)
 
     def infos(self, diverged, rewards):
         b = self.batch
@@ -150,6 +174,7 @@ class WMRBatch(TeamBatch):
             "tracking_error": self.tracking_error(),
             "formation_error": self.formation_error(),
             "disturbance": self.disturbance_at(self.t),
+            "commanded_input": self.commanded.copy(),
             "applied_input": self.applied.copy(),
             "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
             "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),

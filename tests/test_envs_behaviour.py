@@ -75,11 +75,13 @@ def test_locality(mod, state_len):
     arr = core.x if mod is wmr_formation_v0 else core.q
     # follower_1 is an in-neighbour of follower_2 only; follower_3 of nobody.
     arr[0, 3] += 0.37
+    core.communicate()  # re-run this step's exchange on the edited state
     after = core.observe()[0]
     np.testing.assert_array_equal(after[:3], base[:3])
     assert not np.allclose(after[3], base[3])
     arr[0, 3] -= 0.37
     arr[0, 1] += 0.37
+    core.communicate()
     after = core.observe()[0]
     np.testing.assert_array_equal(after[[0, 3]], base[[0, 3]])
     assert not np.allclose(after[1], base[1]) and not np.allclose(after[2], base[2])
@@ -90,10 +92,10 @@ def test_locality(mod, state_len):
     obs = env.step(acts)[0]
     lay = env.observation_layout
     nb2 = obs["follower_2"][lay["neighbors"]].reshape(-1, lay["neighbor_size"])
-    np.testing.assert_allclose(nb2[0, -3:-1], [3.0, -4.0])
+    np.testing.assert_allclose(nb2[0, -4:-2], [3.0, -4.0])
     for a in ("follower_0", "follower_1", "follower_3"):
         nb = obs[a][lay["neighbors"]].reshape(-1, lay["neighbor_size"])
-        assert not np.any(np.isclose(nb[:, -3:-1], [3.0, -4.0]).all(axis=1))
+        assert not np.any(np.isclose(nb[:, -4:-2], [3.0, -4.0]).all(axis=1))
 
 
 def test_unpinned_hmas_follower_does_not_see_leader():

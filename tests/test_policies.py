@@ -336,9 +336,11 @@ def test_non_neighbour_state_does_not_reach_agent(make_env, cls):
     state = core.x if hasattr(core, "x") else core.q
     saved = state.copy()
     checked = 0
+    core.communicate()
     for j in range(n):
         state[...] = saved
         state[0, j] += 0.05  # every component of follower j's state
+        core.communicate()  # re-run this step's exchange on the edited state
         a1 = _fresh_action(policy, core.observe())
         for i in range(n):
             if i == j:

@@ -68,13 +68,13 @@ class FormationParallelEnv(ParallelEnv):
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {list(self.reset_options)}")
         if seed is not None or self._streams is None:
             self._streams = spawn_streams(seed)
-        init_rng, dist_rng = self._streams
+        streams = self._streams
         if options.get("disturbance_seed") is not None:
-            dist_rng = np.random.default_rng(np.random.SeedSequence(options["disturbance_seed"]).spawn(2)[1])
+            streams = streams._replace(disturbance=spawn_streams(options["disturbance_seed"]).disturbance)
         init = options.get("initial_state")
         if init is not None:
             init = self._check_initial_state(init)
-        self.core.reset(None, [(init_rng, dist_rng)], None if init is None else [init])
+        self.core.reset(None, [streams], None if init is None else [init])
         self.agents = list(self.possible_agents)
         self._trail = []
         zeros = np.zeros(1, dtype=bool)

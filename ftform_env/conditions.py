@@ -1,0 +1,375 @@
+"""Non-ideal conditions the paper leaves out, as typed env options, and the scenarios.
+
+The paper assumes ideal communication (delays are named as future work) and a model
+(14) without actuator limits or sensor noise.  Each condition below is a validated
+dataclass that the env config accepts as an instance or a dict of overrides:
+
+* :class:`LinkConfig` — every message over a directed edge j → i (and the leader's
+  broadcast to each follower) gets a delay of ``delay`` … ``max_delay`` control steps
+  and Bernoulli or bursty (Gilbert–Elliott) loss; the receiver holds the freshest
+  message it got and the observation carries its age.
+* :class:`SwitchingConfig` — a schedule of graphs, time-triggered or with random dwell
+  times, each graph validated (Assumption 1) or the schedule jointly connected.
+* :class:`ActuatorConfig` — first-order lag, saturation of the applied inputs and, for
+  the WMR, of the differential-drive wheel speeds.
+* :class:`SensingConfig` — Gaussian noise and per-episode bias on the measured state;
+  policies see the measurement, the reward uses the true state.
+* :class:`MismatchConfig` — actuator gain error and a true disturbance larger than the
+  bound k̄ the env declares (and the observers are tuned for).
+
+``scenario="ideal"`` is the paper's assumptions (all of the above off).
+``scenario="qbot_realistic"`` turns everything on at the levels of :data:`QBOT_2E`
+(documented there and in ``docs/conditions.md``).  Explicit options override the
+scenario field by field: ``scenario="qbot_realistic", sensing={"bias_std": 0}``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from ._validation import build_dataclass, positive, positive_int
+
+__all__ = [
+    "LinkConfig",
+    "SwitchingConfig",
+    "ActuatorConfig",
+    "SensingConfig",
+    "MismatchConfig",
+    "SCENARIOS",
+    "QBOT_2E",
+    "resolve_conditions",
+]
+
+SCENARIOS = ("ideal", "qbot_realistic")
+
+
+def _probability(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a probability, got {value!r}") from None
+    if not (0.0 <= v <= 1.0):
+        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+    return v
+
+
+@dataclass
+class LinkConfig:
+    """Delay and loss of one kind of link (follower → follower, or leader → follower).
+
+    Attributes:
+        delay: delay of every message in control steps (``dt`` each); with
+            ``max_delay`` the lower end of a per-message uniform random delay.
+        max_delay: upper end of the random delay (inclusive), or None for a constant one.
+        loss: probability that a message is lost (in the good state of the burst model).
+        burst_enter: per-step probability good → bad of the Gilbert–Elliott channel
+            (0 disables bursts: plain Bernoulli loss).
+        burst_exit: per-step probability bad → good (mean burst length 1/burst_exit steps).
+        burst_loss: loss probability in the bad state.
+    """
+
+    delay: int = 0
+    max_delay: Optional[int] = None
+    loss: float = 0.0
+    burst_enter: float = 0.0
+    burst_exit: float = 1.0
+    burst_loss: float = 1.0
+
+    def __post_init__(self):
+        self.delay = positive_int("links.delay", self.delay, minimum=0)
+        if self.max_delay is not None:
+            self.max_delay = positive_int("links.max_delay", self.max_delay, minimum=0)
+            if self.max_delay < self.delay:
+                raise ValueError(f"links.max_delay = {self.max_delay} must be >= links.delay = {self.delay}")
+        for f in ("loss", "burst_enter", "burst_exit", "burst_loss"):
+            setattr(self, f, _probability(f"links.{f}", getattr(self, f)))
+        if self.burst_enter > 0 and self.burst_exit == 0:
+            raise ValueError("links.burst_exit must be > 0 when links.burst_enter > 0 (a burst would never end)")
+
+    @property
+    def longest_delay(self) -> int:
+        return self.delay if self.max_delay is None else self.max_delay
+
+    @property
+    def ideal(self) -> bool:
+        return self.longest_delay == 0 and self.loss == 0 and self.burst_enter == 0
+
+
+@dataclass
+class SwitchingConfig:
+    """A schedule of communication graphs.
+
+    Attributes:
+        topologies: the graphs, in order: ``Topology`` instances, preset names
+            (``"ring"``, ``"chain"``, ``"paper"``, ``"random"``) or ``(A, b)`` pairs.
+            Every graph must have the env's number of followers.
+        dwell: time-triggered switching: each graph holds for ``dwell`` seconds, cyclically.
+        dwell_range: random switching: dwell times uniform in ``(low, high)`` seconds,
+            the next graph drawn uniformly among the others (needs ≥ 2 graphs).
+        connectivity: ``"each"`` — every graph satisfies Assumption 1 on its own;
+            ``"joint"`` — only the union of the graphs has to (``(A, b)`` pairs are then
+            not validated one by one).
+    """
+
+    topologies: Sequence[Any] = ()
+    dwell: Optional[float] = None
+    dwell_range: Optional[Tuple[float, float]] = None
+    connectivity: str = "each"
+
+    def __post_init__(self):
+        self.topologies = tuple(self.topologies)
+        if len(self.topologies) < 1:
+            raise ValueError("switching.topologies must list at least one graph")
+        if (self.dwell is None) == (self.dwell_range is None):
+            raise ValueError("switching needs exactly one of dwell (time-triggered) or dwell_range (random dwell times)")
+        if self.dwell is not None:
+            self.dwell = positive("switching.dwell", self.dwell)
+        else:
+            lo, hi = (positive("switching.dwell_range", v) for v in self.dwell_range)
+            if hi < lo:
+                raise ValueError(f"switching.dwell_range must be (low, high) with low <= high, got {self.dwell_range}")
+            if len(self.topologies) < 2:
+                raise ValueError("random switching (dwell_range) needs at least 2 graphs")
+            self.dwell_range = (lo, hi)
+        if self.connectivity not in ("each", "joint"):
+            raise ValueError(f"switching.connectivity must be 'each' or 'joint', got {self.connectivity!r}")
+
+
+@dataclass
+class ActuatorConfig:
+    """What happens between the commanded and the applied input.
+
+    applied = sat(gain ⊙ lag(u_cmd)): a first-order lag τ u̇_a = u_cmd − u_a (exact
+    discretisation over one control step), the gain error of :class:`MismatchConfig`,
+    then saturation.
+
+    Attributes:
+        lag: actuator time constant τ in seconds (0: none).
+        saturation: limit |u_k| of each applied input component in physical units
+            (WMR: rad/s², m/s²; HMAS: one value per axis), a scalar for all, or None.
+        max_wheel_speed: WMR only: limit of each wheel's rim speed |v ± ω·L/2| (m/s);
+            (ω, v) are projected onto it after every control step.
+        wheel_base: WMR only: distance L between the wheels (m).
+    """
+
+    lag: float = 0.0
+    saturation: Optional[Union[float, Sequence[float]]] = None
+    max_wheel_speed: Optional[float] = None
+    wheel_base: float = 0.235
+
+    def __post_init__(self):
+        self.lag = positive("actuators.lag", self.lag, allow_zero=True)
+        if self.saturation is not None:
+            sat = np.atleast_1d(np.asarray(self.saturation, dtype=np.float64))
+            if sat.ndim != 1 or not np.all(np.isfinite(sat)) or np.any(sat <= 0):
+                raise ValueError(f"actuators.saturation must be positive finite limit(s), got {self.saturation!r}")
+            self.saturation = tuple(float(s) for s in sat)
+        if self.max_wheel_speed is not None:
+            self.max_wheel_speed = positive("actuators.max_wheel_speed", self.max_wheel_speed)
+        self.wheel_base = positive("actuators.wheel_base", self.wheel_base)
+
+    def saturation_vector(self, input_dim: int) -> Optional[np.ndarray]:
+        if self.saturation is None:
+            return None
+        sat = np.asarray(self.saturation, dtype=np.float64)
+        if sat.size == 1:
+            return np.full(input_dim, sat[0])
+        if sat.size != input_dim:
+            raise ValueError(f"actuators.saturation has {sat.size} limits for {input_dim} input components")
+        return sat
+
+    @property
+    def ideal(self) -> bool:
+        return self.lag == 0 and self.saturation is None and self.max_wheel_speed is None
+
+
+@dataclass
+class SensingConfig:
+    """Measurement model: measured = true + bias + noise, per state component.
+
+    Components — WMR: [x, y, θ, ω, v] (m, m, rad, rad/s, m/s); HMAS: one value per
+    derivative order (q, q̇, …), shared by the axes.  A scalar applies to all.
+
+    Attributes:
+        noise_std: standard deviation of white Gaussian noise, drawn every step.
+        bias_std: standard deviation of a constant bias drawn once per episode.
+    """
+
+    noise_std: Union[float, Sequence[float]] = 0.0
+    bias_std: Union[float, Sequence[float]] = 0.0
+
+    def __post_init__(self):
+        for f in ("noise_std", "bias_std"):
+            v = np.atleast_1d(np.asarray(getattr(self, f), dtype=np.float64))
+            if v.ndim != 1 or not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise ValueError(f"sensing.{f} must be finite and >= 0, got {getattr(self, f)!r}")
+            setattr(self, f, tuple(float(x) for x in v))
+
+    def vectors(self, components: int) -> Tuple[np.ndarray, np.ndarray]:
+        out = []
+        for f in ("noise_std", "bias_std"):
+            v = np.asarray(getattr(self, f))
+            if v.size == 1:
+                v = np.full(components, v[0])
+            elif v.size != components:
+                raise ValueError(f"sensing.{f} has {v.size} entries; this env measures {components} state components")
+            out.append(v)
+        return out[0], out[1]
+
+    @property
+    def ideal(self) -> bool:
+        return not any(self.noise_std) and not any(self.bias_std)
+
+
+@dataclass
+class MismatchConfig:
+    """Model mismatch between the plant and what the controller was designed for.
+
+    Attributes:
+        gain_error: each agent's actuator gain per input is drawn uniform in
+            [1 − gain_error, 1 + gain_error] once per episode (< 1).
+        disturbance_scale: the true disturbance is this multiple of the configured one,
+            whose declared bound k̄ is unchanged; > 1 exceeds the bound the observers
+            were tuned for.
+    """
+
+    gain_error: float = 0.0
+    disturbance_scale: float = 1.0
+
+    def __post_init__(self):
+        self.gain_error = positive("mismatch.gain_error", self.gain_error, allow_zero=True)
+        if self.gain_error >= 1:
+            raise ValueError(f"mismatch.gain_error must be < 1 (a gain of 0 or below), got {self.gain_error}")
+        self.disturbance_scale = positive("mismatch.disturbance_scale", self.disturbance_scale, allow_zero=True)
+
+    @property
+    def ideal(self) -> bool:
+        return self.gain_error == 0 and self.disturbance_scale == 1.0
+
+
+#: The QBot 2e figures of ``scenario="qbot_realistic"`` and where they come from.
+QBOT_2E = dict(
+    # Quanser QBot 2e (Kobuki base): top speed 0.7 m/s, wheel separation 0.235 m.
+    max_wheel_speed=0.7,
+    wheel_base=0.235,
+    # Acceleration limits below the command range (10 rad/s², 5 m/s²): the baseline's
+    # transient asks for up to 6.5 rad/s² and 4.4 m/s² in the paper experiment, its
+    # steady state for < 0.6; these clip the transient only.
+    saturation=(4.0, 2.0),
+    # Motor + wheel velocity loop, first order.
+    lag=0.05,
+    # Motion capture (OptiTrack/Vicon class): ~1 mm, ~0.3°; rates from gyro/encoders.
+    noise_std=(1e-3, 1e-3, 5e-3, 2e-2, 1e-2),
+    bias_std=(0.0, 0.0, 5e-3, 5e-3, 2e-3),
+    # 100 Hz control over Wi-Fi: 10–30 ms latency, 2 % loss, rare bursts of ~5 messages.
+    delay=1,
+    max_delay=3,
+    loss=0.02,
+    burst_enter=0.01,
+    burst_exit=0.2,
+    # ±10 % actuator gain (battery, floor friction), disturbance 1.5× its declared bound.
+    gain_error=0.1,
+    disturbance_scale=1.5,
+    # Links come and go: the graph alternates with its symmetric closure every 2–8 s.
+    dwell_range=(2.0, 8.0),
+)
+
+
+def _symmetric_closure(topology):
+    from .topology import Topology
+
+    A = np.maximum(topology.A, topology.A.T)
+    return Topology(A, topology.b)
+
+
+def _preset(scenario: str, model: str, topology, m: int = 1):
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+    if scenario == "ideal":
+        return dict(links=LinkConfig(), leader_link=None, switching=None, actuators=ActuatorConfig(),
+                    sensing=SensingConfig(), mismatch=MismatchConfig())
+    q = QBOT_2E
+    links = LinkConfig(delay=q["delay"], max_delay=q["max_delay"], loss=q["loss"], burst_enter=q["burst_enter"], burst_exit=q["burst_exit"])
+    closure = _symmetric_closure(topology)
+    switching = None if closure == topology else SwitchingConfig(topologies=(topology, closure), dwell_range=q["dwell_range"])
+    if model == "wmr":
+        actuators = ActuatorConfig(lag=q["lag"], saturation=q["saturation"], max_wheel_speed=q["max_wheel_speed"], wheel_base=q["wheel_base"])
+        sensing = SensingConfig(noise_std=q["noise_std"], bias_std=q["bias_std"])
+    else:
+        # HMAS units are abstract: noise of 0.2 % of the sinusoid amplitude on q, ×5 per order.
+        actuators = ActuatorConfig(lag=q["lag"], saturation=20.0)
+        sensing = SensingConfig(noise_std=tuple(2e-3 * 5.0**k for k in range(m)), bias_std=0.0)
+    return dict(links=links, leader_link=None, switching=switching, actuators=actuators, sensing=sensing,
+                mismatch=MismatchConfig(gain_error=q["gain_error"], disturbance_scale=q["disturbance_scale"]))
+
+
+_TYPES = dict(links=LinkConfig, leader_link=LinkConfig, switching=SwitchingConfig, actuators=ActuatorConfig,
+              sensing=SensingConfig, mismatch=MismatchConfig)
+
+
+def _merge(name: str, base, override):
+    cls = _TYPES[name]
+    if override is None:
+        return base
+    if isinstance(override, cls):
+        return override
+    if isinstance(override, dict):
+        start = {} if base is None else {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
+        unknown = set(override) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            build_dataclass(cls, override, name)  # raises with did-you-mean hints
+        start.update(override)
+        return build_dataclass(cls, start, name)
+    raise TypeError(f"{name} must be a {cls.__name__}, a dict of its fields or None, got {type(override).__name__}")
+
+
+def resolve_conditions(config, model: str, m: int = 1):
+    """Fill ``config.links`` … ``config.mismatch`` from ``config.scenario`` and the
+    explicit overrides; resolve the switching schedule; warn about limits below what
+    the reference itself needs."""
+    preset = _preset(config.scenario, model, config.topology, m)
+    for name in _TYPES:
+        setattr(config, name, _merge(name, preset[name], getattr(config, name)))
+    if config.leader_link is None:
+        config.leader_link = config.links
+    if model != "wmr" and config.actuators.max_wheel_speed is not None:
+        raise ValueError("actuators.max_wheel_speed applies to the WMR env only")
+
+
+def check_reference_feasible(config, reference, input_dim: int) -> None:
+    """Warn when a saturation is below what the reference trajectory itself needs."""
+    sat = config.actuators.saturation_vector(input_dim)
+    t = np.linspace(0.0, config.max_cycles * config.dt, 2001)
+    r = reference.rates(t)
+    need_acc = np.array([np.abs(r["domega0"]).max(), np.abs(r["dv0"]).max()])
+    for k, (name, unit) in enumerate((("angular", "rad/s²"), ("linear", "m/s²"))):
+        lim = min(config.max_angular_accel if k == 0 else config.max_linear_accel, np.inf if sat is None else sat[k])
+        if lim < need_acc[k]:
+            warnings.warn(
+                f"actuators.saturation / max_{name}_accel = {lim:g} {unit} is below the reference's own peak "
+                f"{name} acceleration {need_acc[k]:.3g} {unit}: the formation cannot be tracked exactly",
+                stacklevel=4,
+            )
+    vmax = config.actuators.max_wheel_speed
+    if vmax is not None:
+        need = float(np.max(np.abs(r["v0"]) + np.abs(r["omega0"]) * config.actuators.wheel_base / 2))
+        if vmax < need:
+            warnings.warn(
+                f"actuators.max_wheel_speed = {vmax:g} m/s is below the wheel speed the reference itself needs "
+                f"(|v0| + |ω0|·L/2 up to {need:.3g} m/s): the formation cannot be tracked exactly",
+                stacklevel=4,
+            )
+
+
+def describe(config) -> str:
+    parts = [f"scenario={config.scenario}"]
+    for name in _TYPES:
+        v = getattr(config, name)
+        if v is not None and not getattr(v, "ideal", False):
+            parts.append(f"{name}={v}")
+    return ", ".join(parts)
+
