@@ -9,8 +9,8 @@ A policy is built from the env it controls and called with that env's observatio
     actions = policy(observations)        # dict in, dict out (PettingZoo)
     actions = policy(obs_array)           # (B, N, O) in, (B, N, A) out (batched)
 
-Agent i's action uses row i of the observation only, plus agent i's own link weights
-a_ij and b_i (row i of the graph, which agent i knows).  The implicit loop of the
+Agent i's action uses row i of the observation only; its link weights a_ij and b_i
+come with it (neighbour slots and the pinned field), so switching graphs work.  The implicit loop of the
 compact protocol (10) — u_i + d̂_i depends on the neighbours' u_j + d̂_j — is closed
 with the values the neighbours sent in the env's message channel at the previous step
 (``mode="distributed"``); ``mode="centralized"`` solves u + d̂ = H⁻¹ r exactly with
@@ -67,11 +67,13 @@ class _DistributedPolicy:
         self.b = np.asarray(topo.b, dtype=np.float64)
         self.D = np.asarray(topo.D, dtype=np.float64)
         self.H = np.asarray(topo.H, dtype=np.float64)
-        self.K = self.weights.shape[1]
+        self.K = core.K
         self.layout = core.layout
         self.message_dim = core.message_dim
         self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
         self.agents = [f"follower_{i}" for i in range(self.n)]
+        if mode == "centralized" and core.schedule.switching:
+            raise ValueError("mode='centralized' solves with one fixed H = L + B; it is not defined for a switching graph schedule")
         if mode == "distributed" and self.message_dim < self.need_messages:
             raise ValueError(
                 f"{type(self).__name__} in distributed mode shares u_j + d̂_j over the message channel and needs "
@@ -112,6 +114,10 @@ class _DistributedPolicy:
         if self._state is None or self._state["B"] != B:
             self._state = {"B": B}
             self._fresh = np.ones(B, dtype=bool)
+        # this step's graph row of each agent, as its observation carries it
+        self._a = self._neighbors(obs, self.layout["neighbor_size"])[..., -2]  # (B, N, K) a_ij
+        self._b = obs[..., self.layout["pinned"]][..., 0]  # (B, N) b_i
+        self._Dv = self._a.sum(axis=-1) + self._b
         w, d_hat, y = self._protocol(obs)  # w = u + d̂ (plus the local drift for the WMR)
         u = w - d_hat - self._local_offset()
         a = np.clip(u / self.input_scale, -1.0, 1.0)
@@ -141,8 +147,8 @@ class _DistributedPolicy:
     def _consensus(self, own, nbr, leader_term):
         """e_i = Σ_j a_ij (x_i − x_j) + b_i (x_i − x_0) with x_0 given via leader_term
         (= x_i − x_0).  own (B,N,k), nbr (B,N,K,k)."""
-        w = self.weights[None, :, :, None]
-        return np.sum(w * (own[:, :, None, :] - nbr), axis=2) + self.b[None, :, None] * leader_term
+        w = self._a[..., None]
+        return np.sum(w * (own[:, :, None, :] - nbr), axis=2) + self._b[..., None] * leader_term
 
     def _close_loop(self, r, msg):
         """u + d̂ from r of the compact law: distributed (previous-step messages) or exact."""
@@ -150,7 +156,9 @@ class _DistributedPolicy:
             B, N, c = r.shape
             sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
             return sol.reshape(N, B, c).transpose(1, 0, 2)
-        return (r + np.sum(self.weights[None, :, :, None] * msg, axis=2)) / self.D[None, :, None]
+        D = self._Dv[..., None]
+        # D_i = 0 (no neighbour, no leader in this graph of a jointly connected schedule): no information, no action
+        return np.where(D > 0, (r + np.sum(self._a[..., None] * msg, axis=2)) / np.where(D > 0, D, 1.0), 0.0)
 
     def _init_observer(self, y, params):
         if not self.use_observer:
@@ -217,7 +225,7 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
         I = self._integral("I", (B, self.n, c))
         g = _chain_term(e, self.params.surface, self.linear)
         s = e[:, :, m - 1, :] + I
-        r = self.b[None, :, None] * u0 - g - _reaching_term(s, self.params.reaching, self.linear)
+        r = self._b[..., None] * u0 - g - _reaching_term(s, self.params.reaching, self.linear)
         self._pending = {"I": g}
         self.last.update(e=e, s=s)
         return self._close_loop(r, msg), d_hat, y
@@ -286,12 +294,12 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         tw_nb = np.stack([nblk[..., 2], nblk[..., 3] - w0[..., None]], axis=-1)
         diff = own[:, :, None, 2] - nblk[..., 2]
         tw_diff = np.stack([(diff + np.pi) % (2 * np.pi) - np.pi, tw_own[:, :, None, 1] - tw_nb[..., 1]], axis=-1)
-        e12 = np.sum(self.weights[None, :, :, None] * tw_diff, axis=2) + self.b[None, :, None] * tw_own
+        e12 = np.sum(self._a[..., None] * tw_diff, axis=2) + self._b[..., None] * tw_own
         # position subsystem (19b): consensus of x3, x4, x5
         rates = (w0, dw0, v0)
         xs = self._xs(own, th0, rates)
         xs_nb = self._xs(nblk, th0[..., None], (w0[..., None], dw0[..., None], v0[..., None]))
-        xs_nb = np.where(self.weights[None, :, :, None] > 0, xs_nb, 0.0)
+        xs_nb = np.where(self._a[..., None] > 0, xs_nb, 0.0)
         e345 = self._consensus(xs[..., 2:5], xs_nb[..., 2:5], xs[..., 2:5])
         F = x5_drift(xs, w0, dw0, ddw0, v0, dv0)
         y = own[..., 3:5]
@@ -303,7 +311,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         g2 = _chain_term(e345[..., None], P.surface_position, self.linear)[..., 0]
         s1 = e12[..., 1] + I1
         s2 = e345[..., 2] + I2
-        r1 = self.b[None] * dw0 - g1 - _reaching_term(s1, P.reaching_attitude, self.linear)
+        r1 = self._b * dw0 - g1 - _reaching_term(s1, P.reaching_attitude, self.linear)
         r2 = -(g2 + _reaching_term(s2, P.reaching_position, self.linear)) / w0
         w = self._close_loop(np.stack([r1, r2], axis=-1), msg)
         self._F_over_w0 = np.stack([np.zeros_like(F), F / w0], axis=-1)

@@ -365,6 +365,21 @@ def check_reference_feasible(config, reference, input_dim: int) -> None:
             )
 
 
+def check_hmas_reference_feasible(config) -> None:
+    """Warn when the input range or saturation is below the leader's own input u0."""
+    t = np.linspace(0.0, config.max_cycles * config.dt, 2001)
+    _, u0 = config.reference.evaluate(t, config.order, config.dim)
+    need = float(np.abs(u0).max())
+    sat = config.actuators.saturation_vector(config.dim)
+    lim = min(config.max_input, np.inf if sat is None else float(sat.min()))
+    if lim < need:
+        warnings.warn(
+            f"actuators.saturation / max_input = {lim:g} is below the leader's own peak input |u0| = {need:.3g}: "
+            "the formation cannot be tracked exactly",
+            stacklevel=4,
+        )
+
+
 def describe(config) -> str:
     parts = [f"scenario={config.scenario}"]
     for name in _TYPES:

@@ -13,7 +13,7 @@ from typing import Any, Optional, Union
 
 from ._validation import build_dataclass, positive, positive_int
 from .channels import GraphSchedule
-from .conditions import ActuatorConfig, LinkConfig, MismatchConfig, SensingConfig, SwitchingConfig, check_reference_feasible, resolve_conditions
+from .conditions import ActuatorConfig, LinkConfig, MismatchConfig, SensingConfig, SwitchingConfig, check_hmas_reference_feasible, check_reference_feasible, resolve_conditions
 from .disturbances import Disturbance, make_disturbance
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
@@ -141,3 +141,4 @@ class HMASConfig(_Common):
             setattr(self, f, positive(f, getattr(self, f)))
         for f in ("init_spread", "w_position", "w_derivatives", "w_effort"):
             setattr(self, f, positive(f, getattr(self, f), allow_zero=True))
+        check_hmas_reference_feasible(self)

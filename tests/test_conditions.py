@@ -1,0 +1,386 @@
+"""Non-ideal conditions: links, switching graphs, actuators, sensing, mismatch, scenarios."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ftform_env import hmas_formation_v0, wmr_formation_v0
+from ftform_env.conditions import LinkConfig, QBOT_2E, SwitchingConfig
+from ftform_env.config import WMRConfig
+from ftform_env.simulation import spawn_streams
+from ftform_env.topology import Topology
+from ftform_env.wmr import WMRBatch
+
+ALL_ON = dict(
+    links=dict(delay=1, max_delay=3, loss=0.1, burst_enter=0.05, burst_exit=0.3),
+    switching=dict(topologies=("paper", Topology.from_edges(3, [(0, 1), (1, 2), (0, 2), (2, 0)], pinned=[0])), dwell_range=(0.05, 0.2)),
+    actuators=dict(lag=0.05, saturation=(4.0, 2.0), max_wheel_speed=0.7),
+    sensing=dict(noise_std=(1e-3, 1e-3, 5e-3, 2e-2, 1e-2), bias_std=(0, 0, 5e-3, 5e-3, 2e-3)),
+    mismatch=dict(gain_error=0.1, disturbance_scale=1.5),
+)
+
+
+def _slots(env, obs_row):
+    lay = env.observation_layout
+    return obs_row[lay["neighbors"]].reshape(-1, lay["neighbor_size"])
+
+
+def _rollout(env, steps, seed=0, act_seed=1):
+    rng = np.random.default_rng(act_seed)
+    obs, _ = env.reset(seed=seed)
+    out = [np.stack([obs[a] for a in env.possible_agents])]
+    infos = []
+    for _ in range(steps):
+        acts = {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+        obs, _, term, trunc, info = env.step(acts)
+        out.append(np.stack([obs[a] for a in env.possible_agents]))
+        infos.append(info)
+    return np.stack(out), infos
+
+
+# ---------------------------------------------------------------- links
+@pytest.mark.parametrize("k", [1, 3])
+def test_constant_delay_is_exactly_k_steps_of_staleness(k):
+    env = wmr_formation_v0.parallel_env(links={"delay": k}, message_dim=2)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    own_hist = [env.core._own[0].copy()]
+    lead_hist = [env.core.leader_packet()[0, 0].copy()]
+    for t in range(1, 12):
+        env.step({a: rng.uniform(-1, 1, 4) for a in env.agents})
+        own_hist.append(env.core._own[0].copy())
+        lead_hist.append(env.core.leader_packet()[0, 0].copy())
+        obs = env.core.observe()[0]
+        lay = env.observation_layout
+        # follower_1 receives from follower_0 (paper graph: ring 0 -> 1 -> 2 -> 0)
+        slot = _slots(env, obs[1])[0]
+        assert slot[-1] == min(t, k)
+        np.testing.assert_allclose(slot[:5], own_hist[max(t - k, 0)][0], rtol=0, atol=1e-6)
+        # the leader's broadcast travels the same kind of link
+        assert obs[1, lay["leader_age"]][0] == min(t, k)
+        ref = obs[1, lay["reference"]]
+        np.testing.assert_allclose(ref[2], lead_hist[max(t - k, 0)][3], atol=1e-6)
+
+
+def test_total_loss_holds_the_initial_message_and_age_grows():
+    env = wmr_formation_v0.parallel_env(links={"loss": 1.0}, message_dim=2)
+    env.reset(seed=0)
+    first = _slots(env, env.core.observe()[0][1])[0].copy()
+    rng = np.random.default_rng(0)
+    for t in range(1, 20):
+        env.step({a: rng.uniform(-1, 1, 4) for a in env.agents})
+        slot = _slots(env, env.core.observe()[0][1])[0]
+        assert slot[-1] == t
+        np.testing.assert_array_equal(slot[:-1], first[:-1])
+
+
+def test_random_loss_holds_last_message_and_ages_by_one():
+    env = wmr_formation_v0.parallel_env(links={"loss": 0.5, "burst_enter": 0.1, "burst_exit": 0.3}, message_dim=2)
+    env.reset(seed=3)
+    prev = env.core.observe()[0].copy()
+    rng = np.random.default_rng(0)
+    held = fresh = 0
+    for _ in range(300):
+        env.step({a: rng.uniform(-1, 1, 4) for a in env.agents})
+        obs = env.core.observe()[0]
+        for i in range(3):
+            s_now, s_prev = _slots(env, obs[i])[0], _slots(env, prev[i])[0]
+            if s_now[-1] == 0:
+                fresh += 1
+            else:
+                held += 1
+                assert s_now[-1] == s_prev[-1] + 1
+                np.testing.assert_array_equal(s_now[:-1], s_prev[:-1])
+        prev = obs.copy()
+    assert held > 100 and fresh > 100
+
+
+def test_random_delay_stays_in_bounds_and_age_never_jumps_back_past_delivery():
+    env = wmr_formation_v0.parallel_env(links={"delay": 1, "max_delay": 4}, message_dim=2)
+    env.reset(seed=0)
+    ages = []
+    for _ in range(200):
+        env.step({a: np.zeros(4) for a in env.agents})
+        ages.append(env.core.links.age[0].copy())
+    ages = np.array(ages)
+    assert ages.min() >= 1 and ages.max() <= 4
+    assert len(np.unique(ages)) == 4  # every delay in [1, 4] occurs
+
+
+def test_general_link_path_with_zero_delay_equals_ideal_path():
+    cfg = WMRConfig.from_options(message_dim=2)
+    fast, general = WMRBatch(cfg, batch=2), WMRBatch(cfg, batch=2)
+    general._setup_conditions(force_general=True)
+    assert fast.links.ideal and not general.links.ideal
+    for core in (fast, general):
+        core.reset(None, [spawn_streams(s) for s in (0, 1)])
+    rng = np.random.default_rng(0)
+    np.testing.assert_array_equal(fast.observe(), general.observe())
+    for _ in range(50):
+        a = rng.uniform(-1, 1, (2, 3, 4))
+        o1, o2 = fast.step(a)[0], general.step(a)[0]
+        np.testing.assert_array_equal(o1, o2)
+
+
+# ---------------------------------------------------------------- switching
+def test_time_triggered_switching_changes_graph_at_the_right_step():
+    g2 = Topology.from_edges(3, [(0, 1), (0, 2)], pinned=[0, 1])
+    env = wmr_formation_v0.parallel_env(switching={"topologies": ("paper", g2), "dwell": 0.05}, message_dim=2)
+    lay = env.observation_layout
+    env.reset(seed=0)
+    pinned = [env.core.observe()[0][:, lay["pinned"]][:, 0].copy()]
+    for _ in range(12):
+        env.step({a: np.zeros(4) for a in env.agents})
+        pinned.append(env.core.observe()[0][:, lay["pinned"]][:, 0].copy())
+    pinned = np.array(pinned)
+    paper, other = np.array([1.0, 0, 0]), np.array([1.0, 1, 0])
+    for t in range(13):
+        want = paper if (t // 5) % 2 == 0 else other
+        np.testing.assert_array_equal(pinned[t], want, err_msg=f"step {t}")
+    # follower_2 hears follower_1 in the paper graph and follower_0 in g2: weights follow
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step({a: np.zeros(4) for a in env.agents})
+    assert env.core.graph_index[0] == 1
+
+
+def test_random_dwell_times_are_seeded_and_within_range():
+    sw = {"topologies": ("paper", "ring"), "dwell_range": (0.1, 0.3)}
+    g2 = Topology.from_edges(3, [(0, 1), (1, 2), (0, 2), (2, 0)], pinned=[0])
+    sw["topologies"] = ("paper", g2)
+    seqs = []
+    for seed in (0, 0, 1):
+        env = wmr_formation_v0.parallel_env(switching=sw)
+        env.reset(seed=seed)
+        idx = []
+        for _ in range(150):
+            env.step({a: np.zeros(2) for a in env.agents})
+            idx.append(int(env.core.graph_index[0]))
+        seqs.append(np.array(idx))
+    assert np.array_equal(seqs[0], seqs[1]) and not np.array_equal(seqs[0], seqs[2])
+    change = np.flatnonzero(np.diff(seqs[0])) + 1
+    dwell = np.diff(change)
+    assert dwell.size >= 3 and dwell.min() >= 10 and dwell.max() <= 30
+
+
+def test_switching_schedule_validation():
+    bad = (np.zeros((3, 3)), np.array([1.0, 0, 0]))  # followers 1, 2 unreachable
+    with pytest.raises(ValueError, match=r"switching.topologies\[1\].*spanning tree"):
+        wmr_formation_v0.parallel_env(switching={"topologies": ("paper", bad), "dwell": 1.0})
+    with pytest.raises(ValueError, match=r"switching.topologies\[0\].*4 followers"):
+        wmr_formation_v0.parallel_env(switching={"topologies": (Topology.ring(4),), "dwell": 1.0})
+    # jointly connected: neither half reaches everybody, the union does
+    half1 = (np.array([[0, 0, 0], [1.0, 0, 0], [0, 0, 0]]), np.array([1.0, 0, 0]))
+    half2 = (np.array([[0, 0, 0], [0, 0, 0], [0, 1.0, 0]]), np.array([1.0, 0, 0]))
+    with pytest.raises(ValueError, match="spanning tree"):
+        wmr_formation_v0.parallel_env(switching={"topologies": (half1, half2), "dwell": 1.0})
+    env = wmr_formation_v0.parallel_env(switching={"topologies": (half1, half2), "dwell": 1.0, "connectivity": "joint"})
+    env.reset(seed=0)
+    lonely = (np.zeros((3, 3)), np.array([1.0, 0, 0]))
+    with pytest.raises(ValueError, match="not jointly connected.*follower_1"):
+        wmr_formation_v0.parallel_env(switching={"topologies": (lonely, half2), "dwell": 1.0, "connectivity": "joint"})
+    with pytest.raises(ValueError, match="exactly one of dwell"):
+        wmr_formation_v0.parallel_env(switching={"topologies": ("paper",)})
+
+
+def test_baseline_follows_a_switching_graph():
+    from baselines.experiments import run_wmr, wmr_metrics
+
+    g2 = Topology.from_edges(3, [(0, 1), (1, 2), (0, 2), (2, 0)], pinned=[0])
+    r = run_wmr(seed=0, duration=20, env_options={"switching": {"topologies": ("paper", g2), "dwell_range": (1.0, 3.0)}})
+    m = wmr_metrics(r)
+    assert m["diverged"] == 0 and m["residual_position_error_max_m"] < 5e-3
+
+
+# ---------------------------------------------------------------- actuators
+def test_saturation_and_wheel_speed_limits_are_never_exceeded():
+    env = wmr_formation_v0.parallel_env(actuators={"saturation": (3.0, 1.5), "max_wheel_speed": 0.3}, init_position_spread=1.0)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    hit = 0
+    for _ in range(300):
+        _, _, _, _, info = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+        applied = np.stack([info[a]["applied_input"] for a in env.possible_agents])
+        assert np.all(np.abs(applied) <= np.array([3.0, 1.5]) + 1e-12)
+        hit += np.sum(np.isclose(np.abs(applied), [3.0, 1.5]))
+        wheels = env.core.wheel_speeds()
+        assert np.all(np.abs(wheels) <= 0.3 + 1e-12)
+    assert hit > 50  # the limits were active, not vacuous
+
+
+def test_actuator_lag_is_a_first_order_step_response():
+    tau = 0.1
+    env = wmr_formation_v0.parallel_env(actuators={"lag": tau}, disturbance="none")
+    env.reset(seed=0)
+    for k in range(1, 31):
+        _, _, _, _, info = env.step({a: np.array([0.5, -0.5]) for a in env.agents})
+        want = np.array([5.0, -2.5]) * (1 - np.exp(-k * 0.01 / tau))
+        np.testing.assert_allclose(info["follower_0"]["applied_input"], want, rtol=1e-12)
+        np.testing.assert_allclose(info["follower_0"]["commanded_input"], [5.0, -2.5])
+
+
+def test_gain_error_and_disturbance_beyond_the_bound():
+    env = wmr_formation_v0.parallel_env(mismatch={"gain_error": 0.2, "disturbance_scale": 1.5})
+    ref = wmr_formation_v0.parallel_env()
+    _, i0 = env.reset(seed=4)
+    _, r0 = ref.reset(seed=4)
+    _, _, _, _, info = env.step({a: np.array([0.3, 0.4]) for a in env.agents})
+    gains = env.core.gains[0]
+    assert np.all(np.abs(gains - 1) <= 0.2) and np.std(gains) > 0.01
+    for i, a in enumerate(env.possible_agents):
+        np.testing.assert_allclose(info[a]["applied_input"], gains[i] * np.array([3.0, 2.0]), rtol=1e-12)
+        np.testing.assert_allclose(i0[a]["disturbance"], 1.5 * r0[a]["disturbance"], rtol=1e-12)
+    # the declared bound (what observers are tuned for) is unchanged, the true disturbance exceeds it
+    assert np.allclose(env.config.disturbance.bound(2), ref.config.disturbance.bound(2))
+
+
+# ---------------------------------------------------------------- sensing
+def test_measurement_noise_has_the_configured_statistics_and_reward_uses_truth():
+    sigma = np.array([2e-3, 1e-3, 5e-3, 2e-2, 1e-2])
+    cfg = WMRConfig.from_options(sensing={"noise_std": tuple(sigma)})
+    core = WMRBatch(cfg, batch=256)
+    clean = WMRBatch(WMRConfig.from_options(), batch=256)
+    seeds = range(256)
+    core.reset(None, [spawn_streams(s) for s in seeds])
+    clean.reset(None, [spawn_streams(s) for s in seeds])
+    errs = []
+    for _ in range(20):
+        a = np.zeros((256, 3, 2))
+        o, r, *_ = core.step(a)
+        oc, rc, *_ = clean.step(a)
+        np.testing.assert_array_equal(r, rc)  # reward from the true state
+        errs.append(o[..., :5].astype(np.float64) - oc[..., :5])
+    e = np.concatenate(errs).reshape(-1, 5)
+    np.testing.assert_allclose(e.std(axis=0), sigma, rtol=0.05)
+    assert np.all(np.abs(e.mean(axis=0)) < 4 * sigma / np.sqrt(len(e)) + 1e-6)
+
+
+def test_bias_is_constant_within_an_episode_and_redrawn_at_reset():
+    env = wmr_formation_v0.parallel_env(sensing={"bias_std": 0.01})
+    env.reset(seed=0)
+    b0 = env.core.bias.copy()
+    for _ in range(5):
+        env.step({a: np.zeros(2) for a in env.agents})
+    np.testing.assert_array_equal(env.core.bias, b0)
+    env.reset()
+    assert not np.allclose(env.core.bias, b0)
+    err = env.core._own[0] - np.concatenate([env.core.formation_error()[0], env.core.x[0, :, 3:5]], axis=-1)
+    np.testing.assert_allclose(err, env.core.bias[0], atol=1e-12)
+
+
+# ---------------------------------------------------------------- scenarios, determinism
+def test_ideal_preset_reproduces_the_env_without_options_bit_for_bit():
+    a, ia = _rollout(wmr_formation_v0.parallel_env(scenario="ideal"), 100)
+    b, ib = _rollout(wmr_formation_v0.parallel_env(), 100)
+    np.testing.assert_array_equal(a, b)
+    zero = dict(links={"delay": 0, "loss": 0.0}, actuators={"lag": 0.0}, sensing={"noise_std": 0.0}, mismatch={"gain_error": 0.0})
+    c, _ = _rollout(wmr_formation_v0.parallel_env(**zero), 100)
+    np.testing.assert_array_equal(a, c)
+
+
+@pytest.mark.parametrize("mod", [wmr_formation_v0, hmas_formation_v0])
+def test_realistic_preset_turns_every_condition_on(mod):
+    env = mod.parallel_env(scenario="qbot_realistic")
+    c = env.config
+    assert not c.links.ideal and not c.leader_link.ideal and c.switching is not None
+    assert c.actuators.lag > 0 and c.actuators.saturation is not None
+    assert any(c.sensing.noise_std) and c.mismatch.gain_error > 0 and c.mismatch.disturbance_scale > 1
+    if mod is wmr_formation_v0:
+        assert c.actuators.max_wheel_speed == QBOT_2E["max_wheel_speed"]
+    # explicit options override the preset field by field
+    env2 = mod.parallel_env(scenario="qbot_realistic", sensing={"bias_std": 0.0})
+    assert env2.config.sensing.noise_std == c.sensing.noise_std and not any(env2.config.sensing.bias_std)
+
+
+@pytest.mark.parametrize("mod, opts", [(wmr_formation_v0, ALL_ON), (hmas_formation_v0, {"scenario": "qbot_realistic"}), (wmr_formation_v0, {"scenario": "qbot_realistic"})])
+def test_determinism_with_all_options_on(mod, opts):
+    a, ia = _rollout(mod.parallel_env(message_dim=2, **opts), 200, seed=7)
+    b, ib = _rollout(mod.parallel_env(message_dim=2, **opts), 200, seed=7)
+    np.testing.assert_array_equal(a, b)
+    for x, y in zip(ia, ib):
+        for agent in x:
+            for k in x[agent]:
+                np.testing.assert_array_equal(x[agent][k], y[agent][k])
+    c, _ = _rollout(mod.parallel_env(message_dim=2, **opts), 200, seed=8)
+    assert not np.array_equal(a, c)
+    assert np.all(np.isfinite(a))
+
+
+def test_a_team_is_the_same_in_any_batch_with_all_options_on():
+    cfg = WMRConfig.from_options(message_dim=2, **ALL_ON)
+    one, many = WMRBatch(cfg, batch=1), WMRBatch(cfg, batch=4)
+    one.reset(None, [spawn_streams(11)])
+    many.reset(None, [spawn_streams(s) for s in (3, 11, 5, 6)])
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        a = rng.uniform(-1, 1, (4, 3, 4))
+        o1 = one.step(a[1:2])[0]
+        o4 = many.step(a)[0]
+        np.testing.assert_array_equal(o1[0], o4[1])
+
+
+def test_partial_reset_keeps_other_teams_untouched():
+    cfg = WMRConfig.from_options(message_dim=2, **ALL_ON)
+    a_core, b_core = WMRBatch(cfg, batch=2), WMRBatch(cfg, batch=1)
+    a_core.reset(None, [spawn_streams(1), spawn_streams(2)])
+    b_core.reset(None, [spawn_streams(2)])
+    rng = np.random.default_rng(0)
+    for k in range(60):
+        act = rng.uniform(-1, 1, (2, 3, 4))
+        if k == 30:
+            a_core.reset([0], [spawn_streams(9)])
+        oa = a_core.step(act)[0]
+        ob = b_core.step(act[1:2])[0]
+        np.testing.assert_array_equal(oa[1], ob[0])
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    "opts, match",
+    [
+        ({"links": {"delay": -1}}, "links.delay"),
+        ({"links": {"delay": 3, "max_delay": 1}}, "links.max_delay"),
+        ({"links": {"loss": 1.5}}, r"links.loss must be a probability in \[0, 1\]"),
+        ({"leader_link": {"loss": -0.1}}, "links.loss"),
+        ({"links": {"burst_enter": 0.1, "burst_exit": 0.0}}, "burst_exit"),
+        ({"links": {"dely": 1}}, "did you mean 'delay'"),
+        ({"actuators": {"lag": -0.1}}, "actuators.lag"),
+        ({"actuators": {"saturation": (1.0, 0.0)}}, "actuators.saturation"),
+        ({"actuators": {"saturation": (1.0, 2.0, 3.0)}}, "3 limits for 2 input"),
+        ({"sensing": {"noise_std": -1.0}}, "sensing.noise_std"),
+        ({"sensing": {"noise_std": (1.0, 2.0)}}, "sensing.noise_std has 2 entries"),
+        ({"mismatch": {"gain_error": 1.0}}, "mismatch.gain_error"),
+        ({"scenario": "lab"}, "scenario must be one of"),
+        ({"links": 3}, "links must be a LinkConfig"),
+    ],
+)
+def test_bad_condition_options_name_the_field(opts, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        wmr_formation_v0.parallel_env(**opts)
+
+
+def test_wheel_limit_is_wmr_only():
+    with pytest.raises(ValueError, match="max_wheel_speed applies to the WMR"):
+        hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0})
+
+
+def test_saturation_below_what_the_reference_needs_warns_with_numbers():
+    with pytest.warns(UserWarning, match=r"max_wheel_speed = 0.1 m/s is below the wheel speed the reference itself needs.*0.194"):
+        wmr_formation_v0.parallel_env(actuators={"max_wheel_speed": 0.1})
+    with pytest.warns(UserWarning, match=r"saturation / max_linear_accel = 0.001 m/s² is below the reference's own peak"):
+        wmr_formation_v0.parallel_env(reference="varying", actuators={"saturation": (5.0, 0.001)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wmr_formation_v0.parallel_env(scenario="qbot_realistic")
+
+
+def test_link_config_instances_are_accepted():
+    env = wmr_formation_v0.parallel_env(links=LinkConfig(delay=2), switching=SwitchingConfig(topologies=("paper",), dwell=1.0))
+    env.reset(seed=0)
+    env.step({a: np.zeros(2) for a in env.agents})
+    assert env.core.links.age.max() == 1
+
+
+def test_hmas_saturation_below_the_leader_input_warns():
+    with pytest.warns(UserWarning, match=r"saturation / max_input = 0.01 is below the leader's own peak input"):
+        hmas_formation_v0.parallel_env(actuators={"saturation": 0.01})
