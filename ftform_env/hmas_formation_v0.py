@@ -2,7 +2,7 @@
 from .envs.joint import JointFormationEnv
 from .envs.hmas_formation import HMASFormationEnv
 
-__all__ = ["parallel_env", "env", "raw_env", "gym_env", "HMASFormationEnv"]
+__all__ = ["parallel_env", "env", "raw_env", "gym_env", "vector_env", "HMASFormationEnv"]
 
 
 def parallel_env(**config) -> HMASFormationEnv:
@@ -23,3 +23,11 @@ env = raw_env
 def gym_env(**config) -> JointFormationEnv:
     """Joint single-agent Gymnasium view (registered as ``ftform/HMASFormation-v0``)."""
     return JointFormationEnv(HMASFormationEnv, **config)
+
+
+def vector_env(num_envs: int = 1, **config):
+    """Native Gymnasium ``VectorEnv`` of ``num_envs`` sub-envs, each the joint view of
+    ``gym_env(**config)``, on one batch core (``vector_entry_point`` of the id)."""
+    from .envs.vector import HMASFormationVectorEnv
+
+    return HMASFormationVectorEnv(num_envs, **config)

@@ -19,10 +19,18 @@ ENV_IDS = {
 }
 
 
+#: id → native ``VectorEnv`` factory, called by ``gymnasium.make_vec(id, num_envs=B,
+#: vectorization_mode="vector_entry_point", **config)`` as ``factory(num_envs=B, **config)``.
+VECTOR_ENTRY_POINTS = {
+    "ftform/WMRFormation-v0": "ftform_env.wmr_formation_v0:vector_env",
+    "ftform/HMASFormation-v0": "ftform_env.hmas_formation_v0:vector_env",
+}
+
+
 def register_all() -> None:
     for env_id, (gym_entry, pz_entry, _) in ENV_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=gym_entry)
+            gymnasium.register(id=env_id, entry_point=gym_entry, vector_entry_point=VECTOR_ENTRY_POINTS[env_id])
         # pettingzoo < 1.28 has no registry; the module entry points still work there.
         if hasattr(pettingzoo, "register") and env_id not in getattr(pettingzoo, "parallel_registry", {}):
             pettingzoo.register("parallel", env_id, entry_point=pz_entry)

@@ -1,0 +1,96 @@
+"""Issue 6, target 2: the batched core ``WMRBatch`` (N = 3, default config, zero
+actions; observations, rewards and disturbances included, i.e. just ``core.step``) and
+the native ``VectorEnv`` vs VMAS ``simple_spread`` on CPU with 1 torch thread, agent-
+steps/s at the same number of envs, interleaved.
+
+    python benchmarks/bench_batched.py [--repeats 5] [--sizes 1024 4096] [--steps 30] [--json OUT]
+
+Target: ours ≥ 3× VMAS at B = 1024 and B = 4096.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _interleave import Case, Ratio, base_parser, peer_import, run, single_thread  # noqa: E402
+
+single_thread()
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+N = 3
+
+
+def _rate(step, steps, agent_steps_per_step):
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * agent_steps_per_step / (time.perf_counter() - t0)
+
+
+def core_case(B, steps):
+    def setup():
+        from ftform_env.config import WMRConfig
+        from ftform_env.simulation import spawn_streams
+        from ftform_env.wmr import WMRBatch
+
+        core = WMRBatch(WMRConfig.from_options(), batch=B)
+        core.reset(None, [spawn_streams(s) for s in range(B)])
+        a = np.zeros((B, core.n, core.action_dim))
+        return lambda: _rate(lambda: core.step(a), steps, B * core.n)
+
+    return Case(f"ours: WMRBatch.step B={B}", setup, "agent-steps/s")
+
+
+def vector_case(B, steps):
+    def setup():
+        import gymnasium
+
+        import ftform_env  # noqa: F401
+
+        env = gymnasium.make_vec("ftform/WMRFormation-v0", num_envs=B, vectorization_mode="vector_entry_point")
+        env.reset(seed=0)
+        a = np.zeros(env.action_space.shape, np.float32)
+        n = env.unwrapped.core.n
+        return lambda: _rate(lambda: env.step(a), steps, B * n)
+
+    return Case(f"ours: VectorEnv.step B={B}", setup, "agent-steps/s")
+
+
+def vmas_case(B, steps):
+    def setup():
+        torch = peer_import("torch")
+        torch.set_num_threads(1)
+        vmas = peer_import("vmas")
+        env = vmas.make_env("simple_spread", num_envs=B, device="cpu", n_agents=N, continuous_actions=True, seed=0)
+        env.reset()
+        acts = [torch.zeros(B, env.get_agent_action_size(ag)) for ag in env.agents]
+        return lambda: _rate(lambda: env.step(acts), steps, B * N)
+
+    return Case(f"VMAS simple_spread B={B} (cpu, 1 thread)", setup, "agent-steps/s")
+
+
+def main(argv=None):
+    p = base_parser(__doc__, repeats=5)
+    p.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
+    p.add_argument("--steps", type=int, default=30, help="steps per measured run")
+    args = p.parse_args(argv)
+    sizes = [8, 32] if args.smoke else args.sizes
+    steps = 3 if args.smoke else args.steps
+    repeats = 2 if args.smoke else args.repeats
+    cases, ratios = [], []
+    for B in sizes:
+        c, v, m = core_case(B, steps), vector_case(B, steps), vmas_case(B, steps)
+        cases += [c, v, m]
+        ratios += [Ratio(f"core / VMAS at B={B} (target 2)", c.name, m.name, 3.0),
+                   Ratio(f"VectorEnv / VMAS at B={B}", v.name, m.name, 3.0),
+                   Ratio(f"VectorEnv / core at B={B} (wrapper overhead)", v.name, c.name)]
+    res = run(cases, repeats, title=f"Batched, N={N}, {steps} steps per run, {repeats} interleaved runs", ratios=ratios)
+    return res.report(args.json)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""Smoke runs of the issue-6 benchmark scripts (``--smoke``: tiny sizes).
+
+Benchmarks are scripts, not timed tests: this only checks that each one runs, reports
+every expected row with positive finite numbers, and skips a peer's rows with the
+install hint when the peer (mpe2, vmas: the ``bench`` extra, not a CI dependency) is
+missing.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import pathlib
+import sys
+
+import pytest
+
+BENCH = pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
+
+#: script → (rows that must always be measured, peer rows (skipped without the peer))
+EXPECTED = {
+    "bench_single_env": (["ours: wmr_formation_v0.parallel_env() N=3", "Gymnasium Pendulum-v1 raw"],
+                         ["MPE2 simple_spread_v3 (3 agents, parallel)"]),
+    "bench_batched": (["ours: WMRBatch.step B=8", "ours: VectorEnv.step B=8", "ours: WMRBatch.step B=32", "ours: VectorEnv.step B=32"],
+                      ["VMAS simple_spread B=8 (cpu, 1 thread)", "VMAS simple_spread B=32 (cpu, 1 thread)"]),
+    "bench_baseline_policy": (["FixedTimeWMRPolicy.act B=8 (distributed)", "VectorEnv.step B=8 (message_dim=2)",
+                               "baseline rollout B=8, 60 s simulated (extrapolated from 5 steps)"], []),
+    "bench_large_team": (["core WMRBatch.step N=3 B=1", "core WMRBatch.step N=64 B=1", "core WMRBatch.step N=3 B=2",
+                          "core WMRBatch.step N=64 B=2", "core WMRBatch.step N=3 B=21", "PettingZoo parallel_env N=3",
+                          "PettingZoo parallel_env N=64"], []),
+    "bench_memory_import": (["import ftform_env (fresh process)", "import gymnasium, pettingzoo (fresh process)",
+                             "first parallel_env() + reset + step in a fresh process (after import)",
+                             "peak RSS, WMRBatch B=256 N=3, reset + 10 steps", "peak RSS, VectorEnv B=256 N=3, reset + 10 steps"], []),
+}
+
+PEER_MODULES = ("mpe2", "mpe2.simple_spread_v3", "vmas")
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(f"_bench_{name}", BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def check(res, out, always, peers, peers_missing=False):
+    for row in always + peers:
+        assert f"| {row} |" in out, f"row {row!r} missing from the table:\n{out}"
+    for row in always:
+        assert row in res.samples, row
+    for row in peers:
+        if peers_missing:
+            assert row in res.skipped and "pip install '.[bench]'" in res.skipped[row]
+        if row in res.skipped:
+            assert "not installed" in res.skipped[row] and "pip install '.[bench]'" in out
+            continue
+        assert row in res.samples
+    for row, values in res.samples.items():
+        assert values and all(math.isfinite(v) and v > 0 for v in values), (row, values)
+    for r in res.ratio_rows():
+        assert r["value"] is None or (math.isfinite(r["value"]) and r["value"] > 0), r
+    assert "| ratio / target | value | target | met |" in out
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_benchmark_smoke(name, capsys, tmp_path):
+    out_json = tmp_path / "out.json"
+    res = load(name).main(["--smoke", "--json", str(out_json)])
+    out = capsys.readouterr().out
+    check(res, out, *EXPECTED[name])
+    assert out_json.exists() and '"ratios"' in out_json.read_text()
+
+
+@pytest.mark.parametrize("name", ["bench_single_env", "bench_batched"])
+def test_missing_peers_are_skipped_with_the_install_hint(name, capsys, monkeypatch):
+    for m in PEER_MODULES:
+        monkeypatch.setitem(sys.modules, m, None)  # import raises ImportError
+    res = load(name).main(["--smoke"])
+    out = capsys.readouterr().out
+    check(res, out, *EXPECTED[name], peers_missing=True)
+    assert "skipped (peer missing)" in out
