@@ -105,6 +105,43 @@ def _cmd_control_rate(args) -> int:
     return 0
 
 
+def _fmt(cell) -> str:
+    m, sd = cell["mean"], cell["std"]
+    return "∞" if not math.isfinite(m) else f"{m:.3g} ± {sd:.2g}"
+
+
+def _cmd_robustness(args) -> int:
+    from .figures import plot_robustness
+    from .robustness import robustness_study
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = robustness_study(seeds=range(args.seeds), duration=args.duration, progress=_progress)
+    res["wall_time_s"] = time.perf_counter() - t0
+    _dump(out / "robustness.json", res)
+    head = ("| factor | level | policy | settled (1 cm) | settling time [s] (median) | residual error [m] | chattering [rad/s², m/s²] "
+            "| IAE [m·s] | energy | divergence |")
+    lines = [head, "|---" * 10 + "|"]
+    for r in res["rows"]:
+        n = r["seeds"]
+        settled = n - r["settling_time_s"]["n_inf"]
+        med = r["settling_time_s"]["median"]
+        lines.append(
+            f"| {r['factor']} | {'none' if r['level'] is None else r['level']} | {r['policy']} | {settled}/{n} | "
+            f"{'∞' if not math.isfinite(med) else f'{med:.2f}'} | {_fmt(r['residual_error_m'])} | {_fmt(r['chattering'])} | "
+            f"{_fmt(r['iae_m_s'])} | {_fmt(r['energy'])} | {r['divergence_rate']:.2f} |"
+        )
+    (out / "robustness.md").write_text("\n".join(lines) + "\n")
+    rows = res["rows"]
+    plot_robustness(rows, out / "robustness_residual.png", "residual_error_m", "residual error [m]", logy=True)
+    plot_robustness(rows, out / "robustness_chattering.png", "chattering", "chattering index", logy=True)
+    plot_robustness(rows, out / "robustness_iae.png", "iae_m_s", "IAE [m·s]", logy=True)
+    print("\n".join(lines))
+    print(f"wall time {res['wall_time_s']:.0f} s")
+    return 0
+
+
 def add_commands(sub) -> None:
     s = sub.add_parser("paper", help="the paper's WMR experiment (§5): figures 4-9 as PNG, GIF, metrics.json")
     s.add_argument("--out", default="out/paper")
@@ -126,3 +163,8 @@ def add_commands(sub) -> None:
     s.add_argument("--seeds", type=int, default=3)
     s.add_argument("--duration", type=float, default=30.0)
     s.set_defaults(func=_cmd_control_rate)
+    s = sub.add_parser("robustness", help="fixed-time vs linear baseline under delay, loss, noise, saturation and the realistic preset")
+    s.add_argument("--out", default="out/robustness")
+    s.add_argument("--seeds", type=int, default=10)
+    s.add_argument("--duration", type=float, default=20.0)
+    s.set_defaults(func=_cmd_robustness)

@@ -351,3 +351,29 @@ def plot_bars(labels: Sequence[str], values: Sequence[float], errors: Optional[S
     ax.set_title(title)
     ax.grid(True, axis="y", alpha=0.3)
     return [_save(fig, path)]
+
+
+def plot_robustness(rows: Sequence[Mapping], path, metric: str, ylabel: str = "", logy: bool = False) -> List[str]:
+    """One panel per factor of the robustness study: ``metric`` (mean ± std over seeds)
+    against the factor's level, one line per policy; returns [path]."""
+    factors = [f for f in dict.fromkeys(r["factor"] for r in rows) if f != "scenario"]
+    if not factors:
+        raise ValueError("rows hold no grid factor")
+    fig, axes = _figure(figsize=(3.2 * len(factors), 3.4), ncols=len(factors))
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    for ax, factor in zip(axes[0], factors):
+        for k, pol in enumerate(policies):
+            sel = [r for r in rows if r["factor"] == factor and r["policy"] == pol]
+            labels = ["none" if r["level"] is None else f"{r['level']:g}" for r in sel]
+            x = np.arange(len(sel))
+            mean = np.array([r[metric]["mean"] for r in sel], dtype=float)
+            std = np.array([r[metric]["std"] for r in sel], dtype=float)
+            ax.errorbar(x + 0.08 * (k - 0.5), mean, yerr=std, marker="o", ms=4, capsize=3, lw=1.3, color=f"C{k}", label=pol)
+            ax.set_xticks(x, labels)
+        ax.set_xlabel(factor.replace("_", " "))
+        ax.grid(True, alpha=0.3, which="both")
+        if logy:
+            ax.set_yscale("log")
+    axes[0, 0].set_ylabel(ylabel or metric)
+    axes[0, 0].legend(fontsize=8)
+    return [_save(fig, path)]
