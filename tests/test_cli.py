@@ -1,6 +1,8 @@
 """Tiny smokes of the ``ftform`` commands (the full studies are run for docs/results.md)."""
 import json
 
+import numpy as np
+
 import pytest
 
 from agents.cli import main
@@ -42,3 +44,26 @@ def test_control_rate_smoke(tmp_path):
     assert main(["control-rate", "--rates", "100", "50", "--seeds", "1", "--duration", "2", "--out", str(tmp_path)]) == 0
     res = json.loads((tmp_path / "control_rate.json").read_text())
     assert {r["rate_hz"] for r in res["rows"]} == {100, 50}
+
+
+def test_robustness_smoke(tmp_path):
+    assert main(["robustness", "--seeds", "2", "--duration", "0.3", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "robustness.json").read_text())
+    factors = {r["factor"] for r in res["rows"]}
+    assert factors == {"delay_steps", "loss_rate", "noise_x_qbot", "saturation_x_qbot", "scenario"}
+    assert {r["policy"] for r in res["rows"]} == {"fixed-time", "linear"}
+    assert all(r["seeds"] == 2 and 0 <= r["divergence_rate"] <= 1 for r in res["rows"])
+    assert "| delay_steps | 8 |" in (tmp_path / "robustness.md").read_text()
+    for name in ("robustness_residual.png", "robustness_chattering.png", "robustness_iae.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_robustness_delay_raises_the_residual_error():
+    from baselines.robustness import batch_rollout, condition_options
+    from baselines.policies import FixedTimeWMRPolicy
+
+    ideal = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 0), duration=12.0, residual_window=2.0)
+    late = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 4), duration=12.0, residual_window=2.0)
+    assert np.all(late["residual_error_m"] > 3 * ideal["residual_error_m"])
+    with pytest.raises(ValueError, match="unknown factor"):
+        condition_options("jitter", 1)

@@ -384,3 +384,20 @@ def test_link_config_instances_are_accepted():
 def test_hmas_saturation_below_the_leader_input_warns():
     with pytest.warns(UserWarning, match=r"saturation / max_input = 0.01 is below the leader's own peak input"):
         hmas_formation_v0.parallel_env(actuators={"saturation": 0.01})
+
+
+@pytest.mark.parametrize("env_id", ["ftform/WMRFormationRealistic-v0", "ftform/HMASFormationRealistic-v0"])
+def test_realistic_ids_in_both_registries(env_id):
+    import gymnasium
+    import pettingzoo
+
+    env = gymnasium.make(env_id, sensing={"bias_std": 0.0})
+    cfg = env.unwrapped.parallel.config
+    assert cfg.scenario == "qbot_realistic" and not cfg.links.ideal and not any(cfg.sensing.bias_std)
+    venv = gymnasium.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    assert venv.core.config.scenario == "qbot_realistic"
+    if hasattr(pettingzoo, "make"):
+        penv = pettingzoo.make("parallel", env_id)
+        assert penv.config.scenario == "qbot_realistic"
+    ideal = gymnasium.make(env_id.replace("Realistic", ""))
+    assert ideal.unwrapped.parallel.config.scenario == "ideal"

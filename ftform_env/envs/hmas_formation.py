@@ -27,15 +27,21 @@ class HMASFormationEnv(FormationParallelEnv):
 
     ## Observation space
 
-    ``Box(-inf, inf, (2·m·dim + dim + 1 + K·(m·dim + message_dim + 1),), float32)``.
+    ``Box(-inf, inf, (2·m·dim + dim + 2 + K·(m·dim + message_dim + 2),), float32)``.
 
     | Slice        | Component                                              |
     |--------------|--------------------------------------------------------|
-    | own          | q̃_i = q_i − [δ_i, 0, …]: m derivatives × dim axes (row-major (m, dim)) |
-    | leader       | q0 (m × dim), times b_i (zero for unpinned followers)  |
+    | own          | measured q̃_i = q_i − [δ_i, 0, …]: m derivatives × dim axes (row-major (m, dim)) |
+    | leader       | q0 (m × dim) as last received, times b_i (zero for unpinned followers) |
     | leader_input | u0 (dim), times b_i                                    |
-    | pinned       | b_i                                                    |
-    | neighbor k   | in-neighbour j's q̃_j (m·dim), last message, validity flag |
+    | pinned       | b_i of the current graph                               |
+    | leader_age   | age of the held leader message in steps (0 if unpinned) |
+    | neighbor k   | in-neighbour j's q̃_j (m·dim), its last message, a_ij, age (steps) |
+
+    Non-ideal conditions (``scenario``, ``links``, ``leader_link``, ``switching``,
+    ``actuators``, ``sensing``, ``mismatch``) work as in the WMR env (no wheel limit;
+    ``sensing`` gives one σ per derivative order); ``scenario="qbot_realistic"`` is
+    also the id ``ftform/HMASFormationRealistic-v0``.  See ``docs/conditions.md``.
 
     ## Rewards
 
@@ -59,7 +65,7 @@ class HMASFormationEnv(FormationParallelEnv):
     ``w_effort``, and the common ``topology``, ``n_followers``, ``graph_seed``,
     ``formation``, ``formation_scale``, ``dt``, ``substeps``, ``max_cycles``,
     ``message_dim``, ``message_bound``, ``team_reward``, ``divergence_radius``,
-    ``render_mode``.  Unknown arguments raise ``TypeError``.
+    ``render_mode`` and the condition options above.  Unknown arguments raise ``TypeError``.
     """
 
     metadata = {"name": "hmas_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}

@@ -41,8 +41,8 @@ class WMRFormationEnv(FormationParallelEnv):
 
     ## Observation space
 
-    ``Box(-inf, inf, (13 + K·(6 + message_dim),), float32)``, K = max in-degree of the
-    graph (same size for every agent; unused neighbour slots are zero with flag 0).
+    ``Box(-inf, inf, (14 + K·(7 + message_dim),), float32)``, K = max in-degree over the
+    graph schedule (same size for every agent; unused neighbour slots are all zero).
     ``env.observation_layout`` gives the slices by name.
 
     | Slice        | Component                                             | Unit      |
@@ -53,12 +53,29 @@ class WMRFormationEnv(FormationParallelEnv):
     | reference 0–1| cos θ0, sin θ0                                        |           |
     | reference 2–4| ω0, ω̇0, ω̈0                                            | rad/s, /s², /s³ |
     | reference 5–6| v0, v̇0                                                | m/s, m/s² |
-    | pinned       | b_i (1 if follower i hears the leader)                |           |
+    | pinned       | b_i of the current graph (1 if follower i hears the leader) |     |
+    | leader_age   | age of the held leader broadcast                      | steps     |
     | neighbor k   | in-neighbour j's own block (5), its last message      |           |
-    |              | (message_dim), and a validity flag (1)                |           |
+    |              | (message_dim), a_ij of the current graph, age         | –, steps  |
 
-    Neighbour slots follow ``topology.neighbor_table[i]`` (ascending j).  Nothing of a
-    follower that is not an in-neighbour of i enters i's observation.
+    Neighbour slots follow the in-neighbours of the current graph in ascending j.
+    Nothing of a follower that is not an in-neighbour of i enters i's observation.
+    Own blocks are *measured* (sensor noise and bias of ``sensing``) and relative to
+    the leader broadcast the agent holds; neighbour blocks are what j sent, ``age``
+    control steps ago (0 with ideal links: j's block of this step, its message of the
+    previous step).
+
+    ## Non-ideal conditions (``docs/conditions.md``)
+
+    ``scenario="ideal"`` (default, the paper's assumptions) or ``"qbot_realistic"``
+    (also the id ``ftform/WMRFormationRealistic-v0``) sets: ``links`` / ``leader_link``
+    (delay in steps, random delay, Bernoulli / Gilbert–Elliott loss; the host's
+    broadcast of the reference reaches every follower over a leader link),
+    ``switching`` (graph schedule, time-triggered or random dwell), ``actuators`` (lag,
+    saturation of the applied accelerations, QBot 2e wheel-speed limit), ``sensing``
+    (noise and bias on [x, y, θ, ω, v]) and ``mismatch`` (gain error, disturbance beyond
+    its declared bound).  Each takes a dataclass or a dict that overrides the scenario
+    field by field.  The reward always uses the true state.
 
     ## Rewards
 
@@ -84,8 +101,10 @@ class WMRFormationEnv(FormationParallelEnv):
     ## Infos (per agent, fixed shapes, present at reset)
 
     ``tracking_error`` (3,) Kanayama [x_e, y_e, θ_e]; ``formation_error`` (3,)
-    [P_x, P_y, θ_i − θ0]; ``disturbance`` (2,) true d_i(t); ``applied_input`` (2,) the
-    clipped physical input; ``diverged``; ``team_reward``.
+    [P_x, P_y, θ_i − θ0] (true state); ``disturbance`` (2,) true d_i(t);
+    ``commanded_input`` (2,) the clipped action in physical units; ``applied_input`` (2,)
+    what reached the robot after lag, gain error and saturation; ``diverged``;
+    ``team_reward``.
 
     ## Arguments
 
@@ -98,7 +117,8 @@ class WMRFormationEnv(FormationParallelEnv):
     ``message_dim``, ``message_bound``, ``init_position_spread``,
     ``init_heading_spread``, ``w_position``, ``w_heading``, ``w_effort``,
     ``team_reward``, ``divergence_radius``, ``render_mode`` (None | "rgb_array" |
-    "human").  Unknown arguments raise ``TypeError``.
+    "human"), ``scenario``, ``links``, ``leader_link``, ``switching``, ``actuators``,
+    ``sensing``, ``mismatch``.  Unknown arguments raise ``TypeError``.
     """
 
     metadata = {"name": "wmr_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}
