@@ -1,0 +1,203 @@
+"""Shared, light helpers of the learned agents: env families, scenario options, seeds,
+config fingerprints and version records.  No torch or SB3 here (``import agents.common``
+stays as cheap as ``import baselines``).
+
+Env options always travel as a plain dict (``env_kwargs``) from the command line to the
+batch core, the PettingZoo env and the checkpoint, so options the env gains later
+(``scenario=…`` of the non-ideal-conditions issue, …) need no change here.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+from typing import Any, Dict, Iterable, List, Mapping, Optional
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_ENV",
+    "EVAL_SEED_BASE",
+    "HELDOUT_SEED_BASE",
+    "POLICY_NEUTRAL_OPTIONS",
+    "Family",
+    "family",
+    "scenario_kwargs",
+    "make_env_kwargs",
+    "make_core",
+    "core_env",
+    "core_of",
+    "check_json_kwargs",
+    "config_fingerprint",
+    "config_differences",
+    "versions",
+    "episode_streams",
+]
+
+#: The WMR env of the paper's experiment (§5): 3 followers on the paper graph, triangle,
+#: 0.4 m circle, multi-sine disturbances, message_dim = 2 (the fixed-time baseline shares
+#: u_j + d̂_j in distributed mode).  The default of ``ftform train`` / ``ftform compare``.
+DEFAULT_ENV: Dict[str, Any] = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
+
+#: Seeds of the periodic evaluation during training: EVAL_SEED_BASE + i.
+EVAL_SEED_BASE = 500_000
+#: Held-out seeds of ``ftform compare``: HELDOUT_SEED_BASE + i (disjoint from training,
+#: whose teams start from ``seed + k`` with small seeds, and from the evaluation seeds).
+HELDOUT_SEED_BASE = 1_000_000
+
+#: Env options a trained policy does not depend on (checked loosely at load time).
+POLICY_NEUTRAL_OPTIONS = ("max_cycles", "render_mode")
+
+
+@dataclasses.dataclass(frozen=True)
+class Family:
+    """One env family: its config and batch classes and its two scripted baselines."""
+
+    name: str
+    config_cls: Any
+    batch_cls: Any
+    fixed_time_cls: Any
+    linear_cls: Any
+
+
+def family(name: str = "wmr") -> Family:
+    """``"wmr"`` (``ftform/WMRFormation-v0``) or ``"hmas"`` (``ftform/HMASFormation-v0``)."""
+    from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
+    from ftform_env.config import HMASConfig, WMRConfig
+    from ftform_env.hmas import HMASBatch
+    from ftform_env.wmr import WMRBatch
+
+    if name == "wmr":
+        return Family("wmr", WMRConfig, WMRBatch, FixedTimeWMRPolicy, LinearConsensusWMRPolicy)
+    if name == "hmas":
+        return Family("hmas", HMASConfig, HMASBatch, FixedTimeHMASPolicy, LinearConsensusPolicy)
+    raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
+
+
+def _config_fields(config_cls) -> set:
+    return {f.name for f in dataclasses.fields(config_cls) if f.init}
+
+
+def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
+    """Env options of a named scenario — the ONE place the mapping lives.
+
+    ``"ideal"``: the paper's assumptions, no extra option (the env default).
+    ``"qbot_realistic"``: the non-ideal conditions (delayed/lossy links, switching
+    graphs, saturation, noise, mismatch) as ``scenario="qbot_realistic"``; it needs an
+    ftform_env whose config has a ``scenario`` option and fails with a clear message
+    otherwise.
+    """
+    if name == "ideal":
+        return {}
+    if name == "qbot_realistic":
+        if "scenario" not in _config_fields(family(env).config_cls):
+            raise ValueError(
+                "scenario 'qbot_realistic' needs the non-ideal conditions of the env (the 'scenario' option of "
+                "issue 4), which this ftform_env does not have yet; use --scenario ideal"
+            )
+        return {"scenario": "qbot_realistic"}
+    raise ValueError(f"scenario must be 'ideal' or 'qbot_realistic', got {name!r}")
+
+
+def make_env_kwargs(scenario: str = "ideal", env: str = "wmr", overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """DEFAULT_ENV (WMR) + the scenario's options + explicit overrides (in that order)."""
+    kw: Dict[str, Any] = dict(DEFAULT_ENV) if env == "wmr" else dict(message_dim=2)
+    kw.update(scenario_kwargs(scenario, env))
+    kw.update(dict(overrides or {}))
+    check_json_kwargs(kw)
+    return kw
+
+
+def check_json_kwargs(kw: Mapping[str, Any]) -> None:
+    """Env options saved with a checkpoint must be JSON (names, numbers, lists, dicts)."""
+    try:
+        json.dumps(kw, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"env options must be JSON-serialisable (names, numbers, lists, dicts) to be saved "
+                        f"with a checkpoint: {e}") from None
+
+
+def make_core(env_kwargs: Mapping[str, Any], batch: int, env: str = "wmr"):
+    """One batch core ``WMRBatch(config, batch)`` / ``HMASBatch`` from env options."""
+    fam = family(env)
+    config = fam.config_cls.from_options(**dict(env_kwargs))
+    return fam.batch_cls(config, batch=int(batch))
+
+
+class core_env:
+    """The minimal 'env' a baseline policy is built from: an object with ``.core``."""
+
+    def __init__(self, core):
+        self.core = core
+
+
+def core_of(env):
+    """The batch core of a PettingZoo env, a Gymnasium view, a wrapper or a ``core_env``."""
+    for cand in (env, getattr(env, "unwrapped", None), getattr(getattr(env, "unwrapped", None), "parallel", None),
+                 getattr(env, "parallel", None)):
+        core = getattr(cand, "core", None)
+        if core is not None:
+            return core
+    raise TypeError(f"{type(env).__name__} is not an ftform env (no .core batch simulation)")
+
+
+def episode_streams(base_seed: int, episode: int):
+    """RNG streams of a team's ``episode``-th episode since it was seeded with
+    ``base_seed``: episode 0 is exactly ``spawn_streams(base_seed)`` (the PettingZoo env's
+    ``reset(seed=base_seed)``); later ones ``spawn_streams(SeedSequence([base_seed, e]))``.
+    The return value is opaque (it is handed to ``core.reset`` as is)."""
+    from ftform_env.simulation import spawn_streams
+
+    if episode == 0:
+        return spawn_streams(int(base_seed))
+    return spawn_streams(np.random.SeedSequence([int(base_seed), int(episode)]))
+
+
+# --------------------------------------------------------------------------- fingerprints
+def _canon(v, depth: int = 0):
+    if depth > 6:
+        return repr(v)
+    if v is None or isinstance(v, (bool, str)):
+        return v
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    if isinstance(v, np.ndarray):
+        return _canon(v.tolist(), depth + 1)
+    if isinstance(v, (list, tuple)):
+        return [_canon(x, depth + 1) for x in v]
+    if isinstance(v, Mapping):
+        return {str(k): _canon(x, depth + 1) for k, x in sorted(v.items(), key=lambda kv: str(kv[0]))}
+    if dataclasses.is_dataclass(v):
+        d = {f.name: _canon(getattr(v, f.name), depth + 1) for f in dataclasses.fields(v) if not f.name.startswith("_")}
+        return {"__class__": type(v).__name__, **d}
+    if hasattr(v, "__dict__"):
+        d = {k: _canon(x, depth + 1) for k, x in sorted(vars(v).items()) if not k.startswith("_")}
+        return {"__class__": type(v).__name__, **d}
+    return repr(v)
+
+
+def config_fingerprint(config) -> Dict[str, Any]:
+    """A JSON-able canonical form of a validated env config (every init field, resolved:
+    the topology's matrices, the reference's and disturbance's parameters …)."""
+    return {f.name: _canon(getattr(config, f.name)) for f in dataclasses.fields(config) if f.init}
+
+
+def config_differences(a, b, ignore: Iterable[str] = POLICY_NEUTRAL_OPTIONS) -> List[str]:
+    """Names of the config fields in which two validated configs differ."""
+    fa, fb = config_fingerprint(a), config_fingerprint(b)
+    skip = set(ignore)
+    return sorted(k for k in set(fa) | set(fb) if k not in skip and fa.get(k) != fb.get(k))
+
+
+def versions() -> Dict[str, str]:
+    """Versions of the packages a result depends on (those importable)."""
+    out = {"python": platform.python_version()}
+    for mod in ("ftform_env", "numpy", "scipy", "gymnasium", "pettingzoo", "torch", "stable_baselines3"):
+        try:
+            m = __import__(mod)
+            out[mod] = str(getattr(m, "__version__", "?"))
+        except ImportError:
+            pass
+    return out

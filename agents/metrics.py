@@ -1,0 +1,250 @@
+"""Batch rollouts on held-out seeds, per-episode metrics and THE comparison cost.
+
+Everything is plain numpy (no torch): a policy is anything with ``reset(ids=None)`` and
+``act(obs (B,N,O)) -> (B,N,A)`` built from an env with ``.core`` (the baselines, a
+``ResidualAgent``, a loaded checkpoint).  Every policy of a comparison runs on ONE batch
+core with ``core.reset(None, [spawn_streams(s) for s in seeds])``: identical initial
+states, disturbances, delays, losses and noise per seed, and the same seed gives the
+same episode as the PettingZoo env's ``reset(seed=s)``.
+
+Comparison cost (defined here once, :func:`comparison_cost`)::
+
+    J = IAE + λ·E + μ·C,   λ = LAMBDA_ENERGY = 0.13,  μ = MU_CHATTER = 3.8
+
+IAE = ∫ mean_i ‖P_i‖ dt [m·s] (formation position error), E = ∫ mean_i ‖u_i‖² dt
+(commanded physical input, rad²/s⁴ + m²/s⁴ per s), C = chattering index of u
+(``baselines.experiments.chattering_index``: RMS of u minus its 0.2 s centred moving
+average, mean over agents and components).  λ and μ were chosen so the three terms are
+of equal size for the fixed-time baseline on the ideal scenario: measured on the 20
+held-out seeds (DEFAULT_ENV, 20 s episodes) IAE = 0.419, E = 3.23, C = 0.110, so
+λ·E = 0.42 and μ·C = 0.42 (J = 1.26).  The linear baseline there: IAE 0.421, E 2.45,
+C 0.018 (J = 0.81): the sign terms' chattering is what the cost penalises most.
+
+Per-episode metrics (:func:`episode_metrics`): ``iae``, ``energy``, ``chattering`` as
+above; ``settling_time_s``: last time any ‖P_i‖ > 0.01 m (``baselines.experiments.
+settling_time``), the horizon if still above at the end (``settled`` = 0 then);
+``residual_error_m``: RMS of ‖P_i‖ over the last min(10 s, 20 % of the episode);
+``total_variation``: Σ_t |u(t) − u(t−1)| summed over components, mean over agents, per
+second; ``saturation_fraction``: fraction of steps with |a| ≥ 0.999 on any input of
+any agent (normalised command); ``diverged``: the team left the divergence radius.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from .common import core_env, make_core
+
+__all__ = [
+    "LAMBDA_ENERGY",
+    "MU_CHATTER",
+    "SETTLING_TOL",
+    "SAT_LEVEL",
+    "METRIC_KEYS",
+    "comparison_cost",
+    "rollout",
+    "episode_metrics",
+    "summarize",
+    "t_interval",
+    "CostReward",
+    "position_error",
+]
+
+LAMBDA_ENERGY = 0.13
+MU_CHATTER = 3.8
+SETTLING_TOL = 0.01  # m, as the baseline studies
+SAT_LEVEL = 0.999  # |a| at which a normalised input counts as saturated
+RESIDUAL_WINDOW_S = 10.0  # residual error over the last min(10 s, 20 % of the episode)
+RESIDUAL_FRACTION = 0.2
+
+METRIC_KEYS = ("cost", "iae", "energy", "chattering", "settling_time_s", "settled", "residual_error_m", "total_variation",
+               "saturation_fraction", "diverged")
+
+
+def comparison_cost(metrics: Mapping[str, float]) -> float:
+    """J = IAE + λ·energy + μ·chattering (see the module doc for λ, μ and why)."""
+    return float(metrics["iae"]) + LAMBDA_ENERGY * float(metrics["energy"]) + MU_CHATTER * float(metrics["chattering"])
+
+
+def position_error(fe: np.ndarray) -> np.ndarray:
+    """‖P_i‖ (B, N) from a core's ``formation_error()``: WMR (B,N,3) → the slot error
+    [P_x, P_y]; HMAS (B,N,m,dim) → the position row (derivative 0)."""
+    p = fe[:, :, 0, :] if fe.ndim == 4 else fe[..., :2]
+    return np.sqrt(np.einsum("bnk,bnk->bn", p, p))
+
+
+# --------------------------------------------------------------------------- rollouts
+def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any], seeds: Sequence[int], env: str = "wmr",
+            steps: Optional[int] = None, trajectory_team: Optional[int] = 0) -> Dict[str, np.ndarray]:
+    """Run one episode per seed, all seeds as one batch core.
+
+    ``policy_factory(env_like)`` builds the policy from an object with ``.core``.
+    Returns ``t`` (T+1,), ``pos_err`` (B, T+1, N) = ‖P_i‖, ``u`` (B, T, N, I) commanded
+    physical input, ``a`` (B, T, N, I) normalised input, ``diverged`` (B,) bool,
+    ``diverged_step`` (B,) (T if never), ``dt``, and ``xy`` / ``slots`` (T+1, N, 2) of
+    team ``trajectory_team``.  A diverged team's error is held at its last value and
+    its input at 0 for the rest of the episode (the team is reset to keep the batch
+    running; what it does afterwards is not recorded)."""
+    from ftform_env.simulation import spawn_streams
+
+    seeds = [int(s) for s in seeds]
+    B = len(seeds)
+    core = make_core(env_kwargs, B, env)
+    core.reset(None, [spawn_streams(s) for s in seeds])
+    policy = policy_factory(core_env(core))
+    policy.reset()
+    T = int(steps if steps is not None else core.config.max_cycles)
+    if not 1 <= T <= core.config.max_cycles:
+        raise ValueError(f"steps must be in 1 … max_cycles = {core.config.max_cycles}, got {T}")
+    N, I = core.n, core.input_dim
+    dt = float(core.config.dt)
+    scale = np.asarray(core.input_scale(), dtype=np.float64)
+    pos = np.zeros((B, T + 1, N))
+    u = np.zeros((B, T, N, I))
+    a_rec = np.zeros((B, T, N, I))
+    alive = np.ones(B, dtype=bool)
+    div_step = np.full(B, T, dtype=np.int64)
+    traj = trajectory_team is not None and 0 <= int(trajectory_team) < B
+    xy, slots = [], []
+
+    def perr():
+        return position_error(core.formation_error())
+
+    def snap():
+        if traj and hasattr(core, "x"):
+            b = int(trajectory_team)
+            xy.append(core.x[b, :, :2].copy())
+            slots.append(core.leader[b, :2] + core.offsets)
+
+    pos[:, 0] = perr()
+    snap()
+    obs = core.observe()
+    for k in range(T):
+        act = policy.act(obs.astype(np.float64))
+        an = np.clip(act[..., :I], -1.0, 1.0)
+        a_rec[alive, k] = an[alive]
+        u[alive, k] = (an * scale)[alive]
+        obs, _, term, trunc, _ = core.step(act)
+        e = perr()
+        pos[alive, k + 1] = e[alive]
+        pos[~alive, k + 1] = pos[~alive, k]
+        snap()
+        newly = term & alive
+        if newly.any():
+            ids = np.flatnonzero(newly)
+            div_step[ids] = k + 1
+            alive[ids] = False
+        ended = term | trunc
+        if ended.any() and k + 1 < T:
+            # keep the batch running: restart the ended teams (their data is not recorded)
+            ids = np.flatnonzero(ended)
+            core.reset(ids, [spawn_streams(seeds[b]) for b in ids])
+            policy.reset(ids=ids)
+            obs = core.observe()
+    out = {
+        "t": np.arange(T + 1) * dt,
+        "pos_err": pos,
+        "u": u,
+        "a": a_rec,
+        "diverged": ~alive,
+        "diverged_step": div_step,
+        "dt": np.array(dt),
+        "seeds": np.asarray(seeds),
+    }
+    if traj and xy:
+        out["xy"] = np.asarray(xy)
+        out["slots"] = np.asarray(slots)
+    return out
+
+
+def episode_metrics(r: Mapping[str, np.ndarray]) -> List[Dict[str, float]]:
+    """Per-episode metrics of a :func:`rollout` (one dict per seed, with ``cost``)."""
+    from baselines.experiments import chattering_index, settling_time
+
+    t, pos, u, a = r["t"], r["pos_err"], r["u"], r["a"]
+    dt = float(r["dt"])
+    B, T1, N = pos.shape
+    T = T1 - 1
+    horizon = T * dt
+    win = min(RESIDUAL_WINDOW_S, RESIDUAL_FRACTION * horizon)
+    late = t >= t[-1] - win - 1e-9
+    out = []
+    for b in range(B):
+        m: Dict[str, float] = {}
+        m["iae"] = float(pos[b, 1:].mean(axis=1).sum() * dt)
+        m["energy"] = float(np.einsum("tni,tni->tn", u[b], u[b]).mean(axis=1).sum() * dt)
+        m["chattering"] = float(np.mean(chattering_index(u[b], dt))) if T > 1 else 0.0
+        ts = settling_time(t, pos[b], SETTLING_TOL)
+        m["settling_time_s"] = float(horizon if not math.isfinite(ts) else ts)  # not settled: the horizon
+        m["settled"] = float(math.isfinite(ts))
+        m["residual_error_m"] = float(np.sqrt(np.mean(pos[b, late] ** 2)))
+        m["total_variation"] = float(np.abs(np.diff(u[b], axis=0)).sum(axis=(0, 2)).mean() / horizon) if T > 1 else 0.0
+        m["saturation_fraction"] = float((np.abs(a[b]) >= SAT_LEVEL).any(axis=(1, 2)).mean())
+        m["diverged"] = float(bool(r["diverged"][b]))
+        m["cost"] = comparison_cost(m)
+        m["seed"] = int(r["seeds"][b]) if "seeds" in r else b
+        out.append(m)
+    return out
+
+
+def t_interval(x: Sequence[float], level: float = 0.95):
+    """(mean, half-width) of the t-interval; half-width 0 for one sample, nan if empty."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.size
+    if n == 0:
+        return float("nan"), float("nan")
+    mean = float(x.mean())
+    if n == 1:
+        return mean, 0.0
+    from scipy.stats import t as student
+
+    hw = float(student.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return mean, hw
+
+
+def summarize(rows: Sequence[Mapping[str, float]], keys: Sequence[str] = METRIC_KEYS) -> Dict[str, Dict[str, float]]:
+    """{metric: {mean, ci95, n}} over episodes (divergence: the rate, with its t-interval)."""
+    out = {}
+    for k in keys:
+        vals = [float(r[k]) for r in rows]
+        mean, hw = t_interval(vals)
+        out[k] = {"mean": mean, "ci95": hw, "n": len(vals)}
+    return out
+
+
+# --------------------------------------------------------------------------- shaped reward
+class CostReward:
+    """Per-step, per-agent density of the comparison cost, for ``reward="cost"``::
+
+        r_i = −(‖P_i‖ + λ‖u_i‖² + κ·mean_c (u_ic − ū_ic)²)
+
+    ū an exponential moving average of u (time constant ``tau`` = 0.1 s, a causal
+    stand-in for the 0.2 s centred average of the chattering index).  The index is an
+    RMS, so its per-step density is the linearisation at the baseline's value
+    C₀ = 0.11: κ = μ / (2·C₀·horizon).  Summed over an episode (× dt) the reward is
+    ≈ −J up to that linearisation."""
+
+    C0 = 0.110
+
+    def __init__(self, batch: int, n: int, input_dim: int, dt: float, horizon: float, tau: float = 0.1):
+        self.beta = 1.0 - math.exp(-dt / tau)
+        self.kappa = MU_CHATTER / (2.0 * self.C0 * horizon)
+        self.ema = np.zeros((batch, n, input_dim))
+        self.fresh = np.ones(batch, dtype=bool)
+
+    def reset(self, ids=None):
+        if ids is None:
+            self.fresh[:] = True
+        else:
+            self.fresh[np.asarray(ids)] = True
+
+    def __call__(self, pos_err: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """pos_err (B,N) after the step, u (B,N,I) commanded physical input of the step."""
+        if self.fresh.any():
+            self.ema[self.fresh] = u[self.fresh]
+            self.fresh[:] = False
+        self.ema = self.ema + self.beta * (u - self.ema)
+        dev = np.mean((u - self.ema) ** 2, axis=-1)
+        return -(pos_err + LAMBDA_ENERGY * np.einsum("bni,bni->bn", u, u) + self.kappa * dev)

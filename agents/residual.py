@@ -1,0 +1,338 @@
+"""Residual formulation on top of the scripted fixed-time baseline.
+
+For agent i with observation o_i::
+
+    a_i = clip(a_base_i(o_i) + α ⊙ a_res_i(ô_i), −1, 1)      (physical input components)
+    a_i[input_dim:] = a_base_i[input_dim:]                    (messages, unchanged)
+
+``a_base`` is the baseline's normalised action (``FixedTimeWMRPolicy`` in distributed
+mode: inputs in [−1, 1], then the messages u_j + d̂_j), ``a_res ∈ [−1, 1]^input_dim``
+the network's output, α one gain per input component.  The messages pass through
+unchanged, so the neighbours' protocol (10) keeps closing its loop with the baseline's
+values and the residual stays a local correction.
+
+α (``DEFAULT_ALPHA = 0.3`` on both WMR inputs): the residual's authority is then
+±3 rad/s² and ±1.5 m/s², ten times the disturbance bound k̄ = (0.3, 0.15) and about
+ten times the baseline's rms inputs over an episode (0.35 rad/s², 0.20 m/s² measured
+on the paper setup), enough to cancel the sign-term chattering (chattering index
+≈ 0.11), to compensate link delays, lags or saturation and to reshape the transient;
+and a residual moves the input by at most 30 % of full scale, so a poor one perturbs
+the sliding-mode law rather than replacing it (the law keeps reacting to the errors
+it causes).  α = 0 reproduces the baseline bit for bit (tested).
+
+Residual observation ô_i (``ResidualController.observe``; the choice, and why):
+
+1. the agent's own env observation row o_i / ``observation_scale`` (fixed scales per
+   named slice of ``core.layout``: slot error 0.25 m, heading 0.6 rad, ω 1 rad/s,
+   v 0.5 m/s, messages by the input scale, message ages 10 steps, the rest 1):
+   exactly what agent i may see under the information structure;
+2. the baseline's normalised physical action a_base_i (already in [−1, 1]): the
+   residual is a correction of that action, and clipping makes the final action
+   depend on it;
+3. the baseline's sliding variables s_i (``policy.last["s"]``) / ``S_SCALE`` and its
+   disturbance estimates d̂_i / k̄ (per channel): the baseline's internal memory (the
+   surface integrals, the observer state) is not a function of o_i, so without them
+   the residual's input would not determine the baseline's behaviour; d̂ also makes
+   the disturbance visible (the residual can compensate the observer's lag);
+4. the agent's own previous final input a_i(t−1) (zero after a reset): with it the
+   residual can low-pass the sign-term chattering of the protocol, which a memoryless
+   function of o_i cannot.
+
+Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
+running statistics), so the features are a pure function of the trajectory and
+reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1. and 4. only and its
+action is the whole normalised input (messages zero).
+
+The baseline's disturbance observer is told the input really commanded (the final
+action), not the baseline's own proposal: ``sigma ← sigma + dt·(u_final − u_base)``
+after ``act`` (the observer's documented Euler update is linear in u).  Otherwise
+the observer would estimate d + α·a_res and the baseline would cancel the residual in
+fixed time.  ``observer_sees_residual=False`` turns that off (for ablations).
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any, Callable, Dict, Optional, Sequence, Union
+
+import numpy as np
+
+from .common import core_env, core_of, family
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "OBS_CLIP",
+    "S_SCALE",
+    "AGE_SCALE",
+    "MODES",
+    "observation_scale",
+    "residual_obs_dim",
+    "ResidualController",
+    "ResidualAgent",
+    "alpha_vector",
+    "zero_init_residual_head",
+    "initial_log_std",
+]
+
+DEFAULT_ALPHA = 0.3
+OBS_CLIP = 10.0
+#: scale of the sliding variables s (attitude, position surface): measured |s| ≤ 0.41
+#: during the paper experiment's transient (20 s, 10 seeds), 99th percentile 0.02.
+S_SCALE = 0.1
+#: scale of message ages (control steps) in the observation, when the env has them.
+AGE_SCALE = 10.0
+MODES = ("residual", "pure")
+#: initial log-std of the Gaussian policies: residual starts near the baseline (std 0.135
+#: before the α gain), pure RL has to explore from scratch.
+LOG_STD_INIT = {"residual": -2.0, "pure": -0.5}
+
+
+def initial_log_std(mode: str) -> float:
+    return LOG_STD_INIT[mode]
+
+
+def alpha_vector(alpha: Union[float, Sequence[float]], input_dim: int) -> np.ndarray:
+    """α as one non-negative gain per physical input component."""
+    a = np.asarray(alpha, dtype=np.float64).reshape(-1)
+    if a.size == 1:
+        a = np.full(input_dim, float(a[0]))
+    if a.shape != (input_dim,):
+        raise ValueError(f"alpha must be one number or {input_dim} numbers (one per input component), got {a.tolist()}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"alpha must be finite and >= 0, got {a.tolist()}")
+    return a
+
+
+def observation_scale(core) -> np.ndarray:
+    """Fixed per-component scale of an agent's env observation (see the module doc).
+
+    Built from ``core.layout`` by name, so new fields the env adds later fall back to
+    scale 1 (and the ±OBS_CLIP clip) instead of shifting the others."""
+    L = core.layout
+    size = int(L["size"])
+    scale = np.ones(size)
+    scale_in = np.asarray(core.input_scale(), dtype=np.float64)
+    m = int(core.message_dim)
+    own_sl = L.get("own")
+    own_size = own_sl.stop - own_sl.start if isinstance(own_sl, slice) else 0
+    if hasattr(core, "x") and own_size == 5:  # WMR: own block [P_x, P_y, θ−θ0, ω, v]
+        own = np.array([0.25, 0.25, 0.6, 1.0, 0.5])
+        ref_vals = {"reference": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])}
+    else:  # HMAS: positions and derivatives, O(1) by construction (init_spread = 1)
+        own = np.ones(own_size)
+        ref_vals = {}
+    for name, sl in L.items():
+        if not isinstance(sl, slice):
+            continue
+        n = sl.stop - sl.start
+        if name == "own" and n == own.size:
+            scale[sl] = own
+        elif name in ref_vals and n == ref_vals[name].size:
+            scale[sl] = ref_vals[name]
+        elif name.endswith("age"):
+            scale[sl] = AGE_SCALE
+        elif name == "neighbors":
+            per = int(L["neighbor_size"])
+            k = n // per if per else 0
+            # a slot is [neighbour's own block, its message, a_ij, age] (or [.., flag]
+            # without message ages): block and message scaled, a_ij/flag 1, age AGE_SCALE
+            slot = np.ones(per)
+            if per >= own.size + m:
+                slot[: own.size] = own
+                # messages carry u_j + d̂_j in physical units: normalise by the input scale
+                slot[own.size : own.size + m] = np.resize(scale_in, m)
+                if per == own.size + m + 2:
+                    slot[-1] = AGE_SCALE
+            scale[sl] = np.tile(slot, k)
+    return scale
+
+
+def residual_obs_dim(core, mode: str = "residual") -> int:
+    """Size of the residual network's observation: O + (I + I + I if residual) + I."""
+    i = int(core.input_dim)
+    return int(core.obs_dim) + (3 * i if mode == "residual" else 0) + i
+
+
+class ResidualController:
+    """The residual formulation on a batch ``(B, N, ·)``, shared by the SB3 VecEnv
+    adapter, the centralised Gymnasium wrapper and the loaded agents.
+
+    ``observe(obs (B,N,O))`` runs the baseline (residual mode) and returns the residual
+    observation ``(B,N,R) float32``; ``combine(a_res (B,N,I))`` returns the env action
+    ``(B,N,A) float64`` and records ``last`` = {a_base, a_res, action}.  Call them
+    alternately, once per control step."""
+
+    def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA,
+                 baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        core = core_of(env)
+        self.core = core
+        self.mode = mode
+        self.n, self.input_dim, self.action_dim = core.n, int(core.input_dim), int(core.action_dim)
+        self.alpha = alpha_vector(alpha, self.input_dim)
+        self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
+        self.env_family = env_family or ("wmr" if hasattr(core, "x") else "hmas")
+        self.observer_sees_residual = bool(observer_sees_residual)
+        if mode == "residual":
+            self.baseline = baseline if baseline is not None else family(self.env_family).fixed_time_cls(core_env(core))
+        else:
+            self.baseline = None
+        self.obs_scale = observation_scale(core)
+        kb = np.asarray(core.config.disturbance.bound(self.input_dim), dtype=np.float64).reshape(-1)
+        self.dhat_scale = np.where(kb > 0, kb, 1.0)
+        self.obs_dim = residual_obs_dim(core, mode)
+        self._prev: Optional[np.ndarray] = None
+        self._base: Optional[np.ndarray] = None
+        self.last: Dict[str, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ state
+    def reset(self, ids=None) -> None:
+        """Forget the baseline's state and the previous input (all rows, or batch rows ``ids``)."""
+        if self.baseline is not None:
+            self.baseline.reset(ids=ids)
+        if ids is None or self._prev is None:
+            self._prev = None
+        else:
+            self._prev[np.asarray(ids)] = 0.0
+
+    def shadow(self) -> "ResidualController":
+        """An independent copy of the state (the core is shared, not copied)."""
+        return copy.deepcopy(self, {id(self.core): self.core})
+
+    # ------------------------------------------------------------------ the two halves
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.core.obs_dim):
+            raise ValueError(f"observations must have shape (B, {self.n}, {self.core.obs_dim}), got {obs.shape}")
+        B = obs.shape[0]
+        if self._prev is None or self._prev.shape[0] != B:
+            self._prev = np.zeros((B, self.n, self.input_dim))
+        feats = [np.clip(obs / self.obs_scale, -OBS_CLIP, OBS_CLIP)]
+        if self.baseline is not None:
+            base = self.baseline.act(obs)
+            last = self.baseline.last
+            feats += [base[..., : self.input_dim],
+                      np.clip(np.asarray(last["s"]) / S_SCALE, -OBS_CLIP, OBS_CLIP),
+                      np.clip(np.asarray(last["d_hat"]) / self.dhat_scale, -OBS_CLIP, OBS_CLIP)]
+        else:
+            base = np.zeros((B, self.n, self.action_dim))
+        feats.append(self._prev)
+        self._base = base
+        return np.concatenate(feats, axis=-1).astype(np.float32)
+
+    def combine(self, a_res: np.ndarray) -> np.ndarray:
+        if self._base is None:
+            raise RuntimeError("combine() before observe()")
+        base = self._base
+        a_res = np.clip(np.asarray(a_res, dtype=np.float64).reshape(base.shape[0], self.n, self.input_dim), -1.0, 1.0)
+        I = self.input_dim
+        if self.baseline is not None:
+            act = base.copy()
+            act[..., :I] = np.clip(base[..., :I] + self.alpha * a_res, -1.0, 1.0)
+            if self.observer_sees_residual:
+                self._feed_applied_input(base[..., :I], act[..., :I])
+        else:
+            act = np.zeros_like(base)
+            act[..., :I] = a_res
+        self._prev = act[..., :I].copy()
+        self.last = {"a_base": base[..., :I], "a_res": a_res, "action": act}
+        self._base = None
+        return act
+
+    def _feed_applied_input(self, a_base: np.ndarray, a_final: np.ndarray) -> None:
+        """Tell the baseline's observer the input commanded in the end (see the module doc)."""
+        pol = self.baseline
+        obs_ = getattr(pol, "_observer", None) if getattr(pol, "use_observer", False) else None
+        if obs_ is None or getattr(obs_, "sigma", None) is None:
+            return
+        delta = (a_final - a_base) * self.input_scale
+        if np.any(delta):
+            obs_.sigma = obs_.sigma + pol.dt * delta
+
+
+class ResidualAgent:
+    """A residual (or pure-RL) agent with the interface of the scripted baselines:
+    ``reset(seed=None, ids=None)``, ``__call__(dict | (N,O) | (B,N,O))``, ``act(obs)``.
+
+    ``residual_fn`` maps residual observations ``(M, R) float32`` to ``(M, I)`` in
+    [−1, 1] (a trained network's deterministic action; ``None`` = exactly zero)."""
+
+    def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
+                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, baseline: Any = None, metadata: Optional[dict] = None,
+                 observer_sees_residual: bool = True):
+        self.controller = ResidualController(env, mode=mode, alpha=alpha, baseline=baseline,
+                                             observer_sees_residual=observer_sees_residual)
+        c = self.controller
+        self.core, self.mode, self.alpha = c.core, c.mode, c.alpha
+        self.n = c.n
+        self.residual_fn = residual_fn
+        self.metadata = dict(metadata or {})
+        self.agents = [f"follower_{i}" for i in range(self.n)]
+        self.last: Dict[str, np.ndarray] = {}
+
+    @property
+    def baseline(self):
+        return self.controller.baseline
+
+    def reset(self, seed: Optional[int] = None, ids=None) -> None:
+        """Forget the internal state (the network is deterministic; ``seed`` is accepted
+        for a uniform interface).  ``ids``: only those batch rows."""
+        self.controller.reset(ids=ids)
+
+    def __call__(self, observations):
+        if isinstance(observations, dict):
+            obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in self.agents])[None]
+            act = self.act(obs)[0]
+            return {a: act[i] for i, a in enumerate(self.agents)}
+        obs = np.asarray(observations, dtype=np.float64)
+        squeeze = obs.ndim == 2
+        act = self.act(obs[None] if squeeze else obs)
+        return act[0] if squeeze else act
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(B, N, O) observations → (B, N, A) actions."""
+        c = self.controller
+        r = c.observe(obs)
+        B = r.shape[0]
+        if self.residual_fn is None:
+            a_res = np.zeros((B, self.n, c.input_dim))
+        else:
+            a_res = np.asarray(self.residual_fn(r.reshape(B * self.n, -1)), dtype=np.float64).reshape(B, self.n, c.input_dim)
+        act = c.combine(a_res)
+        last = dict(c.baseline.last) if c.baseline is not None else {}
+        last.update(c.last)
+        last["u_applied"] = act[..., : c.input_dim] * c.input_scale
+        last.setdefault("d_hat", np.zeros_like(last["u_applied"]))
+        last.setdefault("s", np.zeros_like(last["u_applied"]))
+        self.last = last
+        return act
+
+
+# --------------------------------------------------------------------------- torch heads
+def zero_init_residual_head(model, log_std_init: Optional[float] = None) -> None:
+    """Zero the last layer of an SB3 PPO/SAC actor so the deterministic residual is
+    exactly 0 at the start (PPO: ``action_net``; SAC: ``actor.mu``, and the state-
+    dependent ``actor.log_std`` layer set to the constant ``log_std_init``)."""
+    import torch
+
+    pol = model.policy
+    with torch.no_grad():
+        if hasattr(pol, "action_net"):  # PPO / A2C ActorCriticPolicy
+            pol.action_net.weight.zero_()
+            pol.action_net.bias.zero_()
+            if log_std_init is not None and isinstance(getattr(pol, "log_std", None), torch.nn.Parameter):
+                pol.log_std.fill_(float(log_std_init))
+        elif hasattr(pol, "actor") and hasattr(pol.actor, "mu"):  # SAC / TD3
+            mu = pol.actor.mu
+            mu = mu[0] if isinstance(mu, torch.nn.Sequential) else mu
+            mu.weight.zero_()
+            mu.bias.zero_()
+            ls = getattr(pol.actor, "log_std", None)
+            if log_std_init is not None and isinstance(ls, torch.nn.Linear):
+                ls.weight.zero_()
+                ls.bias.fill_(float(log_std_init))
+            tgt = getattr(pol, "actor_target", None)
+            if tgt is not None:
+                tgt.load_state_dict(pol.actor.state_dict())
+        else:
+            raise TypeError(f"do not know the residual head of {type(pol).__name__}")

@@ -1,0 +1,282 @@
+"""``ftform train``: PPO or SAC residual (or pure-RL) agents on the shared-parameter
+batch adapter, with a progress bar, TensorBoard logs, periodic deterministic
+evaluation on fixed seeds (the comparison cost), ``best.zip`` / ``last.zip`` and the
+exact ``config.json`` beside them.
+
+Output directory::
+
+    DIR/config.json   algorithm + hyperparameters, env options, α, mode, seeds, versions,
+                      and at the end the wall time, steps/s and the best evaluation
+    DIR/eval.json     the evaluation history (timesteps, mean cost and metrics)
+    DIR/best.zip      the checkpoint with the lowest mean evaluation cost (the initial
+                      policy included: in residual mode that is the baseline itself)
+    DIR/last.zip      the final checkpoint
+    DIR/tb/           TensorBoard logs (when tensorboard is installed)
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Sequence
+
+from .common import EVAL_SEED_BASE, make_env_kwargs, versions
+from .residual import DEFAULT_ALPHA, initial_log_std
+
+__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "train", "hyperparameters", "agent_metadata"]
+
+#: Proposed hyperparameters for a ≤ 30 min run on 2 CPU cores (see docs/agents.md).
+DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
+    "ppo": dict(learning_rate=3e-4, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=0.95,
+                clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
+                net_arch=[64, 64], activation="tanh"),
+    "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, tau=0.005, gamma=0.99, train_freq=1,
+                gradient_steps=2, ent_coef="auto", net_arch=[64, 64], activation="relu"),
+}
+#: Teams per adapter (rows = teams × N): many for the on-policy PPO, few for SAC whose
+#: cost is the gradient steps, not the env.
+DEFAULT_TEAMS = {"ppo": 16, "sac": 8}
+#: learning_starts of SAC: none in residual mode (SB3 would act uniformly at random
+#: before, i.e. a full ±α residual), 10 000 transitions for pure RL.
+SAC_LEARNING_STARTS = {"residual": 0, "pure": 10_000}
+
+
+def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """The algorithm's JSON-able hyperparameters (defaults + overrides)."""
+    if algo not in DEFAULT_HYPERPARAMS:
+        raise ValueError(f"algo must be one of {sorted(DEFAULT_HYPERPARAMS)}, got {algo!r}")
+    hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
+    if algo == "sac":
+        hp["learning_starts"] = SAC_LEARNING_STARTS[mode]
+    hp["log_std_init"] = initial_log_std(mode)
+    for k, v in dict(overrides or {}).items():
+        if k not in hp and k not in ("use_sde", "sde_sample_freq", "learning_starts", "target_entropy", "policy_delay"):
+            raise ValueError(f"unknown {algo} hyperparameter {k!r}; known: {sorted(hp)}")
+        hp[k] = v
+    return hp
+
+
+def _build_model(algo: str, venv, hp: Mapping[str, Any], seed: int, tb: Optional[str]):
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    hp = dict(hp)
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[hp.pop("activation")]
+    net = list(hp.pop("net_arch"))
+    log_std_init = float(hp.pop("log_std_init"))
+    if algo == "ppo":
+        pk = dict(net_arch=dict(pi=net, vf=net), activation_fn=act, log_std_init=log_std_init)
+        model = PPO("MlpPolicy", venv, policy_kwargs=pk, seed=seed, tensorboard_log=tb, device="cpu", verbose=0, **hp)
+    else:
+        pk = dict(net_arch=net, activation_fn=act)
+        if hp.get("use_sde"):
+            pk["log_std_init"] = log_std_init
+        model = SAC("MlpPolicy", venv, policy_kwargs=pk, seed=seed, tensorboard_log=tb, device="cpu", verbose=0, **hp)
+    from .residual import zero_init_residual_head
+
+    zero_init_residual_head(model, log_std_init=log_std_init)
+    return model
+
+
+def agent_metadata(venv, algo: str, extra: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """What ``load_agent`` needs to rebuild and check the agent (see agents.loading)."""
+    core = venv.core
+    meta = {
+        "algo": algo,
+        "mode": venv.mode,
+        "alpha": [float(a) for a in venv.alpha],
+        "env": venv.env_family,
+        "env_kwargs": dict(venv.env_kwargs),
+        "n_agents": int(core.n),
+        "obs_dim": int(core.obs_dim),
+        "residual_obs_dim": int(venv.controller.obs_dim),
+        "input_dim": int(core.input_dim),
+        "action_dim": int(core.action_dim),
+        "observer_sees_residual": bool(venv.controller.observer_sees_residual),
+        "versions": versions(),
+    }
+    meta.update(dict(extra or {}))
+    return meta
+
+
+def _evaluate(model, venv, seeds: Sequence[int]) -> Dict[str, Any]:
+    """Deterministic episodes of ``model`` on the eval seeds (one batch core)."""
+    from .loading import predictor
+    from .metrics import episode_metrics, rollout, summarize
+    from .residual import ResidualAgent
+
+    fn = predictor(model)
+    rows = episode_metrics(rollout(lambda e: ResidualAgent(e, residual_fn=fn, mode=venv.mode, alpha=venv.alpha,
+                                                           observer_sees_residual=venv.controller.observer_sees_residual),
+                                   venv.env_kwargs, seeds, env=venv.env_family, trajectory_team=None))
+    s = summarize(rows)
+    return {"cost": s["cost"]["mean"], "summary": s}
+
+
+def _baseline_cost(venv, seeds) -> float:
+    from .common import family
+    from .metrics import episode_metrics, rollout, summarize
+
+    fam = family(venv.env_family)
+    rows = episode_metrics(rollout(lambda e: fam.fixed_time_cls(e), venv.env_kwargs, seeds, env=venv.env_family,
+                                   trajectory_team=None))
+    return summarize(rows)["cost"]["mean"]
+
+
+def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: int, progress: bool, meta_extra, history):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .loading import save_agent
+
+    class EvalCheckpoint(BaseCallback):
+        """Every ``eval_every`` timesteps (and at the start and the end): deterministic
+        episodes on the fixed eval seeds; ``best.zip`` when the mean cost improves."""
+
+        def __init__(self):
+            super().__init__()
+            self.best = math.inf
+            self.last_eval = -1
+
+        def evaluate(self):
+            t0 = time.perf_counter()
+            r = _evaluate(self.model, venv, eval_seeds)
+            cost = r["cost"]
+            self.last_eval = self.num_timesteps
+            rec = {"timesteps": int(self.num_timesteps), "cost": cost, "eval_wall_s": time.perf_counter() - t0,
+                   "metrics": {k: v["mean"] for k, v in r["summary"].items()}}
+            history.append(rec)
+            self.logger.record("eval/cost", cost)
+            for k in ("iae", "energy", "chattering", "diverged"):
+                self.logger.record(f"eval/{k}", rec["metrics"][k])
+            if cost < self.best:
+                self.best = cost
+                rec["best"] = True
+                save_agent(self.model, out / "best.zip", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(self.num_timesteps),
+                                                                                     eval_cost=cost)))
+            self.logger.record("eval/best_cost", self.best)
+            (out / "eval.json").write_text(json.dumps(history, indent=2, default=float) + "\n")
+
+        def _on_training_start(self):
+            self.evaluate()
+
+        def _on_rollout_start(self):
+            # between a policy update and the next data collection (PPO: once per
+            # rollout; SAC: every train_freq steps), so an evaluation sees an updated policy
+            if self.num_timesteps - self.last_eval >= eval_every:
+                self.evaluate()
+
+        def _on_step(self):
+            return True
+
+        def _on_training_end(self):
+            if self.last_eval != self.num_timesteps:
+                self.evaluate()
+
+    class Progress(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.bar = None
+
+        def _on_training_start(self):
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="step", desc=f"{algo} {venv.mode}", file=sys.stderr, dynamic_ncols=True)
+
+        def _on_step(self):
+            self.bar.update(max(0, min(self.training_env.num_envs, total - self.bar.n)))
+            if history:
+                self.bar.set_postfix(cost=f"{history[-1]['cost']:.4g}", refresh=False)
+            return True
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    cbs = [EvalCheckpoint()]
+    if progress:
+        import importlib.util
+
+        if importlib.util.find_spec("tqdm") is not None:
+            cbs.append(Progress())
+    return cbs
+
+
+def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out="out/train",
+          pure_rl: bool = False, teams: Optional[int] = None, alpha=DEFAULT_ALPHA, env: str = "wmr",
+          env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
+          eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0,
+          progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None) -> Dict[str, Any]:
+    """Train one agent; returns the final config dict (also in ``out/config.json``)."""
+    import torch
+
+    from .loading import save_agent
+    from .vec_adapter import FormationVecEnv
+
+    torch.set_num_threads(1)
+    mode = "pure" if pure_rl else "residual"
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = make_env_kwargs(scenario, env, env_overrides)
+    teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
+    hp = hyperparameters(algo, mode, hyperparams)
+    venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale)
+    seeds = [EVAL_SEED_BASE + i for i in range(int(eval_seeds))]
+    if eval_every is None:
+        eval_every = max(int(timesteps) // 10, venv.num_envs)
+    tb = None
+    if tensorboard:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is not None:
+            tb = str(out / "tb")
+        else:
+            print("tensorboard is not installed (pip install tensorboard): no TensorBoard logs", file=sys.stderr)
+    config = {
+        "algo": algo,
+        "mode": mode,
+        "scenario": scenario,
+        "env": env,
+        "env_kwargs": env_kwargs,
+        "alpha": [float(a) for a in venv.alpha],
+        "teams": teams,
+        "rows": venv.num_envs,
+        "reward": reward,
+        "reward_scale": reward_scale,
+        "seed": int(seed),
+        "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",
+        "timesteps": int(timesteps),
+        "hyperparameters": hp,
+        "eval_seeds": seeds,
+        "eval_every": int(eval_every),
+        "sizes": {"n_agents": venv.core.n, "obs_dim": venv.core.obs_dim, "residual_obs_dim": venv.controller.obs_dim,
+                  "input_dim": venv.core.input_dim, "action_dim": venv.core.action_dim},
+        "versions": versions(),
+        "command": list(command) if command is not None else None,
+        "torch_threads": torch.get_num_threads(),
+    }
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    model = _build_model(algo, VecMonitor(venv), hp, int(seed), tb)
+    # every scalar setting SB3 resolved (its defaults included), for the exact record
+    config["sb3_resolved"] = {k: v for k, v in sorted(vars(model).items())
+                              if not k.startswith("_") and isinstance(v, (bool, int, float, str)) and k != "num_timesteps"}
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    history: list = []
+    meta_extra = {"training": {k: config[k] for k in ("scenario", "seed", "reward", "teams", "hyperparameters")}}
+    if mode == "residual":
+        config["baseline_eval_cost"] = _baseline_cost(venv, seeds)
+    cbs = _callbacks(out, venv, algo, seeds, int(eval_every), int(timesteps), progress, meta_extra, history)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=int(timesteps), callback=cbs, tb_log_name=algo, progress_bar=False)
+    wall = time.perf_counter() - t0
+    save_agent(model, out / "last.zip", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(model.num_timesteps),
+                                                                       eval_cost=history[-1]["cost"] if history else None)))
+    best = min(history, key=lambda h: h["cost"]) if history else None
+    config.update(wall_time_s=wall, steps_per_s=model.num_timesteps / wall if wall > 0 else None,
+                  trained_timesteps=int(model.num_timesteps), best_eval=best, last_eval=history[-1] if history else None,
+                  protocol_overflows=venv.protocol_overflows)
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=float) + "\n")
+    return config

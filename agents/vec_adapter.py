@@ -1,0 +1,299 @@
+"""SB3 ``VecEnv`` over ONE batch core: K teams × N followers as K·N rows sharing one
+policy (decentralised execution, parameter sharing), and a centralised comparison.
+
+``FormationVecEnv`` (the fast path)
+    Row ``k·N + i`` is follower i of team k.  One ``WMRBatch(config, batch=K)`` (or
+    ``HMASBatch``) steps every team at once; in residual mode one baseline policy
+    computes ``a_base`` for all rows with ``policy.act(obs (K,N,O))``.  No Python loop
+    over teams or agents in ``step`` except building SB3's list of info dicts.
+
+    * observation: the residual observation of :mod:`agents.residual`, float32 (R,);
+      action: a_res ∈ [−1, 1]^input_dim (residual) or the normalised input (pure RL).
+    * reward per row: the agent's env reward (``team_reward=True`` in ``env_kwargs``
+      gives the team mean), or ``reward="cost"``: the comparison cost's density
+      (:class:`agents.metrics.CostReward`); times ``reward_scale``.
+    * episode ends: a team that terminates (diverges) or is truncated (``max_cycles``)
+      ends for its N rows; ``infos[row]["TimeLimit.truncated"]`` is True only for a
+      truncation (never for a divergence), ``infos[row]["terminal_observation"]`` is
+      the residual observation of the final state, and the team is reset at once
+      (baseline rows too, ``policy.reset(ids=...)``), the others untouched.
+    * seeds: ``seed(s)`` makes team k's next episode use ``spawn_streams(s + k)`` —
+      the PettingZoo env's ``reset(seed=s + k)`` — and its e-th automatic reset after
+      that ``spawn_streams(SeedSequence([s + k, e]))``; SB3 calls ``seed`` with the
+      model's seed, so a training run reproduces.  Without a seed the base seeds are
+      drawn from fresh entropy.
+    * infos also carry ``a_base`` and ``a_res`` (views into per-step (K·N, I) arrays).
+
+``CentralizedResidualEnv`` (the comparison)
+    A Gymnasium env over the joint view ``gymnasium.make("ftform/WMRFormation-v0")``:
+    observation = the N residual observations concatenated, action = N residuals, the
+    same baseline and residual formulation, team reward.  Vectorise with SB3's
+    ``DummyVecEnv`` (:func:`make_centralized_vec_env`).
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from .common import DEFAULT_ENV, check_json_kwargs, core_env, episode_streams, make_core
+from .metrics import CostReward, position_error
+from .residual import DEFAULT_ALPHA, ResidualController
+
+__all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS"]
+
+REWARDS = ("env", "cost")
+
+
+def _protocol_overflow(e: Exception) -> bool:
+    """The baseline refuses a protocol message beyond the env's message_bound (a state
+    far outside its design range): treated as a divergence of the batch."""
+    return isinstance(e, ValueError) and "message_bound" in str(e)
+
+
+class FormationVecEnv(VecEnv):
+    """K teams × N followers as K·N SB3 rows on one batch core (see the module doc)."""
+
+    def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
+                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
+                 reward_scale: float = 1.0, observer_sees_residual: bool = True):
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
+        check_json_kwargs(self.env_kwargs)
+        self.env_family = env
+        self.teams = int(teams)
+        self.core = make_core(self.env_kwargs, self.teams, env)
+        self.n_agents = self.core.n
+        self.controller = ResidualController(core_env(self.core), mode=mode, alpha=alpha, env_family=env,
+                                             observer_sees_residual=observer_sees_residual)
+        self.mode = mode
+        self.alpha = self.controller.alpha
+        self.reward_mode = reward
+        self.reward_scale = float(reward_scale)
+        self.render_mode = None
+        I = self.core.input_dim
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(self.controller.obs_dim,), dtype=np.float32)
+        act_space = spaces.Box(-1.0, 1.0, shape=(I,), dtype=np.float32)
+        super().__init__(self.teams * self.n_agents, obs_space, act_space)
+        self._base_seed = np.zeros(self.teams, dtype=np.int64)
+        self._episode = np.zeros(self.teams, dtype=np.int64)
+        self._seeded = False
+        self._entropy = np.random.default_rng()
+        self._cost = CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon) if reward == "cost" else None
+        self._actions: Optional[np.ndarray] = None
+        self._obs: Optional[np.ndarray] = None
+        self.protocol_overflows = 0  # batches ended because the baseline refused a message
+
+    # ------------------------------------------------------------------ seeding
+    def seed(self, seed: Optional[int] = None) -> List[Optional[int]]:
+        """Team k's next episode uses ``seed + k`` (stored for the next ``reset``)."""
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        self._seeds = [int(seed) + k for k in range(self.teams) for _ in range(self.n_agents)]
+        return self._seeds
+
+    def _team_streams(self, ids, fresh_seeds: Optional[Sequence[Optional[int]]] = None):
+        streams = []
+        for j, k in enumerate(ids):
+            s = None if fresh_seeds is None else fresh_seeds[j]
+            if s is not None:
+                self._base_seed[k] = int(s)
+                self._episode[k] = 0
+            elif not self._seeded:
+                self._base_seed[k] = int(self._entropy.integers(0, 2**62))
+                self._episode[k] = 0
+            else:
+                self._episode[k] += 1
+            streams.append(episode_streams(int(self._base_seed[k]), int(self._episode[k])))
+        return streams
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self) -> np.ndarray:
+        ids = np.arange(self.teams)
+        seeds = [self._seeds[k * self.n_agents] for k in ids]
+        streams = self._team_streams(ids, seeds)
+        self._seeded = True
+        self.core.reset(None, streams)
+        self.controller.reset()
+        if self._cost is not None:
+            self._cost.reset()
+        r = self.controller.observe(self.core.observe())
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._obs = r
+        return r.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        K, N, I = self.teams, self.n_agents, self.core.input_dim
+        a_res = self._actions.reshape(K, N, I)
+        self._actions = None
+        prev_obs = self._obs
+        act = self.controller.combine(a_res)
+        last = self.controller.last
+        a_base = last["a_base"].reshape(K * N, I)
+        a_r = last["a_res"].reshape(K * N, I)
+        obs, rew, term, trunc, cinfo = self.core.step(act)
+        if self._cost is not None:
+            pos = position_error(np.asarray(cinfo["formation_error"]))
+            u = np.clip(act[..., :I], -1.0, 1.0) * self.controller.input_scale
+            rew = self._cost(pos, u)
+        term = np.asarray(term, dtype=bool).copy()
+        trunc = np.asarray(trunc, dtype=bool).copy()
+        done = term | trunc
+        r_term = None
+        if not done.any():
+            r = self._observe_or_none(self.controller, obs)
+            if r is None:  # the baseline refused a message: end every team
+                self.protocol_overflows += 1
+                term[:], trunc[:], done[:] = True, False, True
+                r_term = prev_obs
+        if done.any():
+            ended = np.flatnonzero(done)
+            if r_term is None:
+                if ended.size == K:
+                    r_term = self._observe_or_none(self.controller, obs)
+                else:
+                    r_term = self._observe_or_none(self.controller.shadow(), obs)
+                if r_term is None:  # a diverged state the baseline refuses: any finite placeholder
+                    r_term = prev_obs
+            self.core.reset(ended, self._team_streams(ended))
+            if ended.size == K:
+                self.controller.reset()
+            else:
+                self.controller.reset(ids=ended)
+            if self._cost is not None:
+                self._cost.reset(ended)
+            r = self._observe_or_none(self.controller, self.core.observe())
+            if r is None:
+                raise RuntimeError("the baseline refused the observation right after a reset")
+        self._obs = r
+        rew_rows = (np.asarray(rew, dtype=np.float64) * self.reward_scale).reshape(-1).astype(np.float32)
+        done_rows = np.repeat(done, N)
+        infos: List[Dict[str, Any]] = [{"a_base": a_base[j], "a_res": a_r[j], "TimeLimit.truncated": False}
+                                       for j in range(K * N)]
+        if done.any():
+            tl = trunc & ~term
+            for k in np.flatnonzero(done):
+                for i in range(N):
+                    inf = infos[k * N + i]
+                    inf["terminal_observation"] = r_term[k, i].copy()
+                    inf["TimeLimit.truncated"] = bool(tl[k])
+                    inf["diverged"] = bool(term[k])
+        return r.reshape(K * N, -1), rew_rows, done_rows, infos
+
+    @staticmethod
+    def _observe_or_none(controller, obs):
+        try:
+            return controller.observe(obs)
+        except ValueError as e:
+            if _protocol_overflow(e):
+                return None
+            raise
+
+    def close(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ attributes
+    def _indices(self, indices) -> List[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+    def get_attr(self, attr_name: str, indices=None) -> List[Any]:
+        """Attributes of the adapter (the rows share one env): the same value per row."""
+        value = getattr(self, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        idx = self._indices(indices)
+        if len(idx) != self.num_envs:
+            raise ValueError("the rows share one batch core: set_attr applies to all rows only")
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> List[Any]:
+        idx = self._indices(indices)
+        out = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [out for _ in idx]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> List[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self):
+        return [None for _ in range(self.num_envs)]
+
+
+# --------------------------------------------------------------------------- centralised
+class CentralizedResidualEnv(gym.Env):
+    """Joint-view residual env (one team, one centralised policy; see the module doc)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, mode: str = "residual",
+                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env_id: str = "ftform/WMRFormation-v0",
+                 observer_sees_residual: bool = True):
+        import ftform_env  # noqa: F401  (registers the ids)
+
+        self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
+        self.env = gym.make(env_id, **self.env_kwargs)
+        self.parallel = self.env.unwrapped.parallel
+        self.core = self.parallel.core
+        self.controller = ResidualController(self.parallel, mode=mode, alpha=alpha,
+                                             env_family="wmr" if "WMR" in env_id else "hmas",
+                                             observer_sees_residual=observer_sees_residual)
+        self.mode = mode
+        self.render_mode = None
+        n, I, R = self.core.n, self.core.input_dim, self.controller.obs_dim
+        self._shape = (1, n, self.core.obs_dim)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n * R,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n * I,), dtype=np.float32)
+        self._last_r = None
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.controller.reset()
+        r = self.controller.observe(np.asarray(obs).reshape(self._shape))
+        self._last_r = r
+        return r.reshape(-1), info
+
+    def step(self, action):
+        n, I = self.core.n, self.core.input_dim
+        act = self.controller.combine(np.asarray(action, dtype=np.float64).reshape(1, n, I))
+        last = self.controller.last
+        obs, rew, term, trunc, info = self.env.step(act.reshape(-1))
+        try:
+            r = self.controller.observe(np.asarray(obs).reshape(self._shape))
+        except ValueError as e:
+            if not _protocol_overflow(e):
+                raise
+            r, term, trunc = self._last_r, True, False
+        self._last_r = r
+        info = dict(info)
+        info["a_base"] = last["a_base"][0].copy()
+        info["a_res"] = last["a_res"][0].copy()
+        return r.reshape(-1), float(rew), bool(term), bool(trunc), info
+
+    def close(self):
+        self.env.close()
+
+
+def make_centralized_vec_env(n_envs: int = 4, env_kwargs: Optional[Mapping[str, Any]] = None, **kwargs):
+    """SB3 ``DummyVecEnv`` of ``n_envs`` independent :class:`CentralizedResidualEnv`."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def make():
+        return CentralizedResidualEnv(env_kwargs=env_kwargs, **kwargs)
+
+    return DummyVecEnv([make for _ in range(int(n_envs))])

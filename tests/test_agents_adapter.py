@@ -1,0 +1,232 @@
+"""The SB3 VecEnv adapter (agents/vec_adapter.py) against SB3's VecEnv contract: shapes
+and dtypes, reset/step, ``TimeLimit.truncated`` only on truncation, terminal
+observations equal to the final observation, automatic partial resets that leave the
+other teams alone, and seeds that reproduce (and match the PettingZoo env's)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ftform_env import wmr_formation_v0
+from ftform_env.simulation import spawn_streams
+
+from agents.common import DEFAULT_ENV, core_env, episode_streams, make_core
+from agents.vec_adapter import FormationVecEnv
+from baselines.policies import FixedTimeWMRPolicy
+
+torch.set_num_threads(1)
+
+
+def adapter(max_cycles=50, teams=3, **kw):
+    return FormationVecEnv(dict(DEFAULT_ENV, max_cycles=max_cycles, **kw.pop("env_kw", {})), teams=teams, **kw)
+
+
+def zeros(venv):
+    return np.zeros((venv.num_envs,) + venv.action_space.shape, np.float32)
+
+
+def test_spaces_shapes_and_dtypes():
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    venv = adapter(teams=3)
+    assert isinstance(venv, VecEnv)
+    assert venv.num_envs == 9 and venv.n_agents == 3
+    assert venv.observation_space.shape == (venv.core.obs_dim + 8,) and venv.observation_space.dtype == np.float32
+    assert venv.action_space.shape == (2,) and np.all(venv.action_space.low == -1) and np.all(venv.action_space.high == 1)
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (9, venv.observation_space.shape[0]) and obs.dtype == np.float32
+    assert len(venv.reset_infos) == 9
+    obs, rew, done, infos = venv.step(zeros(venv))
+    assert obs.shape == (9, venv.observation_space.shape[0]) and obs.dtype == np.float32
+    assert rew.shape == (9,) and rew.dtype == np.float32 and np.all(rew < 0)
+    assert done.shape == (9,) and done.dtype == bool and not done.any()
+    assert isinstance(infos, list) and len(infos) == 9
+    for inf in infos:
+        assert inf["a_base"].shape == (2,) and inf["a_res"].shape == (2,) and inf["TimeLimit.truncated"] is False
+        assert "terminal_observation" not in inf
+    # rewards per row are the agents' env rewards
+    venv2 = adapter(teams=3, env_kw=dict(team_reward=True))
+    venv2.seed(0)
+    venv2.reset()
+    _, rew2, _, _ = venv2.step(zeros(venv2))
+    np.testing.assert_allclose(rew2.reshape(3, 3), np.repeat(rew.reshape(3, 3).mean(axis=1, keepdims=True), 3, axis=1), rtol=1e-6)
+    # attribute access, SB3 style
+    assert venv.get_attr("render_mode") == [None] * 9
+    assert venv.get_attr("n_agents", indices=[0, 1]) == [3, 3]
+    assert venv.env_is_wrapped(object) == [False] * 9
+    venv.set_attr("reward_scale", 2.0)
+    assert venv.reward_scale == 2.0
+    with pytest.raises(ValueError, match="all rows"):
+        venv.set_attr("reward_scale", 1.0, indices=[0])
+    assert venv.env_method("seed", 5)[0][:3] == [5, 5, 5]
+
+
+def test_alpha_zero_adapter_is_the_baseline_on_the_batch_core():
+    venv = adapter(max_cycles=200, teams=2, alpha=0.0)
+    venv.seed(7)
+    venv.reset()
+    core = make_core(dict(DEFAULT_ENV, max_cycles=200), 2)
+    core.reset(None, [spawn_streams(s) for s in (7, 8)])
+    pol = FixedTimeWMRPolicy(core_env(core))
+    pol.reset()
+    obs = core.observe()
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        a = pol.act(obs.astype(np.float64))
+        _, _, _, infos = venv.step(rng.uniform(-1, 1, size=(6, 2)).astype(np.float32))
+        np.testing.assert_array_equal(np.stack([i["a_base"] for i in infos]), a[..., :2].reshape(6, 2))
+        obs, *_ = core.step(a)
+        np.testing.assert_array_equal(venv.core.observe(), obs)
+
+
+def test_time_limit_truncation_and_terminal_observation():
+    T = 5
+    venv = adapter(max_cycles=T, teams=2)
+    venv.seed(3)
+    venv.reset()
+    for k in range(T - 1):
+        _, _, done, infos = venv.step(zeros(venv))
+        assert not done.any() and not any(i["TimeLimit.truncated"] for i in infos)
+    obs, _, done, infos = venv.step(zeros(venv))
+    assert done.all()
+    assert all(i["TimeLimit.truncated"] is True and "terminal_observation" in i for i in infos)
+    assert np.all(venv.core.steps == 0)  # auto-reset
+    # the terminal observation is the observation of the final state: a longer run of
+    # the same seed returns it (not done) at step T
+    longer = adapter(max_cycles=T + 3, teams=2)
+    longer.seed(3)
+    longer.reset()
+    for _ in range(T):
+        obs_long, _, done_long, _ = longer.step(zeros(longer))
+    assert not done_long.any()
+    term = np.stack([i["terminal_observation"] for i in infos])
+    np.testing.assert_array_equal(term, obs_long)
+    assert term.dtype == np.float32
+    # the returned obs is the first of the next episode (a fresh reset, previous input 0)
+    assert not np.array_equal(obs, term)
+    np.testing.assert_array_equal(obs[:, -2:], 0.0)
+
+
+def test_divergence_is_termination_not_truncation_and_resets_only_that_team():
+    # pure RL with full linear acceleration on team 0 only: it leaves a small divergence
+    # radius in a few steps; team 1 (zero input) stays in
+    venv = adapter(max_cycles=400, teams=2, mode="pure", env_kw=dict(divergence_radius=0.6))
+    venv.seed(0)
+    venv.reset()
+    act = zeros(venv)
+    act[:3, 1] = 1.0
+    for k in range(200):
+        _, _, done, infos = venv.step(act)
+        if done.any():
+            break
+    assert done[:3].all() and not done[3:].any(), k
+    for i in infos[:3]:
+        assert i["TimeLimit.truncated"] is False and i["diverged"] is True and "terminal_observation" in i
+    assert venv.core.steps[0] == 0 and venv.core.steps[1] == k + 1
+
+
+def test_partial_reset_leaves_the_other_teams_exactly_alone():
+    # residual mode, α = 1 and a full residual on team 0 drives it out of a small
+    # radius; team 1 is the baseline and must match an uninterrupted single-team run
+    kw = dict(env_kw=dict(divergence_radius=0.5), alpha=1.0)
+    venv = adapter(max_cycles=400, teams=2, **kw)
+    venv.seed(10)
+    venv.reset()
+    single = adapter(max_cycles=400, teams=1, **kw)
+    single.seed(11)  # team 1 of the pair has seed 10 + 1
+    single.reset()
+    act = zeros(venv)
+    act[:3] = 1.0
+    ended_at = None
+    for k in range(150):
+        obs, _, done, infos = venv.step(act)
+        obs1, _, done1, infos1 = single.step(zeros(single))
+        np.testing.assert_array_equal(obs[3:], obs1, err_msg=f"step {k}")
+        np.testing.assert_array_equal(np.stack([i["a_base"] for i in infos[3:]]), np.stack([i["a_base"] for i in infos1]))
+        assert not done[3:].any() and not done1.any()
+        if ended_at is not None and k == ended_at + 1:
+            # the reset team starts afresh: its episode 1 (SeedSequence([10, 1])) with a new baseline
+            fresh = make_core(dict(DEFAULT_ENV, max_cycles=400, divergence_radius=0.5), 1)
+            fresh.reset(None, [episode_streams(10, 1)])
+            pol = FixedTimeWMRPolicy(core_env(fresh))
+            pol.reset()
+            a0 = pol.act(fresh.observe().astype(np.float64))
+            np.testing.assert_array_equal(np.stack([i["a_base"] for i in infos[:3]]), a0[0, :, :2])
+        if done[:3].any() and ended_at is None:
+            ended_at = k
+            assert all(i["TimeLimit.truncated"] is False for i in infos[:3])
+    assert ended_at is not None and ended_at < 148  # team 0 really diverged (and was reset) meanwhile
+
+
+def test_seeds_reproduce_and_match_the_pettingzoo_env():
+    def run(seed, steps=12, T=5):
+        venv = adapter(max_cycles=T, teams=2)
+        if seed is not None:
+            venv.seed(seed)
+        out = [venv.reset()]
+        rng = np.random.default_rng(1)
+        for _ in range(steps):  # crosses two automatic resets
+            out.append(venv.step(rng.uniform(-1, 1, size=(6, 2)).astype(np.float32))[0])
+        return np.asarray(out), venv
+
+    a, venv = run(4)
+    b, _ = run(4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, run(5)[0])
+    assert not np.array_equal(run(None)[0], run(None)[0])  # unseeded: fresh entropy
+    # episode 0 of team k is the PettingZoo env's reset(seed=seed + k)
+    venv = adapter(max_cycles=5, teams=2)
+    venv.seed(4)
+    venv.reset()
+    for k in range(2):
+        env = wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=5))
+        obs, _ = env.reset(seed=4 + k)
+        np.testing.assert_array_equal(venv.core.observe()[k], np.stack([obs[x] for x in env.possible_agents]))
+    # the seed is used once: a later reset() starts new episodes, a new seed() repeats
+    first = venv.core.observe().copy()
+    venv.reset()
+    assert not np.array_equal(venv.core.observe(), first)
+    venv.seed(4)
+    venv.reset()
+    np.testing.assert_array_equal(venv.core.observe(), first)
+
+
+def test_cost_reward_and_reward_scale():
+    venv = adapter(teams=2, reward="cost", reward_scale=0.5)
+    venv.seed(0)
+    venv.reset()
+    for _ in range(3):
+        _, rew, _, _ = venv.step(zeros(venv))
+    assert rew.shape == (6,) and np.all(np.isfinite(rew)) and np.all(rew < 0)
+    with pytest.raises(ValueError, match="reward"):
+        adapter(reward="bogus")
+
+
+def test_sb3_runs_on_it():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    venv = VecMonitor(adapter(max_cycles=20, teams=2))
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=48, n_epochs=1, policy_kwargs=dict(net_arch=[8]), seed=0, device="cpu")
+    model.learn(200)
+    assert model.num_timesteps >= 200
+    assert len(model.ep_info_buffer) > 0  # episodes ended (truncation) and were logged
+
+
+def test_hmas_family_on_the_same_adapter():
+    from agents.metrics import episode_metrics, rollout
+    from baselines.policies import FixedTimeHMASPolicy
+
+    kw = dict(order=2, dim=2, message_dim=2, max_cycles=20)
+    venv = FormationVecEnv(kw, teams=2, env="hmas", reward="cost")
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (6, venv.core.obs_dim + 8)
+    for _ in range(20):
+        obs, rew, done, infos = venv.step(zeros(venv))
+        assert np.all(np.isfinite(rew))
+    assert done.all() and infos[0]["TimeLimit.truncated"]
+    rows = episode_metrics(rollout(lambda e: FixedTimeHMASPolicy(e), kw, [0, 1], env="hmas"))
+    assert len(rows) == 2 and all(np.isfinite(r["cost"]) for r in rows)
