@@ -241,13 +241,7 @@ class ResidualController:
 
     def _feed_applied_input(self, a_base: np.ndarray, a_final: np.ndarray) -> None:
         """Tell the baseline's observer the input commanded in the end (see the module doc)."""
-        pol = self.baseline
-        obs_ = getattr(pol, "_observer", None) if getattr(pol, "use_observer", False) else None
-        if obs_ is None or getattr(obs_, "sigma", None) is None:
-            return
-        delta = (a_final - a_base) * self.input_scale
-        if np.any(delta):
-            obs_.sigma = obs_.sigma + pol.dt * delta
+        self.baseline.observe_applied(a_final)
 
 
 class ResidualAgent:

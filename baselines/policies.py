@@ -136,8 +136,19 @@ class _DistributedPolicy:
         out[..., : self.input_dim] = a
         if self.message_dim:
             out[..., self.input_dim : self.input_dim + w.shape[-1]] = w
-        self.last.update(u=u, u_applied=u_applied, d_hat=d_hat, message=w)
+        self.last.update(u=u, u_applied=u_applied, d_hat=d_hat, message=w, a=a)
         return out
+
+    def observe_applied(self, a_final: np.ndarray) -> None:
+        """Tell the policy that the normalised input sent this step was ``a_final``
+        (B, N, input_dim) rather than its own proposal (e.g. a learned residual was
+        added).  The observer integrates the input it believes was applied; without this
+        correction d̂ absorbs the difference and the law cancels it in fixed time."""
+        if not self.use_observer or getattr(self._observer, "sigma", None) is None:
+            return
+        delta = (np.asarray(a_final, dtype=np.float64) - self.last["a"]) * self.input_scale
+        if np.any(delta):
+            self._observer.sigma = self._observer.sigma + self.dt * delta
 
     # ------------------------------------------------------------------ helpers
     def _neighbors(self, obs, size):

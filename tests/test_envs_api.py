@@ -213,3 +213,19 @@ def test_import_is_light():
     code = "import sys, ftform_env; bad=[m for m in ('torch','stable_baselines3','matplotlib') if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_joint_view_exposes_the_core_for_baselines():
+    import gymnasium
+
+    from baselines import FixedTimeWMRPolicy
+
+    env = gymnasium.make("ftform/WMRFormation-v0", message_dim=2, max_cycles=5)
+    policy = FixedTimeWMRPolicy(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    n = env.unwrapped.n_agents
+    for _ in range(3):
+        act = policy(obs.reshape(n, -1))
+        obs, *_ = env.step(act.reshape(-1).astype(np.float32))
+    assert env.unwrapped.core is env.unwrapped.parallel.core

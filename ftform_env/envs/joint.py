@@ -30,6 +30,11 @@ class JointFormationEnv(gym.Env):
         self.action_space = spaces.Box(np.tile(a.low, n), np.tile(a.high, n), dtype=np.float32)
         self._act_shape = (n, a.shape[0])
 
+    @property
+    def core(self):
+        """The batch simulation (B = 1) behind the view; scripted baselines are built from it."""
+        return self.parallel.core
+
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         obs, infos = self.parallel.reset_arrays(seed, options)
