@@ -69,7 +69,7 @@ def _cmd_train(args) -> int:
     cfg = train(algo=args.algo, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=args.out,
                 pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
                 hyperparams=dict(args.hp or []), eval_seeds=args.eval_seeds, eval_every=args.eval_every,
-                reward=args.reward, progress=not args.no_progress, command=["ftform", *getattr(args, "argv", [])])
+                reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress, command=["ftform", *getattr(args, "argv", [])])
     best = cfg.get("best_eval") or {}
     print(f"trained {cfg['trained_timesteps']} timesteps in {cfg['wall_time_s']:.1f} s ({cfg['steps_per_s']:.0f} steps/s); "
           f"best eval cost {best.get('cost', float('nan')):.4g} at {best.get('timesteps')} steps"
@@ -99,6 +99,8 @@ def _add_agent_commands(sub) -> None:
     s.add_argument("--teams", type=int, default=None, help="teams K in the adapter (rows = K·N); default 16 PPO, 4 SAC")
     s.add_argument("--alpha", type=float, nargs="+", default=None, help="residual gain, one or one per input (default 0.3)")
     s.add_argument("--reward", choices=["cost", "env"], default="cost", help="comparison-cost density or the env reward")
+    s.add_argument("--tracking-weight", type=float, default=1.0,
+                   help="weight w of the position error in the cost-shaped training reward (1: the density of J)")
     s.add_argument("--eval-seeds", type=int, default=8)
     s.add_argument("--eval-every", type=int, default=None, help="timesteps between evaluations (default timesteps/10)")
     s.add_argument("--env", choices=["wmr", "hmas"], default="wmr")

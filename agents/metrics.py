@@ -218,7 +218,10 @@ def summarize(rows: Sequence[Mapping[str, float]], keys: Sequence[str] = METRIC_
 class CostReward:
     """Per-step, per-agent density of the comparison cost, for ``reward="cost"``::
 
-        r_i = −(‖P_i‖ + λ‖u_i‖² + κ·mean_c (u_ic − ū_ic)²)
+        r_i = −(w·‖P_i‖ + λ‖u_i‖² + κ·mean_c (u_ic − ū_ic)²)
+
+    w = ``tracking_weight`` (1: the density of J itself; > 1 trades smoothness for
+    tracking accuracy in training while J stays the comparison).
 
     ū an exponential moving average of u (time constant ``tau`` = 0.1 s, a causal
     stand-in for the 0.2 s centred average of the chattering index).  The index is an
@@ -228,7 +231,11 @@ class CostReward:
 
     C0 = 0.110
 
-    def __init__(self, batch: int, n: int, input_dim: int, dt: float, horizon: float, tau: float = 0.1):
+    def __init__(self, batch: int, n: int, input_dim: int, dt: float, horizon: float, tau: float = 0.1,
+                 tracking_weight: float = 1.0):
+        if not (math.isfinite(tracking_weight) and tracking_weight > 0):
+            raise ValueError(f"tracking_weight must be finite and > 0, got {tracking_weight!r}")
+        self.tracking_weight = float(tracking_weight)
         self.beta = 1.0 - math.exp(-dt / tau)
         self.kappa = MU_CHATTER / (2.0 * self.C0 * horizon)
         self.ema = np.zeros((batch, n, input_dim))
@@ -247,4 +254,4 @@ class CostReward:
             self.fresh[:] = False
         self.ema = self.ema + self.beta * (u - self.ema)
         dev = np.mean((u - self.ema) ** 2, axis=-1)
-        return -(pos_err + LAMBDA_ENERGY * np.einsum("bni,bni->bn", u, u) + self.kappa * dev)
+        return -(self.tracking_weight * pos_err + LAMBDA_ENERGY * np.einsum("bni,bni->bn", u, u) + self.kappa * dev)

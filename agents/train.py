@@ -206,7 +206,7 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
 def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out="out/train",
           pure_rl: bool = False, teams: Optional[int] = None, alpha=DEFAULT_ALPHA, env: str = "wmr",
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
-          eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0,
+          eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``)."""
     import torch
@@ -221,7 +221,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     env_kwargs = make_env_kwargs(scenario, env, env_overrides)
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
-    venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale)
+    venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
+                           tracking_weight=tracking_weight)
     seeds = [EVAL_SEED_BASE + i for i in range(int(eval_seeds))]
     if eval_every is None:
         eval_every = max(int(timesteps) // 10, venv.num_envs)
@@ -244,6 +245,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "rows": venv.num_envs,
         "reward": reward,
         "reward_scale": reward_scale,
+        "tracking_weight": tracking_weight,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",
         "timesteps": int(timesteps),

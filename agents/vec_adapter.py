@@ -59,7 +59,7 @@ class FormationVecEnv(VecEnv):
 
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
-                 reward_scale: float = 1.0, observer_sees_residual: bool = True):
+                 reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
@@ -83,7 +83,8 @@ class FormationVecEnv(VecEnv):
         self._episode = np.zeros(self.teams, dtype=np.int64)
         self._seeded = False
         self._entropy = np.random.default_rng()
-        self._cost = CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon) if reward == "cost" else None
+        self._cost = (CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon, tracking_weight=tracking_weight)
+                      if reward == "cost" else None)
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
         self.protocol_overflows = 0  # batches ended because the baseline refused a message

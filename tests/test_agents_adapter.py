@@ -230,3 +230,19 @@ def test_hmas_family_on_the_same_adapter():
     assert done.all() and infos[0]["TimeLimit.truncated"]
     rows = episode_metrics(rollout(lambda e: FixedTimeHMASPolicy(e), kw, [0, 1], env="hmas"))
     assert len(rows) == 2 and all(np.isfinite(r["cost"]) for r in rows)
+
+
+def test_cost_reward_tracking_weight_scales_only_the_position_term():
+    import numpy as np
+    import pytest
+
+    from agents.metrics import CostReward, LAMBDA_ENERGY
+
+    pos = np.array([[0.1, 0.2, 0.0]])
+    u = np.array([[[1.0, 0.5], [0.0, 0.0], [2.0, -1.0]]])
+    r1 = CostReward(1, 3, 2, 0.01, 20.0)(pos, u)
+    r4 = CostReward(1, 3, 2, 0.01, 20.0, tracking_weight=4.0)(pos, u)
+    np.testing.assert_allclose(r4 - r1, -3.0 * pos)
+    np.testing.assert_allclose(r1, -(pos + LAMBDA_ENERGY * (u**2).sum(-1)))  # first step: no deviation from the average
+    with pytest.raises(ValueError, match="tracking_weight"):
+        CostReward(1, 3, 2, 0.01, 20.0, tracking_weight=0.0)
