@@ -7,10 +7,12 @@ component by δ_i: the tracking error is q̃_i − q0 with q̃_i = q_i − [δ_i
 """
 from __future__ import annotations
 
+import math
 from typing import Dict
 
 import numpy as np
 
+from . import kernels as _kernels
 from .config import HMASConfig
 from .dynamics import hmas_rhs, rk4
 from .simulation import TeamBatch
@@ -47,6 +49,8 @@ class HMASBatch(TeamBatch):
         self.packet_dim = self.m * self.dim + self.message_dim
         self.leader_packet_dim = self.m * self.dim + self.dim
         self.measured_components = self.m * self.dim
+        self._own_dim = self.m * self.dim
+        self._dist_channels = self.dim
         self._setup_conditions()
 
     def _sensing_vectors(self):
@@ -129,6 +133,46 @@ class HMASBatch(TeamBatch):
             "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
             "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),
         }
+
+    # ------------------------------------------------------------------ compiled path
+    _kernel_names = ("hmas_step", "hmas_observe")
+
+    _kernel_state_names = ("q",)
+
+    def _info_widths(self):
+        return (self.dim, self.m * self.dim, self.dim, self.dim, self.dim, 0, 0)
+
+    def _generic_reference_width(self):
+        return (self.m + 1) * self.dim
+
+    def _kernel_model_params(self, fp, ip):
+        from .references import SinusoidReference, StaticReference
+
+        K, c = _kernels, self.config
+        m, dim = self.m, self.dim
+        fp[K.FP_W0], fp[K.FP_W1], fp[K.FP_W2] = c.w_position, c.w_derivatives, c.w_effort
+        ip[K.IP_ORDER], ip[K.IP_DIM] = m, dim
+        ip[K.IP_OFF_OFFS] = len(fp)
+        fp += self.shift.reshape(-1).tolist()
+        ip[K.IP_OFF_REF] = len(fp)
+        ref, kind = self.reference, type(self.reference)
+        if kind is SinusoidReference:
+            # the factors of SinusoidReference.evaluate, formed as it forms them
+            w = ref.frequency
+            k = np.arange(m + 1)
+            ip[K.IP_REF] = K.REF_SINUSOID
+            fp += [w] + (ref.amplitude * (w ** k)).tolist() + (k * (math.pi / 2)).tolist()
+            fp += ((np.arange(dim) % 2) * (math.pi / 2)).tolist()
+        elif kind is StaticReference:
+            ip[K.IP_REF] = K.REF_STATIC
+        else:
+            ip[K.IP_REF] = K.REF_GENERIC
+
+    def _fill_generic_reference(self, times, t_new):
+        q0, u0 = self.reference.evaluate(t_new, self.m, self.dim)
+        md = self.m * self.dim
+        self._krpar[:, :md] = q0.reshape(self.batch, md)
+        self._krpar[:, md:] = u0
 
     def state(self):
         q0, u0 = self.leader_state()

@@ -11,6 +11,7 @@ from typing import Dict, NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from . import kernels as _kernels
 from .channels import LinkChannel
 from .counter_rng import normal
 
@@ -70,6 +71,11 @@ class TeamBatch:
         self.commanded = np.zeros((self.batch, self.n, self.input_dim))
         self.applied = np.zeros((self.batch, self.n, self.input_dim))
         self.last_action = np.zeros((self.batch, self.n, self.action_dim))
+        self._backend = _kernels.resolve()
+        self._kmod = None  # compiled kernels (ftform_env.kernels_numba) when the backend is numba
+        self._kargs = None
+        self._comm_stale = False  # the compiled step skipped communicate(): materialise on demand
+        self._kobs_valid = False  # the compiled observation kernel reproduces the last step's obs
         # subclasses call self._setup_conditions() once their sizes are known
 
     # ------------------------------------------------------------------ conditions
@@ -90,6 +96,7 @@ class TeamBatch:
         self.bias = None if not np.any(bias_std) else np.zeros((B, N, self.measured_components))
         self._noisy = bool(np.any(self._noise_std))
         self._keys = {k: np.zeros(B, dtype=np.uint64) for k in _KEYS}
+        self._prepare_backend()
 
     def _reset_conditions(self, ids, streams) -> None:
         c = self.config
@@ -155,6 +162,8 @@ class TeamBatch:
         """Run the links for the current step: the leader's broadcast, then the
         followers' packets; stores what each agent holds for its observation.
         ``rows``: only those teams exchange (a partial reset)."""
+        self._comm_stale = False  # rebuilt below (under ideal links for every team)
+        self._kobs_valid = False
         lead = self.leader_packet()  # (B, 1, Lp)
         self.leader_received = self.leader_channel.transmit(self.steps, lead, rows)  # (B, N, Lp)
         own = self.own_block(self.leader_received)
@@ -188,11 +197,12 @@ class TeamBatch:
         raise NotImplementedError
 
     def reset(self, ids: Optional[Sequence[int]], streams, initial_states=None) -> None:
-        """Reset the teams ``ids`` (all when None) with one (init, disturbance) generator
-        pair per team, and optional explicit initial states."""
+        """Reset the teams ``ids`` (all when None) with one :class:`Streams`
+        ``(init, disturbance, conditions)`` per team (see :func:`spawn_streams`), and
+        optional explicit initial states."""
         ids = np.arange(self.batch) if ids is None else np.asarray(ids, dtype=np.int64)
         if len(streams) != len(ids):
-            raise ValueError("one RNG stream pair per reset team is required")
+            raise ValueError("one Streams (init, disturbance, conditions) per reset team is required")
         self._reset_model(ids, streams, initial_states)
         self.t[ids] = 0.0
         self.steps[ids] = 0
@@ -206,6 +216,9 @@ class TeamBatch:
         own = self.own_block(self.leader_channel.transmit(self.steps, lead, ids))
         self.links.reset(ids, self._keys["links"][ids], np.concatenate([own, self.messages], axis=-1))
         self.communicate(ids)
+        if self._kmod is not None:
+            self._pack_disturbance(ids)
+            self._kargs = None  # state arrays may have been (re)allocated
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         a = np.asarray(actions, dtype=np.float64)
@@ -221,6 +234,28 @@ class TeamBatch:
     def step(self, actions: np.ndarray):
         """Advance every team by one control period.  Returns
         ``obs (B,N,O) float32, rewards (B,N), terminated (B,), truncated (B,), infos``."""
+        if self._kmod is not None:
+            a = np.asarray(actions, dtype=np.float64)
+            if a.shape != self._act_shape:
+                self.check_actions(a)  # raises with the shape
+            out = self._step_compiled(a)
+            if out is None:
+                self.check_actions(a)  # raises naming the non-finite action
+            return out
+        return self._step_numpy(actions)
+
+    def _try_step(self, a: np.ndarray):
+        """Step with float64 actions of the right shape; None (nothing changed) when an
+        action is not finite.  The PettingZoo layer uses it to raise its own message."""
+        if self._kmod is not None:
+            return self._step_compiled(a)
+        if not np.isfinite(a).all():
+            return None
+        return self._step_numpy(a)
+
+    def _step_numpy(self, actions: np.ndarray):
+        """The NumPy reference step (``FTFORM_BACKEND=numpy``)."""
+        self._kobs_valid = False
         a = self.check_actions(actions)
         u_norm = np.clip(a[..., : self.input_dim], -1.0, 1.0)
         self.commanded = u_norm * self.input_scale()
@@ -243,7 +278,318 @@ class TeamBatch:
         return self.observe(), rewards, terminated, truncated, self.infos(diverged, -cost)
 
     def observe(self) -> np.ndarray:
+        if self._kobs_valid:
+            obs = np.empty(self._obs_shape, dtype=np.float32)
+            self._kobserve(self._kown, self.messages, self._klp, self.graph_index, self._kip, self._ksi, self._ksf, obs)
+            return obs
         return self._observe().astype(np.float32)
+
+    # ------------------------------------------------------------------ compiled path
+    @property
+    def backend(self) -> str:
+        """``"numba"`` (compiled kernels) or ``"numpy"`` (the reference); settable."""
+        return self._backend
+
+    @backend.setter
+    def backend(self, name: str) -> None:
+        want = _kernels.resolve(name)
+        if want == self._backend:
+            return
+        if self._comm_stale:
+            self._materialize_comm()
+        # The NumPy step rebinds (and may alias) these; the kernels update them in place.
+        for k in ("t", "commanded", "applied", "messages", "graph_index"):
+            setattr(self, k, np.array(getattr(self, k)))
+        if getattr(self, "lagged", None) is not None:
+            self.lagged = np.array(self.lagged)
+        self._backend = want
+        self._prepare_backend()
+        if self._kmod is not None and getattr(self, "_dist", None) is not None:
+            self._pack_disturbance(np.arange(self.batch))
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        for k in ("_kmod", "_kstep", "_kobserve", "_kargs", "_kcall"):
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        self._kargs = None
+        self._kcall = None
+        self._kmod = _kernels.load() if self._backend == "numba" else None
+        if self._kmod is None:
+            if self._backend == "numba":  # unpickled where numba is missing
+                if self._comm_stale:
+                    self._materialize_comm()
+                self._backend = "numpy"
+            self._kobs_valid = False
+        else:
+            self._bind_kernels()
+
+    # Communication products (what ``communicate`` stores).  The compiled step with ideal
+    # links and sensing does not build them; they are derived from the kernel's own
+    # blocks and leader packets when first read.
+    @property
+    def leader_received(self):
+        if self._comm_stale:
+            self._materialize_comm()
+        return self._leader_rx
+
+    @leader_received.setter
+    def leader_received(self, value):
+        self._leader_rx = value
+
+    @property
+    def link_received(self):
+        if self._comm_stale:
+            self._materialize_comm()
+        return self._link_rx
+
+    @link_received.setter
+    def link_received(self, value):
+        self._link_rx = value
+
+    @property
+    def _own(self):
+        if self._comm_stale:
+            self._materialize_comm()
+        return self._own_rx
+
+    @_own.setter
+    def _own(self, value):
+        self._own_rx = value
+
+    def _materialize_comm(self) -> None:
+        """``communicate()``'s products under ideal links (transmit = gather)."""
+        self._comm_stale = False
+        lead = self._klp[:, None, :]
+        self._leader_rx = lead[:, self.leader_channel.src]
+        own = self._kown.copy()
+        self._own_rx = own
+        self._link_rx = np.concatenate([own, self.messages], axis=-1)[:, self.links.src]
+
+    def _bind_kernels(self) -> None:
+        step, obs = self._kernel_names
+        self._kstep = getattr(self._kmod, step)
+        self._kobserve = getattr(self._kmod, obs)
+
+    def _prepare_backend(self) -> None:
+        """Pack the parameters the compiled kernels read (called by ``_setup_conditions``)."""
+        self._kargs = None
+        self._kobs_valid = False
+        self._kmod = _kernels.load() if self._backend == "numba" else None
+        if self._kmod is None:
+            self._backend = "numpy"
+            return
+        self._bind_kernels()
+        B, N = self.batch, self.n
+        self._act_shape = (B, N, self.action_dim)
+        self._obs_shape = (B, N, self.obs_dim)
+        self._fast_obs = bool(self.links.ideal and self.leader_channel.ideal and self.bias is None and not self._noisy)
+        self._kip, self._kfp = self._kernel_params()
+        s = self.schedule
+        self._ksi = np.concatenate([s.slot_edge.reshape(-1), s.src]).astype(np.int64)
+        self._ksf = np.concatenate([s.slot_weight.reshape(-1), s.b.reshape(-1)]).astype(np.float64)
+        self._kown = np.zeros((B, N, self._own_dim))
+        self._klp = np.zeros((B, self.leader_packet_dim))
+        self._kdummy = np.zeros((1, 1, 1))
+        self._kwork = np.zeros(self._kmod.work_size(self._kip, B))
+        generic_ref = self._kip[_kernels.IP_REF] == _kernels.REF_GENERIC
+        self._krpar = np.zeros((B, self._generic_reference_width()) if generic_ref else (1, 1))
+        self._kdpar = None
+        self._kgeneric = bool(self._kip[_kernels.IP_DIST] == _kernels.DIST_GENERIC or generic_ref)
+        if getattr(self, "_dist", None) is not None:
+            self._pack_disturbance(np.arange(B))
+        w = self._info_widths()
+        self._kshapes = ((B, N, w[0]), (B, N, w[1]), (B, N, w[2]), (B, N, self.input_dim), (B, N), B)
+        self._kstate_attr = self._kernel_state_names[0]
+        self._kt_pos = len(self._kernel_state_names)
+        self._kcall = None
+
+    def _kernel_params(self):
+        K = _kernels
+        c, N = self.config, self.n
+        ip = np.zeros(K.IP_SIZE, dtype=np.int64)
+        fp = [0.0] * K.FP_FIXED
+        h = c.dt / c.substeps
+        fp[K.FP_DT] = c.dt
+        fp[K.FP_H] = h
+        fp[K.FP_HH] = 0.5 * h
+        fp[K.FP_H6] = h / 6.0
+        fp[K.FP_R2] = c.divergence_radius**2
+        fp[K.FP_MB] = c.message_bound
+        fp[K.FP_BETA] = 0.0 if self._lag_beta is None else float(self._lag_beta)
+        fp[K.FP_DSCALE] = float(c.mismatch.disturbance_scale)
+        ip[K.IP_N] = N
+        ip[K.IP_K] = self.K
+        ip[K.IP_M] = self.message_dim
+        ip[K.IP_E] = self.schedule.src.size
+        ip[K.IP_S] = c.substeps
+        ip[K.IP_I] = self.input_dim
+        ip[K.IP_LAG] = self._lag_beta is not None
+        ip[K.IP_GAIN] = self.gains is not None
+        ip[K.IP_SAT] = self._saturation is not None
+        ip[K.IP_TEAM] = bool(c.team_reward)
+        ip[K.IP_MAXC] = c.max_cycles
+        ip[K.IP_SW] = self.schedule.switching
+        ip[K.IP_T] = self.schedule.T
+        ip[K.IP_OBS] = self._fast_obs
+        ip[K.IP_O] = self.obs_dim
+        ip[K.IP_PACKET] = self.packet_dim
+        ip[K.IP_LP] = self.leader_packet_dim
+        ip[K.IP_OWN] = self._own_dim
+        ip[K.IP_C] = self._dist_channels
+        ip[K.IP_OFF_SCALE] = len(fp)
+        fp += [float(v) for v in self.input_scale()]
+        ip[K.IP_OFF_SAT] = len(fp)
+        fp += [float(v) for v in (self._saturation if self._saturation is not None else np.zeros(self.input_dim))]
+        ip[K.IP_OFF_PIN] = self.schedule.slot_weight.size
+        ip[K.IP_OFF_SRC] = self.schedule.slot_edge.size
+        # disturbance model
+        from .disturbances import ConstantDisturbance, MultiSineDisturbance, NoDisturbance, SmoothRandomDisturbance
+
+        kind = type(self.disturbance)
+        code = {NoDisturbance: K.DIST_NONE, ConstantDisturbance: K.DIST_CONST, MultiSineDisturbance: K.DIST_MULTISINE,
+                SmoothRandomDisturbance: K.DIST_SMOOTH}.get(kind, K.DIST_GENERIC)
+        ip[K.IP_DIST] = code
+        ip[K.IP_DSCALE] = code != K.DIST_GENERIC and c.mismatch.disturbance_scale != 1.0
+        if code == K.DIST_SMOOTH:
+            fp[K.FP_KNOT] = float(self.disturbance.knot_interval)
+        self._kernel_model_params(fp, ip)
+        return ip, np.asarray(fp, dtype=np.float64)
+
+    def _pack_disturbance(self, ids) -> None:
+        """Copy the disturbance realisation of teams ``ids`` into the kernels' rows."""
+        K = _kernels
+        ip, B, N, C = self._kip, self.batch, self.n, self._dist_channels
+        code = ip[K.IP_DIST]
+        ids = np.asarray(ids, dtype=np.int64)
+        d = self._dist
+        if code == K.DIST_MULTISINE:
+            nk = d["freq"].shape[-1]
+            ip[K.IP_DK] = nk
+            shape = (K.MS_FIELDS * C * nk + 1, B * N)  # rows (field, c, k), columns b·N + i
+        elif code == K.DIST_SMOOTH:
+            nk = d["knots"].shape[-1]
+            ip[K.IP_DK] = nk
+            shape = (B, N * C * nk)
+        elif code == K.DIST_CONST:
+            shape = (B, N * C)
+        elif code == K.DIST_GENERIC:
+            shape = (B, (2 * self.config.substeps + 2) * N * C)
+        else:
+            shape = (B, 1)
+        if self._kdpar is None or self._kdpar.shape != shape:
+            self._kdpar = np.zeros(shape)
+            self._kargs = None
+            ids = np.arange(B)
+        n = ids.size
+        if code == K.DIST_MULTISINE:
+            fr = d["freq"][ids]  # (n, N, C, nk)
+            ang = fr * self._kfp[K.FP_HH]
+            fields = {K.MS_AMP: d["amp"][ids], K.MS_FREQ: fr, K.MS_PHASE: d["phase"][ids],
+                      K.MS_RC: np.cos(ang), K.MS_RS: np.sin(ang), K.MS_S: np.zeros_like(fr), K.MS_C: np.zeros_like(fr)}
+            cols = (ids[:, None] * N + np.arange(N)).reshape(-1)
+            ck = C * nk
+            for f, v in fields.items():
+                self._kdpar[f * ck:(f + 1) * ck, cols] = v.transpose(2, 3, 0, 1).reshape(ck, n * N)
+            self._kdpar[-1, ids] = np.nan  # no cached sin/cos yet
+        elif code == K.DIST_SMOOTH:
+            self._kdpar[ids] = d["knots"][ids].reshape(n, -1)
+        elif code == K.DIST_CONST:
+            self._kdpar[ids] = d["value"][ids].reshape(n, -1)
+
+    def _stage_times(self):
+        """The RK4 stage times of the coming step, as ``dynamics.rk4`` forms them."""
+        c = self.config
+        h = c.dt / c.substeps
+        tt = self.t
+        times = [tt]
+        for _ in range(c.substeps):
+            times.append(tt + 0.5 * h)
+            tt = tt + h
+            times.append(tt)
+        return times
+
+    def _fill_generic_inputs(self) -> None:
+        """Stage inputs of disturbance models / references the kernels do not know
+        (user subclasses): evaluated here, once per distinct stage time."""
+        K = _kernels
+        times = self._stage_times()
+        t_new = self.t + self.config.dt
+        if self._kip[K.IP_DIST] == K.DIST_GENERIC:
+            w = self.n * self._dist_channels
+            for j, tj in enumerate(times + [t_new]):
+                self._kdpar[:, j * w:(j + 1) * w] = self.disturbance_at(tj).reshape(self.batch, w)
+        if self._kip[K.IP_REF] == K.REF_GENERIC:
+            self._fill_generic_reference(times, t_new)
+
+    def _kernel_args(self):
+        self._kcall = None  # re-bound after the next dispatcher call
+        lag = self.lagged if getattr(self, "lagged", None) is not None else self._kdummy
+        gains = self.gains if self.gains is not None else self._kdummy
+        self._kargs = self._kernel_state() + (
+            self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
+            self._switch_at, self._switch_seq, self._kown, self._klp, self._kfp, self._kip, self._ksi, self._ksf,
+            self._kdpar, self._krpar, self._kwork)
+        return self._kargs
+
+    def _step_compiled(self, a: np.ndarray):
+        """One step through the compiled kernel; None (nothing changed) on a non-finite action."""
+        if not (a.flags.c_contiguous and a.flags.aligned):
+            a = np.array(a, order="C")
+        args = self._kargs
+        if args is None or args[0] is not getattr(self, self._kstate_attr) or args[self._kt_pos] is not self.t:
+            args = self._kernel_args()
+        if self._kgeneric:
+            self._fill_generic_inputs()
+        s_te, s_fe, s_d, s_in, s_bn, B = self._kshapes
+        empty = np.empty
+        obs = empty(self._obs_shape, np.float32)
+        rew = empty(s_bn)
+        term = empty(B, np.bool_)
+        trunc = empty(B, np.bool_)
+        te = empty(s_te)
+        fe = empty(s_fe)
+        d = empty(s_d)
+        cmd = empty(s_in)
+        app = empty(s_in)
+        div = empty(s_bn)
+        team = empty(s_bn)
+        call = self._kcall
+        if call is None or not a.flags.writeable:
+            call = self._kstep
+        if call(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
+            return None
+        if self._kcall is None:
+            self._bind_entry_point(a, args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team)
+        self.last_action = a
+        if self._fast_obs:
+            self._comm_stale = True
+            self._kobs_valid = True
+        else:
+            self.communicate()
+            obs = self.observe()
+        return obs, rew, term, trunc, {"tracking_error": te, "formation_error": fe, "disturbance": d, "commanded_input": cmd,
+                                       "applied_input": app, "diverged": div, "team_reward": team}
+
+    def _bind_entry_point(self, *call_args) -> None:
+        """After a dispatcher call: the compiled entry point of exactly these argument
+        types, called directly from then on (it skips numba's per-call type dispatch,
+        ~1 µs of a B = 1 step).  The arguments keep these types: they are this core's
+        own arrays, rebuilt (and re-bound) after every reset, plus fresh outputs and
+        C-contiguous aligned float64 actions (anything else takes the dispatcher)."""
+        disp = self._kstep
+        try:
+            if len(disp.overloads) == 1:
+                (cres,) = disp.overloads.values()
+            else:
+                sig = tuple(disp.typeof_pyval(v) for v in call_args[:1] + tuple(call_args[1]) + call_args[2:])
+                cres = disp.overloads[sig]
+            self._kcall = cres.entry_point
+        except Exception:  # numba internals moved: keep dispatching
+            self._kcall = disp
 
     def _draw_disturbance(self, b: int, rng: np.random.Generator, channels: int) -> None:
         """Draw team b's disturbance realisation from its own stream into ``self._dist``."""
@@ -278,4 +624,28 @@ class TeamBatch:
         raise NotImplementedError
 
     def state(self) -> np.ndarray:
+        raise NotImplementedError
+
+    # compiled-path hooks
+    _kernel_names = ("", "")  # (step kernel, observe kernel) in ftform_env.kernels_numba
+    _own_dim = 0  # width of the own block
+    _dist_channels = 0
+
+    _kernel_state_names = ()  # the model's state attributes, first arguments of the step kernel
+
+    def _kernel_state(self):
+        return tuple(getattr(self, k) for k in self._kernel_state_names)
+
+    def _kernel_model_params(self, fp, ip) -> None:
+        """Append the model's parameters (weights, offsets, reference) to ``fp``/``ip``."""
+        raise NotImplementedError
+
+    def _generic_reference_width(self) -> int:
+        raise NotImplementedError
+
+    def _fill_generic_reference(self, times, t_new) -> None:
+        raise NotImplementedError
+
+    def _info_widths(self):
+        """Trailing width of each info array (0: shape (B, N)), in the infos' key order."""
         raise NotImplementedError

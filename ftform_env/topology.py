@@ -21,11 +21,15 @@ import operator
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Iterable, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+# scipy.sparse is imported where it is used (the Lemma 1 certificate, the sparse
+# matrices): it costs ~0.2 s of ``import ftform_env`` otherwise.
 
 __all__ = ["Topology", "unreachable_followers", "LEMMA1_TOL"]
 
@@ -86,7 +90,7 @@ def unreachable_followers(A, b) -> List[int]:
     return np.flatnonzero(~reached).tolist()
 
 
-def _m_matrix_bound(H: sp.csr_matrix, A: sp.csr_matrix, D: np.ndarray) -> float:
+def _m_matrix_bound(H: "sp.csr_matrix", A: "sp.csr_matrix", D: np.ndarray) -> float:
     """Cheap lower bound on min Re eig(H), or -inf when the certificate is inconclusive.
 
     H = D − A is a Z-matrix, H = sI − P with P ≥ 0.  For any x > 0 with
@@ -95,6 +99,8 @@ def _m_matrix_bound(H: sp.csr_matrix, A: sp.csr_matrix, D: np.ndarray) -> float:
     usual certificate that H is a nonsingular M-matrix; a sparse LU costs far less than
     a dense eigendecomposition once N is in the thousands.
     """
+    import scipy.sparse.linalg as spla
+
     try:
         x = spla.splu(H.tocsc()).solve(np.ones(H.shape[0]))
     except RuntimeError:  # exactly singular factor
@@ -211,12 +217,16 @@ class Topology:
         return _frozen(lam[np.argsort(lam.real, kind="stable")])
 
     @cached_property
-    def _A_sparse(self) -> sp.csr_matrix:
+    def _A_sparse(self) -> "sp.csr_matrix":
+        import scipy.sparse as sp
+
         indptr, indices, weights = self.csr
         return sp.csr_matrix((weights, indices, indptr), shape=(self.n, self.n))
 
     @cached_property
-    def _H_sparse(self) -> sp.csr_matrix:
+    def _H_sparse(self) -> "sp.csr_matrix":
+        import scipy.sparse as sp
+
         return (sp.diags(self.D) - self._A_sparse).tocsr()
 
     # --------------------------------------------------------------- neighbours

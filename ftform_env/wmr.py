@@ -6,10 +6,12 @@ desired slot is the leader translated by δ_i (eq 16): p_i* = p0 + δ_i, heading
 """
 from __future__ import annotations
 
+import math
 from typing import Dict
 
 import numpy as np
 
+from . import kernels as _kernels
 from .config import WMRConfig
 from .dynamics import leader_rhs, rk4, wmr_rhs
 from .simulation import TeamBatch
@@ -179,6 +181,51 @@ class WMRBatch(TeamBatch):
             "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
             "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),
         }
+
+    # ------------------------------------------------------------------ compiled path
+    _kernel_names = ("wmr_step", "wmr_observe")
+    _own_dim = 5
+    _dist_channels = 2
+
+    _kernel_state_names = ("x", "leader")
+
+    def _info_widths(self):
+        return (3, 3, 2, self.input_dim, self.input_dim, 0, 0)
+
+    def _generic_reference_width(self):
+        return 5 * (2 * self.config.substeps + 2)
+
+    def _kernel_model_params(self, fp, ip):
+        from .references import CircleReference, StraightReference, VaryingReference
+
+        K, c = _kernels, self.config
+        fp[K.FP_W0], fp[K.FP_W1], fp[K.FP_W2] = c.w_position, c.w_heading, c.w_effort
+        if self._wheel is not None:
+            vmax, half = self._wheel
+            ip[K.IP_WHEEL] = 1
+            fp[K.FP_VMAX], fp[K.FP_HALF], fp[K.FP_TWOHALF] = vmax, half, 2 * half
+        ip[K.IP_OFF_OFFS] = len(fp)
+        fp += self.offsets.reshape(-1).tolist()
+        ip[K.IP_OFF_REF] = len(fp)
+        ref, kind = self.reference, type(self.reference)
+        if kind is CircleReference:
+            ip[K.IP_REF] = K.REF_CONST
+            fp += [float(ref.omega), float(ref.speed)]
+        elif kind is StraightReference:
+            ip[K.IP_REF] = K.REF_CONST
+            fp += [0.0, float(ref.speed)]
+        elif kind is VaryingReference:
+            ip[K.IP_REF] = K.REF_VARYING
+            wa, wf, va, vf = ref.omega_amp, ref.omega_freq, ref.speed_amp, ref.speed_freq
+            fp += [ref.omega_mean, wa, wf, ref.speed_mean, va, vf, math.pi / 3, wa * wf, -wa * wf * wf, va * vf]
+        else:
+            ip[K.IP_REF] = K.REF_GENERIC
+
+    def _fill_generic_reference(self, times, t_new):
+        for j, tj in enumerate(times + [t_new]):
+            r = self.reference.rates(tj)
+            for k, key in enumerate(REF_KEYS):
+                self._krpar[:, 5 * j + k] = r[key]
 
     def state(self) -> np.ndarray:
         """Global state for centralised critics, (B, 5N + 6): followers' [x, y, θ, ω, v]

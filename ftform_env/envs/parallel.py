@@ -2,6 +2,7 @@
 ``TeamBatch``.  Dict conversion happens here only; the simulation stays batch-first."""
 from __future__ import annotations
 
+import operator
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -35,6 +36,11 @@ class FormationParallelEnv(ParallelEnv):
         act_space = spaces.Box(lo.astype(np.float32), -lo.astype(np.float32), dtype=np.float32)
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}
+        self._act_rows = (1, n) + act_space.shape
+        # x[0, 0], …, x[0, N-1] of a (1, N, k) array in one C call (faster than list(x[0])).
+        # itemgetter of one item returns it bare: for N = 1 ask for it twice (the zip with
+        # the one agent keeps the first).
+        self._rows = operator.itemgetter(*[(0, i) for i in range(n)] if n > 1 else [(0, 0), (0, 0)])
         state_dim = self.core.state().shape[1]
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(state_dim,), dtype=np.float32)
         self._streams = None
@@ -110,6 +116,9 @@ class FormationParallelEnv(ParallelEnv):
         return self._per_agent(obs), self._info_dicts(infos)
 
     def step(self, actions: Dict[str, Any]):
+        fast = self._step_fast(actions)
+        if fast is not None:
+            return fast
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent name, got {type(actions).__name__}")
         unknown = [a for a in actions if a not in self._index]
@@ -136,6 +145,43 @@ class FormationParallelEnv(ParallelEnv):
             {a: term for a in agents},
             {a: trunc for a in agents},
             {a: {k: _info_value(v[i]) for k, v in infos.items()} for a, i in zip(agents, idx)},
+        )
+
+    def _step_fast(self, actions):
+        """The common case in few calls: every agent acts with a finite action of the right
+        shape.  Anything else returns None and ``step`` validates (and raises) as usual.
+
+        Returned arrays are rows of this step's fresh outputs: no two agents share an
+        element, and nothing the env does later writes to them."""
+        agents = self.possible_agents
+        if type(actions) is not dict or len(actions) != len(agents) or len(self.agents) != len(agents):
+            return None
+        try:
+            acts = np.array([[actions[a] for a in agents]], dtype=np.float64)
+        except (KeyError, TypeError, ValueError):
+            return None
+        if acts.shape != self._act_rows:
+            return None
+        out = self.core._try_step(acts)
+        if out is None:  # a non-finite action: let step() name it
+            return None
+        obs, rew, term, trunc, infos = out
+        if self.render_mode is not None:
+            self._record_trail()
+        t = term.tolist()[0]
+        tr = trunc.tolist()[0]
+        if t or tr:
+            self.agents = []
+        # per-agent values: row views of the (1, N, k) arrays, floats of the (1, N) ones
+        rows = self._rows
+        cols = [rows(v) if v.ndim == 3 else v[0].tolist() for v in infos.values()]
+        keys = tuple(infos)
+        return (
+            dict(zip(agents, rows(obs))),
+            dict(zip(agents, rew[0].tolist())),
+            dict.fromkeys(agents, t),
+            dict.fromkeys(agents, tr),
+            {a: dict(zip(keys, vals)) for a, vals in zip(agents, zip(*cols))},
         )
 
     def _per_agent(self, obs):
