@@ -181,6 +181,8 @@ class TeamBatch:
         """(B, N, K, P + 2): in-neighbour packets [block, message], a_ij, age; zero in
         unused slots.  This is the one place where agent i reads another agent."""
         edge, mask, w, _ = self.current_graph()
+        if self.schedule.src.size == 0:  # no follower edges at all (e.g. one follower)
+            return np.zeros((self.batch, self.n, self.K, self.packet_dim + 2))
         rows = np.arange(self.batch)[:, None, None]
         held = self.link_received[rows, edge]
         age = self.links.age[rows, edge]

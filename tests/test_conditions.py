@@ -401,3 +401,15 @@ def test_realistic_ids_in_both_registries(env_id):
         assert penv.config.scenario == "qbot_realistic"
     ideal = gymnasium.make(env_id.replace("Realistic", ""))
     assert ideal.unwrapped.parallel.config.scenario == "ideal"
+
+
+@pytest.mark.parametrize("mod", [wmr_formation_v0, hmas_formation_v0])
+@pytest.mark.parametrize("scenario", ["ideal", "qbot_realistic"])
+def test_a_single_follower_without_edges_works(mod, scenario):
+    env = mod.parallel_env(topology=Topology.chain(1), scenario=scenario)
+    obs, _ = env.reset(seed=0)
+    lay = env.observation_layout
+    for _ in range(5):
+        obs, *_ = env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})
+    row = obs["follower_0"]
+    assert np.all(np.isfinite(row)) and not np.any(row[lay["neighbors"]])  # the empty slot stays zero
