@@ -23,10 +23,25 @@ from typing import Dict, Optional
 import numpy as np
 
 from .fixed_time import FixedTimeObserver, sig, variable_gain_reaching
+from .fixed_time import erf as _erf
 from .params import HMASParams, WMRParams
 from .wmr_transform import check_turning, transformed_state, x5_drift
 
 __all__ = ["FixedTimeHMASPolicy", "FixedTimeWMRPolicy", "LinearConsensusPolicy", "LinearConsensusWMRPolicy"]
+
+
+_KERNELS = None
+_TRIG_NUMPY_MIN = 16  # agents in a batch from which NumPy takes the arctan2
+
+
+def _fast_kernels():
+    """baselines._kernels_numba, imported on first use (it imports numba)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import _kernels_numba
+
+        _KERNELS = _kernels_numba
+    return _KERNELS
 
 
 def _chain_term(e, surface, linear: bool):
@@ -264,6 +279,9 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         super().__init__(env, mode, observer, linear)
         core = self.core
         self.params = params if params is not None else WMRParams.default()
+        from ftform_env import kernels as _kb  # light: imports no numba
+
+        self.backend = _kb.get_backend()
         ref = core.config.reference
         if ref.omega0_min < self.params.omega0_min:
             raise ValueError(
@@ -280,6 +298,116 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         off = np.zeros_like(self._F_over_w0)
         off[..., 1] = self._F_over_w0[..., 1]
         return off
+
+    # ------------------------------------------------------------------ compiled path
+    # ``backend`` is "numba" (one compiled call per act, baselines/_kernels_numba.py) or
+    # "numpy" (the reference array code above); it follows ftform_env.kernels
+    # (FTFORM_BACKEND, set_backend, use) when the policy is built and may be set later.
+    # Both give the same results (tests/test_policy_speed_paths.py: 1e-12).
+    backend: str = "numpy"
+
+    def _fast_setup(self):
+        """Packed parameters of the compiled act, or None where it does not apply."""
+        P, L = self.params, self.layout
+        if self.message_dim == 1:  # the reference fails on it; keep its error
+            return None
+        if len(P.surface_attitude.k) != 2 or len(P.surface_position.k) != 3:
+            return None
+        from ftform_env import kernels as _kb
+
+        if _kb.load() is None:
+            return None
+        K = _fast_kernels()
+        ip = np.zeros(K.I_SIZE, dtype=np.int64)
+        ip[K.I_N], ip[K.I_K] = self.n, self.K
+        ip[K.I_OWN], ip[K.I_REF], ip[K.I_PIN], ip[K.I_NB] = L["own"].start, L["reference"].start, L["pinned"].start, L["neighbors"].start
+        ip[K.I_PER], ip[K.I_LINEAR], ip[K.I_OBS] = L["neighbor_size"], int(self.linear), int(self.use_observer)
+        ip[K.I_DIST] = int(self.mode == "distributed")
+        fp = np.zeros(K.F_SIZE)
+        fp[K.F_W0MIN], fp[K.F_DT] = P.omega0_min, self.dt
+        for ch, op in enumerate(P.observers):
+            fp[K.F_OBS + 7 * ch: K.F_OBS + 7 * ch + 7] = [op.l1, op.l2, op.l3, op.eps, op.gamma1, op.gamma2, op.gamma3]
+        sa, sp = P.surface_attitude, P.surface_position
+        fp[K.F_SA_K:K.F_SA_K + 2], fp[K.F_SA_P:K.F_SA_P + 2], fp[K.F_SA_Q:K.F_SA_Q + 2] = sa.k, sa.p, sa.q
+        fp[K.F_SP_K:K.F_SP_K + 3], fp[K.F_SP_P:K.F_SP_P + 3], fp[K.F_SP_Q:K.F_SP_Q + 3] = sp.k, sp.p, sp.q
+        for o, rp in ((K.F_RA, P.reaching_attitude), (K.F_RP, P.reaching_position)):
+            fp[o:o + 7] = [rp.a1, rp.a2, rp.a3, rp.b1, rp.b2, rp.b3, rp.rho]
+        fp[K.F_SCALE:K.F_SCALE + 2] = self.input_scale[:2]
+        return ip, fp, np.empty((1, 1, 2))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.backend != "numba":
+            return super().act(obs)
+        key = (self.params, self.mode, self.use_observer, self.linear, self.dt, self.message_dim)
+        cached = self.__dict__.get("_fast")
+        if cached is None or cached[0] is not key[0] or cached[1:-1] != key[1:]:
+            cached = self._fast = key + (self._fast_setup(),)
+        fast = cached[-1]
+        if fast is None or obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout["size"]):
+            return super().act(obs)  # the reference path (and its error messages)
+        ip, fp, dummy = fast
+        K = _fast_kernels()
+        obs = np.ascontiguousarray(obs, dtype=np.float64)
+        B, n = obs.shape[0], self.n
+        if B == 0:
+            return super().act(obs)
+        e = np.empty
+        X, E, T, Z = e((B, n, 18)), e((B, n, 18)), e((B, n, 4)), e((B, n, 2))
+        Fw, e12, e345, s, xs = e((B, n)), e((B, n, 2)), e((B, n, 3)), e((B, n, 2)), e((B, n, 5))
+        # (state set up as the reference does; wmr_geom checks the observation before it
+        # changes anything and the reference path then raises its own error)
+        new_state = self._state is None or self._state["B"] != B
+        st = {"B": B} if new_state else self._state
+        fresh = np.ones(B, dtype=bool) if new_state else self._fresh
+        if "I1" not in st:
+            st["I1"], st["I2"] = np.zeros((B, n)), np.zeros((B, n))
+        new_obs = self.use_observer and (fresh.all() or not hasattr(self, "_observer"))
+        if not self.use_observer:
+            sigma = dummy
+        elif new_obs:
+            o = self.layout["own"].start
+            sigma = obs[..., o + 3:o + 5].copy()
+        else:
+            sigma = self._observer.sigma
+            if sigma.dtype != np.float64 or not sigma.flags.c_contiguous or sigma.shape != (B, n, 2):
+                sigma = self._observer.sigma = np.ascontiguousarray(np.broadcast_to(sigma, (B, n, 2)), dtype=np.float64)
+        I1, I2 = st["I1"], st["I2"]
+        if B * n >= _TRIG_NUMPY_MIN:  # θ0 by NumPy's arctan2 over the batch (SIMD)
+            rf = self.layout["reference"].start
+            TH0, have_th0 = np.arctan2(obs[..., rf + 1], obs[..., rf]), True
+        else:  # small batches: libm atan2 in the kernel
+            TH0, have_th0 = Fw, False
+        if K.wmr_geom(obs, fresh, sigma, I1, I2, ip, fp, X, E, T, Z, Fw, e12, e345, s, xs, TH0, have_th0):
+            return super().act(obs)  # raises the reference's error (nothing was changed)
+        if new_state:
+            self._state, self._fresh = st, fresh
+        if new_obs:
+            self._observer = FixedTimeObserver(self.params.observers, dt=self.dt)
+            self._observer.sigma = sigma
+        PW = np.power(X, E)
+        ERF = _erf(T[..., :2]) if self.use_observer else T[..., :2]
+        EX = np.exp(T[..., 2:])
+        r, d_hat, g = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
+        w, out = e((B, n, 2)), e((B, n, self.input_dim + self.message_dim))
+        u, ua, a = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
+        if self.mode == "distributed":
+            mx = K.wmr_finish(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g, Fw, sigma, I1, I2, fresh, w, out, u, ua, a)
+        else:
+            K.wmr_laws(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g)
+            N, c = n, 2
+            sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
+            w[...] = sol.reshape(N, B, c).transpose(1, 0, 2)
+            K.wmr_post(ip, fp, w, d_hat, Fw, g, sigma, I1, I2, out, u, ua, a)
+            fresh[:] = False
+            mx = 0.0
+        self.last.update(e_attitude=e12, e_position=e345, s=s, xs=xs)
+        if self.mode == "distributed" and mx > self.core.config.message_bound:
+            raise ValueError(
+                f"protocol message |u + d̂| = {mx:.3g} exceeds the env's message_bound = "
+                f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
+            )
+        self.last.update(u=u, u_applied=ua, d_hat=d_hat, message=w, a=a)
+        return out
 
     def _xs(self, block, th0, rates):
         """Transformed state x1..x5 from an agent block [P_x, P_y, θ−θ0, ω, v]."""
