@@ -56,6 +56,8 @@ from typing import Any, Callable, Dict, Optional, Sequence, Union
 
 import numpy as np
 
+from baselines.interface import dispatch
+
 from .common import core_env, core_of, family
 
 __all__ = [
@@ -274,14 +276,7 @@ class ResidualAgent:
         self.controller.reset(ids=ids)
 
     def __call__(self, observations):
-        if isinstance(observations, dict):
-            obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in self.agents])[None]
-            act = self.act(obs)[0]
-            return {a: act[i] for i, a in enumerate(self.agents)}
-        obs = np.asarray(observations, dtype=np.float64)
-        squeeze = obs.ndim == 2
-        act = self.act(obs[None] if squeeze else obs)
-        return act[0] if squeeze else act
+        return dispatch(self.act, self.agents, observations)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(B, N, O) observations → (B, N, A) actions."""

@@ -24,6 +24,7 @@ import numpy as np
 
 from .fixed_time import FixedTimeObserver, sig, variable_gain_reaching
 from .fixed_time import erf as _erf
+from .interface import dispatch
 from .params import HMASParams, WMRParams
 from .wmr_transform import check_turning, transformed_state, x5_drift
 
@@ -110,14 +111,7 @@ class _DistributedPolicy:
             self._fresh[np.asarray(ids)] = True
 
     def __call__(self, observations):
-        if isinstance(observations, dict):
-            obs = np.stack([np.asarray(observations[a], dtype=np.float64) for a in self.agents])[None]
-            act = self.act(obs)[0]
-            return {a: act[i] for i, a in enumerate(self.agents)}
-        obs = np.asarray(observations, dtype=np.float64)
-        squeeze = obs.ndim == 2
-        act = self.act(obs[None] if squeeze else obs)
-        return act[0] if squeeze else act
+        return dispatch(self.act, self.agents, observations)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages)."""

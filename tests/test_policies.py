@@ -11,8 +11,6 @@ long loops drive ``env.core`` (a ``TeamBatch``) with arrays to skip dict convers
 from __future__ import annotations
 
 import dataclasses
-import re
-import warnings
 
 import numpy as np
 import pytest
@@ -25,10 +23,7 @@ from ftform_env.wmr import WMRBatch
 from baselines.fixed_time import sig, variable_gain_reaching
 from baselines.params import (
     HMASParams,
-    ObserverParams,
     ParamsWarning,
-    ReachingParams,
-    SurfaceParams,
     WMRParams,
     paper_printed_wmr_params,
 )
