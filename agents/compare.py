@@ -128,7 +128,37 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
     (out / "compare.md").write_text(markdown(doc) + "\n")
     if plots:
         doc["figures"] = _plots(out, t_axis, curves, trajs, results, scen)
+        learned = [(lab, f) for lab, path, f in policies if path is not None]
+        if learned:
+            best = min(learned, key=lambda lf: results[lf[0]]["summary"]["cost"]["mean"])
+            doc["figures"].append(animate(env_kwargs, [("fixed-time", policies[0][2]), best], seed_list[0],
+                                          out / "formation_fixed_time_vs_best.gif", env=env))
     return doc
+
+
+def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int, path, env: str = "wmr",
+            every: int = 20, fps: float = 10) -> str:
+    """Side-by-side GIF (left to right in the order of ``policies``, (label, factory)
+    pairs) of one episode on ``seed`` in the PettingZoo env, a frame every ``every`` steps."""
+    from baselines.figures import save_gif
+    from ftform_env import hmas_formation_v0, wmr_formation_v0
+
+    module = wmr_formation_v0 if env == "wmr" else hmas_formation_v0
+    strips = []
+    for _, factory in policies:
+        penv = module.parallel_env(render_mode="rgb_array", **env_kwargs)
+        policy = factory(penv)
+        obs, _ = penv.reset(seed=seed)
+        policy.reset(seed=seed)
+        frames, k = [penv.render()], 0
+        while penv.agents:
+            obs, *_ = penv.step(policy(obs))
+            k += 1
+            if k % every == 0:
+                frames.append(penv.render())
+        strips.append(np.asarray(frames))
+    n = min(len(f) for f in strips)
+    return save_gif(np.concatenate([f[:n] for f in strips], axis=2), path, fps=fps)
 
 
 def verdict(results: Mapping[str, Any], scenario: str) -> str:

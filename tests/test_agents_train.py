@@ -181,6 +181,8 @@ def test_compare_smoke(tmp_path, ppo_run):
     assert "| fixed-time |" in md and "**Verdict.** ideal:" in md
     for name in ("error_curves.png", "trajectories.png", "cost.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    gif = (out / "formation_fixed_time_vs_best.gif").read_bytes()
+    assert gif[:6] == b"GIF89a" and len(gif) > 1000
     # a checkpoint of another env is refused unless asked for
     with pytest.raises(CheckpointError, match="--cross-env"):
         main(["compare", "--out", str(out), "--seeds", "1", "--no-progress", "--no-plots",
