@@ -78,11 +78,8 @@ class _DistributedPolicy:
         self.core = core
         self.mode, self.use_observer, self.linear = mode, bool(observer), bool(linear)
         self.n, self.dt = core.n, core.config.dt
-        topo = core.topology
-        self.weights = np.asarray(topo.neighbor_weights, dtype=np.float64)  # (N, K): a_ij of row i
-        self.b = np.asarray(topo.b, dtype=np.float64)
-        self.D = np.asarray(topo.D, dtype=np.float64)
-        self.H = np.asarray(topo.H, dtype=np.float64)
+        # a_ij and b_i come with each observation; H only serves the centralised reference
+        self.H = np.asarray(core.topology.H, dtype=np.float64)
         self.K = core.K
         self.layout = core.layout
         self.message_dim = core.message_dim

@@ -318,12 +318,9 @@ def _merge(name: str, base, override):
     if isinstance(override, cls):
         return override
     if isinstance(override, dict):
+        # the scenario's values, overridden field by field (unknown keys rejected with hints)
         start = {} if base is None else {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
-        unknown = set(override) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            build_dataclass(cls, override, name)  # raises with did-you-mean hints
-        start.update(override)
-        return build_dataclass(cls, start, name)
+        return build_dataclass(cls, {**start, **override}, name)
     raise TypeError(f"{name} must be a {cls.__name__}, a dict of its fields or None, got {type(override).__name__}")
 
 
@@ -378,13 +375,3 @@ def check_hmas_reference_feasible(config) -> None:
             "the formation cannot be tracked exactly",
             stacklevel=4,
         )
-
-
-def describe(config) -> str:
-    parts = [f"scenario={config.scenario}"]
-    for name in _TYPES:
-        v = getattr(config, name)
-        if v is not None and not getattr(v, "ideal", False):
-            parts.append(f"{name}={v}")
-    return ", ".join(parts)
-

@@ -89,6 +89,7 @@ class TeamBatch:
         self.leader_channel = LinkChannel(c.leader_link, B, np.zeros(N, dtype=np.int64), self.leader_packet_dim, force_general)
         act = c.actuators
         self._lag_beta = None if act.lag == 0 else 1.0 - np.exp(-c.dt / act.lag)
+        self.lagged = None if self._lag_beta is None else np.zeros((B, N, self.input_dim))
         self._saturation = act.saturation_vector(self.input_dim)
         self.gains = None if c.mismatch.gain_error == 0 else np.ones((B, N, self.input_dim))
         self._noise_std, bias_std = self._sensing_vectors()
@@ -116,10 +117,7 @@ class TeamBatch:
                 self._switch_at[b, : at.size] = at
                 self._switch_seq[b, : seq.size] = seq
         self.graph_index[ids] = self._switch_seq[ids, 0]
-        self.lagged = getattr(self, "lagged", None)
-        if self._lag_beta is not None:
-            if self.lagged is None:
-                self.lagged = np.zeros((self.batch, self.n, self.input_dim))
+        if self.lagged is not None:
             self.lagged[ids] = 0.0
 
     def _sensing_vectors(self):
@@ -529,7 +527,7 @@ class TeamBatch:
 
     def _kernel_args(self):
         self._kcall = None  # re-bound after the next dispatcher call
-        lag = self.lagged if getattr(self, "lagged", None) is not None else self._kdummy
+        lag = self.lagged if self.lagged is not None else self._kdummy
         gains = self.gains if self.gains is not None else self._kdummy
         self._kargs = self._kernel_state() + (
             self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
