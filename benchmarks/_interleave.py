@@ -193,6 +193,39 @@ def timed_rate(fn: Callable[[], None], count: float) -> float:
     return count / (time.perf_counter() - t0)
 
 
+def core_step_timer(core, steps: int) -> Callable[[], float]:
+    """A ``measure()`` for a batch core: reset every team to fresh seeds, then return
+    µs per agent-step over ``steps`` zero-action steps."""
+    from ftform_env.simulation import spawn_streams
+
+    import numpy as np
+
+    B = core.batch
+    a = np.zeros((B, core.n, core.action_dim))
+    seed = [0]
+
+    def measure() -> float:
+        core.reset(None, [spawn_streams(seed[0] * B + k) for k in range(B)])
+        seed[0] += 1
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            core.step(a)
+        return 1e6 * (time.perf_counter() - t0) / (steps * B * core.n)
+
+    return measure
+
+
+def vmas_simple_spread(num_envs: int, n_agents: int = 3):
+    """The VMAS peer: ``simple_spread`` on the CPU with one torch thread, reset, and a
+    list of zero actions; returns ``(env, actions)``."""
+    torch = peer_import("torch")
+    torch.set_num_threads(1)
+    vmas = peer_import("vmas")
+    env = vmas.make_env("simple_spread", num_envs=num_envs, device="cpu", n_agents=n_agents, continuous_actions=True, seed=0)
+    env.reset()
+    return env, [torch.zeros(num_envs, env.get_agent_action_size(ag)) for ag in env.agents]
+
+
 def machine_info() -> dict:
     import numpy
 

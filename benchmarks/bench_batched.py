@@ -13,7 +13,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, run, single_thread, vmas_simple_spread  # noqa: E402
 
 single_thread()
 
@@ -62,12 +62,7 @@ def vector_case(B, steps):
 
 def vmas_case(B, steps):
     def setup():
-        torch = peer_import("torch")
-        torch.set_num_threads(1)
-        vmas = peer_import("vmas")
-        env = vmas.make_env("simple_spread", num_envs=B, device="cpu", n_agents=N, continuous_actions=True, seed=0)
-        env.reset()
-        acts = [torch.zeros(B, env.get_agent_action_size(ag)) for ag in env.agents]
+        env, acts = vmas_simple_spread(B, N)
         return lambda: _rate(lambda: env.step(acts), steps, B * N)
 
     return Case(f"VMAS simple_spread B={B} (cpu, 1 thread)", setup, "agent-steps/s")

@@ -15,7 +15,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_timer, run, single_thread  # noqa: E402
 
 single_thread()
 
@@ -41,22 +41,9 @@ def core_case(n, B, budget, topo):
 
     def setup():
         from ftform_env.config import WMRConfig
-        from ftform_env.simulation import spawn_streams
         from ftform_env.wmr import WMRBatch
 
-        core = WMRBatch(WMRConfig.from_options(topology=topo), batch=B)
-        a = np.zeros((B, core.n, core.action_dim))
-        seed = [0]
-
-        def measure():
-            core.reset(None, [spawn_streams(seed[0] * B + k) for k in range(B)])
-            seed[0] += 1
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                core.step(a)
-            return 1e6 * (time.perf_counter() - t0) / (steps * B * core.n)
-
-        return measure
+        return core_step_timer(WMRBatch(WMRConfig.from_options(topology=topo), batch=B), steps)
 
     return Case(f"core WMRBatch.step N={n} B={B}", setup, "µs per agent-step", higher_is_better=False, note=f"{steps} steps/run")
 

@@ -16,13 +16,12 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, base_parser, machine_info, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, base_parser, core_step_timer, machine_info, run, single_thread, vmas_simple_spread  # noqa: E402
 
 single_thread()
 
 import time  # noqa: E402
 
-import numpy as np  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BUDGET = 60_000  # agent-steps per measured run (clamped to 3 … 300 steps)
@@ -44,25 +43,13 @@ def core_case(backend, B, n, budget):
     def setup():
         from ftform_env import kernels
         from ftform_env.config import WMRConfig
-        from ftform_env.simulation import spawn_streams
         from ftform_env.wmr import WMRBatch
 
         with kernels.use(backend):
             core = WMRBatch(WMRConfig.from_options(topology=_topology(n)), batch=B)
         if core.backend != backend:
             raise RuntimeError(f"backend {backend} not available")
-        a = np.zeros((B, core.n, core.action_dim))
-        seed = [0]
-
-        def measure():
-            core.reset(None, [spawn_streams(seed[0] * B + k) for k in range(B)])
-            seed[0] += 1
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                core.step(a)
-            return 1e6 * (time.perf_counter() - t0) / (steps * B * n)
-
-        return measure
+        return core_step_timer(core, steps)
 
     return Case(f"{backend} B={B} N={n}", setup, "µs per agent-step", higher_is_better=False)
 
@@ -71,12 +58,7 @@ def vmas_case(B, budget, n=3):
     steps = _steps(B * n, budget)
 
     def setup():
-        torch = peer_import("torch")
-        torch.set_num_threads(1)
-        vmas = peer_import("vmas")
-        env = vmas.make_env("simple_spread", num_envs=B, device="cpu", n_agents=n, continuous_actions=True, seed=0)
-        env.reset()
-        acts = [torch.zeros(B, env.get_agent_action_size(ag)) for ag in env.agents]
+        env, acts = vmas_simple_spread(B, n)
 
         def measure():
             t0 = time.perf_counter()
