@@ -94,7 +94,7 @@ def batch_rollout(policy_cls, seeds: Iterable[int], env_options: Optional[dict] 
     last = np.where(over.any(axis=0), steps - np.argmax(over[::-1], axis=0), -1)
     settle = np.where(last < 0, 0.0, np.where(last >= steps, np.inf, t[np.minimum(last + 1, steps)]))
     late = t >= t[-1] - residual_window
-    chat = np.array([chattering_index(us[:, b], dt).mean() for b in range(B)])
+    chat = chattering_index(us, dt).mean(axis=(1, 2))  # (B,): mean over agents and inputs
     return {
         "settling_time_s": settle,
         "residual_error_m": err[late].max(axis=0),
