@@ -101,9 +101,13 @@ def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
 
 def make_env_kwargs(scenario: str = "ideal", env: str = "wmr", overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
     """DEFAULT_ENV (WMR) + the scenario's options + explicit overrides (in that order)."""
-    kw: Dict[str, Any] = dict(DEFAULT_ENV) if env == "wmr" else dict(message_dim=2)
+    kw: Dict[str, Any] = dict(DEFAULT_ENV) if env == "wmr" else {}
     kw.update(scenario_kwargs(scenario, env))
     kw.update(dict(overrides or {}))
+    if env != "wmr" and "message_dim" not in kw:  # the baseline's leader-estimate messages
+        from baselines.policies import FixedTimeHMASPolicy
+
+        kw["message_dim"] = FixedTimeHMASPolicy.message_dim_for(int(kw.get("order", 3)), int(kw.get("dim", 2)))
     check_json_kwargs(kw)
     return kw
 

@@ -31,27 +31,66 @@ def _dump(path: Path, obj) -> None:
     path.write_text(json.dumps(clean(obj), indent=2) + "\n")
 
 
+def _gain_set(name: str):
+    from .params import WMRParams
+
+    return {"default": WMRParams.default, "alternate": WMRParams.alternate}[name]()
+
+
 def _cmd_paper(args) -> int:
-    from .experiments import run_wmr, wmr_metrics
+    import functools
+
+    import numpy as np
+
+    from .experiments import rho_condition, run_wmr, wmr_metrics
     from .figures import plot_all, save_gif
+    from .policies import FixedTimeWMRPolicy
+    from .studies import wmr_limits_study
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at {1 / args.dt:g} Hz")
-    r = run_wmr(seed=args.seed, duration=args.duration, dt=args.dt, frames_every=0 if args.no_gif else 10)
+    params = _gain_set(args.gain_set)
+    print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at {1 / args.dt:g} Hz, "
+          f"mode={args.mode}, gains={args.gain_set}")
+    runs = {}
+    for mode in dict.fromkeys((args.mode, "centralized")):
+        fac = functools.partial(FixedTimeWMRPolicy, mode=mode, params=params)
+        runs[mode] = run_wmr(fac, seed=args.seed, duration=args.duration, dt=args.dt,
+                             frames_every=0 if (args.no_gif or mode != args.mode) else 10)
+    r = runs[args.mode]
     m = wmr_metrics(r)
-    m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, wall_time_s=time.perf_counter() - t0)
+    m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, mode=args.mode, gain_set=args.gain_set)
+    h_norm = 1.0 if args.mode == "distributed" else float(np.linalg.norm(_paper_H(), 2))
+    rp = (params.reaching_attitude.rho, params.reaching_position.rho)
+    m["rho_condition"] = rho_condition(r, rp, h_norm, after=min(8.0, args.duration / 2))
+    exact = wmr_metrics(runs["centralized"])
+    late = r["t"][:-1] >= r["t"][-1] - 10.0
+    du = r["u"][late] - runs["centralized"]["u"][late]
+    m["centralized_closure"] = exact
+    m["input_difference_to_centralized_rms"] = [float(v) for v in np.sqrt(np.mean(du**2, axis=(0, 1)))]
+    print("  QBot 2e limits from the corners of the ±0.5 m, ±1 rad box (512 teams) …")
+    m["box_corners"] = wmr_limits_study(params, mode=args.mode)
+    m["wall_time_s"] = time.perf_counter() - t0
     _dump(out / "metrics.json", m)
     paths = plot_all(r, out)
     if not args.no_gif:
         save_gif(r["frames"], out / "formation.gif", fps=10)
         paths.append(out / "formation.gif")
     for k in ("settling_time_s", "residual_position_error_max_m", "observer_rms_error_ratio_angular",
-              "observer_rms_error_ratio_linear", "peak_speed_m_s", "chattering_angular_rad_s2"):
-        print(f"  {k:36s} {m[k]:.4g}")
+              "observer_rms_error_ratio_linear", "peak_angular_accel_rad_s2", "peak_linear_accel_m_s2", "peak_speed_m_s",
+              "chattering_angular_rad_s2", "chattering_linear_m_s2", "period3_amplitude_angular_rad_s2",
+              "period3_amplitude_linear_m_s2"):
+        print(f"  {k:36s} {m[k]:.4g}   (centralized {exact[k]:.4g})")
+    print(f"  box corners within QBot limits: {m['box_corners']['within_qbot_limits']}")
     print(f"wrote {out / 'metrics.json'} and {len(paths)} figures to {out}")
     return 0 if not m["diverged"] else 1
+
+
+def _paper_H():
+    from ftform_env import Topology
+
+    return Topology.paper().H
 
 
 def _cmd_fixed_time(args) -> int:
@@ -61,7 +100,8 @@ def _cmd_fixed_time(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     scales = [10.0**k for k in range(args.max_decade + 1)]
-    res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode, progress=_progress)
+    res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode,
+                           gain_set=args.gain_set, relaxation=args.relaxation, progress=_progress)
     _dump(out / "fixed_time.json", res)
     lines = ["| m | scale | fixed-time settling [s] | linear settling [s] | fixed-time reaching of s [s] | Theorem 2 bound [s] |",
              "|---|---|---|---|---|---|"]
@@ -75,7 +115,7 @@ def _cmd_fixed_time(args) -> int:
             series[f"{name}, m={m}"] = [rows[(name, s)]["settling_time_s"] for s in scales]
     (out / "fixed_time.md").write_text("\n".join(lines) + "\n")
     plot_lines(scales, series, out / "fixed_time_settling.png", xlabel="initial error scale", ylabel="settling time of ||e|| < 0.01 [s]",
-               title=f"Fixed-time vs linear ({res['n_followers']}-ring, 1 pinned, {args.mode})", logx=True)
+               title=f"Fixed-time vs linear ({res['n_followers']}-ring, 1 pinned, {args.mode}, {args.gain_set} gains)", logx=True)
     print("\n".join(lines))
     return 0
 
@@ -149,13 +189,21 @@ def add_commands(sub) -> None:
     s.add_argument("--duration", type=float, default=30.0)
     s.add_argument("--dt", type=float, default=0.01)
     s.add_argument("--no-gif", action="store_true")
+    s.add_argument("--mode", choices=["distributed", "jacobi", "centralized"], default="distributed",
+                   help="closure of the protocol's loop (the centralized closure is always run beside it)")
+    s.add_argument("--gain-set", choices=["default", "alternate"], default="default",
+                   help="WMRParams.default() or WMRParams.alternate()")
     s.set_defaults(func=_cmd_paper)
     s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear")
     s.add_argument("--out", default="out/fixed_time")
     s.add_argument("--orders", type=int, nargs="+", default=[2, 3])
     s.add_argument("--max-decade", type=int, default=6)
     s.add_argument("--duration", type=float, default=60.0)
-    s.add_argument("--mode", choices=["centralized", "distributed"], default="centralized")
+    s.add_argument("--mode", choices=["distributed", "jacobi", "centralized"], default="distributed",
+                   help="closure of the protocol's loop; one message exchange per control step")
+    s.add_argument("--gain-set", choices=["default", "alternate"], default="default",
+                   help="surface poles at -1.5 (default) or -1.0 (alternate)")
+    s.add_argument("--relaxation", type=float, default=1.0, help="relaxation of the jacobi closure, in (0, 1]")
     s.set_defaults(func=_cmd_fixed_time)
     s = sub.add_parser("control-rate", help="the WMR experiment at several control rates")
     s.add_argument("--out", default="out/control_rate")

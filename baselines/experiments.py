@@ -12,13 +12,17 @@ from ftform_env import wmr_formation_v0
 
 from .policies import FixedTimeWMRPolicy
 
-__all__ = ["PAPER_SETUP", "run_wmr", "wmr_metrics", "settling_time", "chattering_index"]
+__all__ = ["PAPER_SETUP", "QBOT_LIMITS", "run_wmr", "wmr_metrics", "settling_time", "chattering_index",
+           "period3_amplitude", "rho_condition"]
 
 #: The experiment of §5: 3 followers on the paper graph, equilateral triangle, circle of
 #: radius 0.4 m (0.15 m/s), bounded multi-sine disturbances, irregular initial triangle.
 PAPER_SETUP = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
 
 TOL = 0.01  # m / rad, the settling threshold of the targets
+
+#: What a QBot 2e can execute (docs/conditions.md): |u1| rad/s², |u2| m/s², |v| m/s.
+QBOT_LIMITS = {"angular_accel": 4.0, "linear_accel": 2.0, "speed": 0.7}
 
 
 def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, duration: float = 30.0, dt: float = 0.01,
@@ -37,7 +41,7 @@ def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, durati
     obs, info = env.reset(seed=seed)
     policy.reset(seed=seed)
     core = env.core
-    rec = {k: [] for k in ("t", "pose", "leader", "slots", "tracking_error", "u", "d", "d_hat", "s")}
+    rec = {k: [] for k in ("t", "pose", "leader", "slots", "tracking_error", "u", "d", "d_hat", "s", "omega0")}
     frames = []
 
     def snap(info):
@@ -57,6 +61,7 @@ def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, durati
         rec["d_hat"].append(policy.last["d_hat"][0].copy())
         rec["s"].append(policy.last["s"][0].copy())
         rec["d"].append(d_now)
+        rec["omega0"].append(float(core.reference_rates()["omega0"][0]))
         obs, rew, term, trunc, info = env.step(act)
         diverged = diverged or any(term.values())
         snap(info)
@@ -91,13 +96,42 @@ def chattering_index(u: np.ndarray, dt: float, window: float = 0.2) -> np.ndarra
     return np.sqrt(np.mean(diff**2, axis=0)).reshape(u.shape[1:])
 
 
+def period3_amplitude(u: np.ndarray) -> np.ndarray:
+    """Amplitude of the period-3-step component of u (T, …), per component:
+    ``2 |mean_k u_k e^{-2πik/3}|`` (a pure ``A cos(2πk/3 + φ)`` gives A)."""
+    flat = u.reshape(len(u), -1)
+    T = len(flat) - len(flat) % 3  # whole periods only, so a constant has no component
+    ph = np.exp(-2j * np.pi * np.arange(T) / 3.0)
+    return (2.0 * np.abs(ph @ flat[:T]) / max(T, 1)).reshape(u.shape[1:])
+
+
+def rho_condition(r: Dict[str, np.ndarray], rho: tuple, h_norm: float = 1.0, after: float = 8.0) -> Dict[str, float]:
+    """Fraction of steps after ``after`` s that violate the sufficient sign-gain condition
+    of Theorem 2 for the WMR laws, per agent: ρ1 ≥ ‖H‖|d̃_i1| (23) and
+    ρ2 ≥ |ω0|‖H‖|d̃_i2| (26), d̃ = d − d̂; and the largest gains the run needed.
+    ``h_norm`` is ‖H‖ (1 for the law on H = I of the distributed mode)."""
+    t = r["t"][:-1]
+    mask = t >= after
+    dtil = np.abs(r["d"][mask] - r["d_hat"][mask])  # (T, N, 2)
+    w0 = np.abs(np.asarray(r["omega0"])[mask])[:, None]
+    need1 = h_norm * dtil[..., 0]
+    need2 = h_norm * w0 * dtil[..., 1]
+    return {
+        "rho1": float(rho[0]), "rho2": float(rho[1]), "h_norm": float(h_norm),
+        "violated_fraction_rho1": float((need1 > rho[0]).any(axis=1).mean()),
+        "violated_fraction_rho2": float((need2 > rho[1]).any(axis=1).mean()),
+        "needed_rho1": float(need1.max()), "needed_rho2": float(need2.max()),
+    }
+
+
 def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: float = 2.0, residual_window: float = 10.0) -> Dict[str, float]:
     """The numbers of docs/results.md for one rollout.
 
     settling time: last time any |X_e|, |Y_e|, |Θ_e| exceeds ``tol``; residual errors:
     over the last ``residual_window`` seconds (steady state); peak inputs over the run,
     late inputs over the last 5 s; observer error: RMS(d − d̂)/RMS(d) per channel after
-    ``observer_after`` seconds; chattering: RMS of u minus its 0.2 s moving average."""
+    ``observer_after`` seconds; chattering: RMS of u minus its 0.2 s moving average;
+    period-3 amplitude of u over the last ``residual_window`` seconds (max over agents)."""
     t, e = r["t"], r["tracking_error"]
     dt = float(r["dt"])
     ts = settling_time(t, e, tol)
@@ -110,6 +144,7 @@ def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: floa
     d_rms = np.sqrt(np.mean(r["d"][obs_mask] ** 2, axis=(0, 1)))
     speed = np.abs(r["pose"][..., 4])
     chat = chattering_index(u, dt)
+    p3 = period3_amplitude(u[t[:-1] >= t[-1] - residual_window])  # the mode of a one-round Jacobi closure
     return {
         "settling_time_s": ts,
         "residual_position_error_max_m": float(pos[after].max()) if after.any() else float("nan"),
@@ -124,5 +159,7 @@ def wmr_metrics(r: Dict[str, np.ndarray], tol: float = TOL, observer_after: floa
         "chattering_angular_rad_s2": float(chat[..., 0].mean()),
         "chattering_linear_m_s2": float(chat[..., 1].mean()),
         "peak_speed_m_s": float(speed.max()),
+        "period3_amplitude_angular_rad_s2": float(p3[..., 0].max()),
+        "period3_amplitude_linear_m_s2": float(p3[..., 1].max()),
         "diverged": bool(r["diverged"]),
     }

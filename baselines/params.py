@@ -534,31 +534,56 @@ class WMRParams:
         cls,
         k_bar_angular: float = 0.5,
         k_bar_linear: float = 0.3,
-        bandwidth_attitude: float = 2.5,
-        bandwidth_position: float = 1.5,
+        bandwidth_attitude: float = 1.4,
+        bandwidth_position: float = 0.76,
         eps: float = 0.05,
         omega0_min: float = 0.05,
     ) -> "WMRParams":
-        """Defaults for a QBot-2e-sized robot on a 0.4 m circle at ~0.15 m/s.
+        """Defaults a QBot 2e can execute, for a robot on a 0.4 m circle at ~0.15 m/s.
 
         * observers: ``ObserverParams.default(k_bar)`` per channel
           (l1 = 1.5 k_bar, l2 = l3 = k_bar, eps = 0.05, gamma = (1.0, 0.2, 1.2));
         * surfaces: homogeneous (kappa_p = -0.1, kappa_q = 0.1), linearised
-          poles all at -2.5 rad/s (attitude, m = 2: k = (3.125, 2.5)) and
-          -1.5 rad/s (position, m = 3: k = (1.6875, 3.375, 2.25)); the
+          poles all at -1.4 rad/s (attitude, m = 2: k = (0.98, 1.4)) and
+          -0.76 rad/s (position, m = 3: k = (0.2195, 0.8664, 1.14)); the
           attitude loop is faster because §4 assumes it settles first (T1);
-        * reaching (23): m1 = 1, m2 = 2, m3 = 1, alpha = (1.0, 0.2, 1.2),
-          rho1 = 0.01;  (26): m4 = 0.5, m5 = 1, m6 = 0.5,
-          beta = (1.0, 0.2, 1.2), rho2 = 0.005 (s_i2 is scaled by omega0 ~ 0.375,
-          hence smaller).  The sign terms are kept small: at a 100 Hz control
-          rate rho·sign(s) is the main source of chattering (docs/results.md),
-          and eps = 0.05 halves the observer's lag against eps = 0.1.
+        * reaching (23): m1 = 0.5, m2 = 1, m3 = 0.5, alpha = (1.0, 0.2, 1.2),
+          rho1 = 0.015;  (26): m4 = 0.25, m5 = 0.5, m6 = 0.25,
+          beta = (1.0, 0.2, 1.2), rho2 = 0.005 (s_i2 is scaled by omega0 ~ 0.375).
+
+        The bandwidths are the largest that keep the paper's experiment inside the
+        QBot 2e limits (|u1| <= 4 rad/s^2, |u2| <= 2 m/s^2, |v| <= 0.7 m/s) without
+        clipping, from every corner of the +-0.5 m, +-1 rad box of initial errors
+        (``ftform limits``; docs/results.md); the position poles set u2, which the law
+        divides by omega0.  The sign gains meet the sufficient condition of Theorem 2
+        for the distributed law (H = I), rho1 >= |d_tilde_1| and rho2 >= |omega0| |d_tilde_2|,
+        at every step after 8 s of the paper's experiment (needed 0.0114 and 0.0034;
+        docs/results.md); the condition depends on the observer error, so it is measured,
+        not guaranteed, for other disturbances.
         """
         return cls(
             ObserverParams.default(k_bar_angular, eps=eps),
             ObserverParams.default(k_bar_linear, eps=eps),
             SurfaceParams.homogeneous(2, bandwidth=bandwidth_attitude),
             SurfaceParams.homogeneous(3, bandwidth=bandwidth_position),
+            ReachingParams.from_wmr_attitude(0.5, 1.0, 0.5, 1.0, 0.2, 1.2, 0.015),
+            ReachingParams.from_wmr_position(0.25, 0.5, 0.25, 1.0, 0.2, 1.2, 0.005),
+            omega0_min=omega0_min,
+        )
+
+    @classmethod
+    def alternate(cls, omega0_min: float = 0.05) -> "WMRParams":
+        """A second valid set, used to check that results do not hinge on one tuning:
+        linearised poles at -1.5 (attitude) and -1.0 rad/s (position), observers with
+        eps = 0.1 and l1 = 0.5 (l2 = l3 = k_bar as in :meth:`ObserverParams.default`),
+        reaching (23) m = (1, 2, 1), rho1 = 0.01 and (26) m = (0.5, 1, 0.5),
+        rho2 = 0.005.  Faster in position than :meth:`default`, so it exceeds the QBot 2e
+        input limits from large initial errors."""
+        return cls(
+            ObserverParams(0.5, 0.5, 0.5, 0.1, 1.0, 0.2, 1.2),
+            ObserverParams(0.5, 0.3, 0.3, 0.1, 1.0, 0.2, 1.2),
+            SurfaceParams.homogeneous(2, bandwidth=1.5),
+            SurfaceParams.homogeneous(3, bandwidth=1.0),
             ReachingParams.from_wmr_attitude(1.0, 2.0, 1.0, 1.0, 0.2, 1.2, 0.01),
             ReachingParams.from_wmr_position(0.5, 1.0, 0.5, 1.0, 0.2, 1.2, 0.005),
             omega0_min=omega0_min,

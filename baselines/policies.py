@@ -10,11 +10,23 @@ A policy is built from the env it controls and called with that env's observatio
     actions = policy(obs_array)           # (B, N, O) in, (B, N, A) out (batched)
 
 Agent i's action uses row i of the observation only; its link weights a_ij and b_i
-come with it (neighbour slots and the pinned field), so switching graphs work.  The implicit loop of the
-compact protocol (10) — u_i + d̂_i depends on the neighbours' u_j + d̂_j — is closed
-with the values the neighbours sent in the env's message channel at the previous step
-(``mode="distributed"``); ``mode="centralized"`` solves u + d̂ = H⁻¹ r exactly with
-everybody's r (a reference, not a distributed controller).
+come with it (neighbour slots and the pinned field), so switching graphs work.
+
+The compact protocol (10) is implicit: u_i + d̂_i depends on the neighbours' u_j + d̂_j.
+Three closures of that loop (docs/derivation.md, section D):
+
+* ``mode="distributed"`` (default): no algebraic loop.  Each follower holds an estimate
+  of the leader and closes the observer + ISMC on its own tracking error against it (the
+  law (10) on H = I).  WMR: the estimate is the host's broadcast every follower receives.
+  HMAS: a min-hop relay estimator; messages carry (q̂0, û0, hop count), each predicted
+  forward by the leader chain over the message's age, so the estimate is exact after at
+  most (graph depth) steps on ideal links and a stale message is a slightly old estimate.
+* ``mode="jacobi"``: one Jacobi sweep per step on the neighbours' previous-step messages
+  u_j + d̂_j, optionally relaxed (``relaxation`` λ ∈ (0, 1]).  Its error dynamics have the
+  eigenvalues of D⁻¹A (a period-3 mode on the paper ring) and it loses the fixed-time
+  property at large errors; kept for comparison.
+* ``mode="centralized"``: u + d̂ = H⁻¹ r exactly with everybody's r (what the paper's
+  experiment ran on the host; a reference, not a distributed controller).
 """
 from __future__ import annotations
 
@@ -64,14 +76,30 @@ def _reaching_term(s, reaching, linear: bool):
     return variable_gain_reaching(s, r.a1, r.a2, r.b1, r.b2) + r.a3 * sig(s, r.b3) + r.rho * np.sign(s)
 
 
+MODES = ("distributed", "jacobi", "centralized")
+
+
 class _DistributedPolicy:
     """Shared machinery: obs parsing, per-agent link weights, message loop, batching."""
 
-    need_messages: int = 0
+    input_dim: int = 0
+    #: the leader's state reaches every follower (WMR host broadcast): the distributed mode
+    #: needs no relay estimator
+    tracks_broadcast: bool = False
 
-    def __init__(self, env, mode: str = "distributed", observer: bool = True, linear: bool = False):
-        if mode not in ("distributed", "centralized"):
-            raise ValueError(f"mode must be 'distributed' or 'centralized', got {mode!r}")
+    def __init__(self, env, mode: str = "distributed", observer: bool = True, linear: bool = False,
+                 relaxation: float = 1.0):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if isinstance(relaxation, bool) or not isinstance(relaxation, (int, float, np.floating)):
+            raise TypeError(f"relaxation must be a number in (0, 1], got {relaxation!r}")
+        relaxation = float(relaxation)
+        if not 0.0 < relaxation <= 1.0:
+            raise ValueError(f"relaxation = {relaxation!r} violates 0 < relaxation <= 1 (the Jacobi sweep is "
+                             "w <- (1 - relaxation) w_prev + relaxation (r + A msg) / D)")
+        if relaxation != 1.0 and mode != "jacobi":
+            raise ValueError(f"relaxation = {relaxation:g} applies to mode='jacobi' only (got mode={mode!r})")
+        self.relaxation = relaxation
         core = getattr(env, "core", None) or getattr(getattr(env, "unwrapped", None), "core", None)
         if core is None:
             raise TypeError("policies are built from an ftform env (its .core batch simulation)")
@@ -87,16 +115,21 @@ class _DistributedPolicy:
         self.agents = [f"follower_{i}" for i in range(self.n)]
         if mode == "centralized" and core.schedule.switching:
             raise ValueError("mode='centralized' solves with one fixed H = L + B; it is not defined for a switching graph schedule")
-        if mode == "distributed" and self.message_dim < self.need_messages:
+        need = self.required_message_dim(mode)
+        if self.message_dim < need:
+            what = "u_j + d̂_j" if mode == "jacobi" else "its leader estimate (q̂0, û0, hop count)"
             raise ValueError(
-                f"{type(self).__name__} in distributed mode shares u_j + d̂_j over the message channel and needs "
-                f"message_dim >= {self.need_messages}; build the env with message_dim={self.need_messages} "
-                f"(got {self.message_dim}) or use mode='centralized'"
+                f"{type(self).__name__} in mode={mode!r} shares {what} over the message channel and needs "
+                f"message_dim >= {need}; build the env with message_dim={need} (got {self.message_dim})"
             )
         self.last: Dict[str, np.ndarray] = {}
         self._state = None
 
     # ------------------------------------------------------------------ public API
+    def required_message_dim(self, mode: str) -> int:
+        """Message slots the policy needs in ``mode`` (0: it sends nothing)."""
+        return self.input_dim if mode == "jacobi" else 0
+
     def reset(self, seed: Optional[int] = None, ids=None) -> None:
         """Forget the internal state (observer σ, surface integrals).  The policies are
         deterministic; ``seed`` is accepted for a uniform interface.  ``ids`` resets only
@@ -123,7 +156,12 @@ class _DistributedPolicy:
         # this step's graph row of each agent, as its observation carries it
         self._a = self._neighbors(obs, self.layout["neighbor_size"])[..., -2]  # (B, N, K) a_ij
         self._b = obs[..., self.layout["pinned"]][..., 0]  # (B, N) b_i
+        if self.mode == "distributed" and self.tracks_broadcast:
+            # every follower holds the leader broadcast: its estimate is exact, the law runs on H = I
+            self._a = np.zeros_like(self._a)
+            self._b = np.ones_like(self._b)
         self._Dv = self._a.sum(axis=-1) + self._b
+        self._msg_out = None
         w, d_hat, y = self._protocol(obs)  # w = u + d̂ (plus the local drift for the WMR)
         u = w - d_hat - self._local_offset()
         a = np.clip(u / self.input_scale, -1.0, 1.0)
@@ -131,17 +169,19 @@ class _DistributedPolicy:
         if self.use_observer:
             self._observer.update(y, u_applied, self.dt)
         self._integrate_surfaces()
-        if self.mode == "distributed" and np.any(np.abs(w) > self.core.config.message_bound):
-            # The env clips messages to ±message_bound; a clipped u_j + d̂_j would close
+        msg = self._msg_out if self.mode == "distributed" else w  # (centralized: informative only)
+        if self.mode != "centralized" and msg is not None and np.any(np.abs(msg) > self.core.config.message_bound):
+            # The env clips messages to ±message_bound; a clipped message would close
             # the protocol with wrong values, so say so instead of degrading silently.
             raise ValueError(
-                f"protocol message |u + d̂| = {np.abs(w).max():.3g} exceeds the env's message_bound = "
+                f"protocol message |{'u + d̂' if self.mode == 'jacobi' else 'leader estimate'}| = "
+                f"{np.abs(msg).max():.3g} exceeds the env's message_bound = "
                 f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
             )
         out = np.zeros((B, self.n, self.input_dim + self.message_dim))
         out[..., : self.input_dim] = a
-        if self.message_dim:
-            out[..., self.input_dim : self.input_dim + w.shape[-1]] = w
+        if self.message_dim and msg is not None:
+            out[..., self.input_dim : self.input_dim + msg.shape[-1]] = msg
         self.last.update(u=u, u_applied=u_applied, d_hat=d_hat, message=w, a=a)
         return out
 
@@ -168,14 +208,22 @@ class _DistributedPolicy:
         return np.sum(w * (own[:, :, None, :] - nbr), axis=2) + self._b[..., None] * leader_term
 
     def _close_loop(self, r, msg):
-        """u + d̂ from r of the compact law: distributed (previous-step messages) or exact."""
+        """u + d̂ from r of the compact law: local (distributed, H = I), one relaxed Jacobi
+        sweep on previous-step messages (jacobi), or exact (centralized)."""
+        if self.mode == "distributed":
+            return r
         if self.mode == "centralized":
             B, N, c = r.shape
             sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
             return sol.reshape(N, B, c).transpose(1, 0, 2)
         D = self._Dv[..., None]
         # D_i = 0 (no neighbour, no leader in this graph of a jointly connected schedule): no information, no action
-        return np.where(D > 0, (r + np.sum(self._a[..., None] * msg, axis=2)) / np.where(D > 0, D, 1.0), 0.0)
+        w = np.where(D > 0, (r + np.sum(self._a[..., None] * msg, axis=2)) / np.where(D > 0, D, 1.0), 0.0)
+        if self.relaxation != 1.0:
+            prev = self._integral("w_prev", w.shape)
+            w = (1.0 - self.relaxation) * prev + self.relaxation * w
+            prev[...] = w
+        return w
 
     def _init_observer(self, y, params):
         if not self.use_observer:
@@ -203,49 +251,125 @@ class _DistributedPolicy:
         self._fresh[:] = False
 
 
+def _predict_chain(q, u, steps, dt):
+    """The leader chain (2) ``q^(m) = u`` advanced by ``steps`` control periods with u held:
+    ``q_l(t + τ) = Σ_{r=0}^{m-1-l} q_{l+r} τ^r / r! + u τ^{m-l} / (m-l)!``, τ = steps·dt.
+
+    q (..., m, c), u (..., c), steps broadcast against q's leading shape."""
+    m = q.shape[-2]
+    tau = (np.asarray(steps, dtype=np.float64) * dt)[..., None]
+    out = np.empty_like(q)
+    for l in range(m):  # m <= a few: the chain order, not agents or envs
+        acc = q[..., l, :].copy()
+        fact, p = 1.0, np.ones_like(tau)
+        for r in range(1, m - l):
+            fact *= r
+            p = p * tau
+            acc = acc + q[..., l + r, :] * (p / fact)
+        fact *= (m - l)
+        acc = acc + u * (p * tau / fact)
+        out[..., l, :] = acc
+    return out
+
+
 class FixedTimeHMASPolicy(_DistributedPolicy):
     """Fixed-time protocol (9)/(10) with observer (5)/(6) for ``hmas_formation_v0``.
 
     s_i = e_{i,m} + ∫ Σ_j k_j(⌈e_{i,j}⌋^{p_j} + ⌈e_{i,j}⌋^{q_j}) (8), and
     u_i + d̂_i = (1/D_i)[Σ_j a_ij (u_j + d̂_j) + b_i u0 − Σ_j k_j(…) − W(s_i) − a3⌈s_i⌋^{b3}
     − ρ0 sign(s_i)], the element-wise form of (10) (the printed (9) omits d̂_j).
+
+    ``mode="distributed"`` (default) runs the same law on H = I against a relayed
+    estimate of the leader: e_i = q̃_i − q̂0_i and u_i + d̂_i = û0_i − Σ_j k_j(…) − W(s_i)
+    − a3⌈s_i⌋^{b3} − ρ0 sign(s_i).  Pinned followers take (q0, u0) from their leader
+    message; the others take the a_ij-weighted mean of the estimates of their in-neighbours
+    with the smallest hop count, each advanced by the leader chain over 1 + its age.  A
+    follower without an estimate yet (the first steps after reset) applies no input.
+    Messages: (q̂0 (m·dim), û0 (dim), hop), ``message_dim >= (m + 1)·dim + 1``.
     """
 
-    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True, linear=False):
+    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True, linear=False,
+                 relaxation: float = 1.0):
         core = getattr(env, "core", None) or env.unwrapped.core
         self.input_dim = core.dim
-        self.need_messages = core.dim
-        super().__init__(env, mode, observer, linear)
         self.m, self.dim = core.m, core.dim
+        super().__init__(env, mode, observer, linear, relaxation)
         self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(np.max(core.config.disturbance.bound(self.dim))), 1e-3))
         if self.params.m != self.m:
             raise ValueError(f"params are for order m = {self.params.m}, the env has order {self.m}")
         if observer:
             self.params.observer.check_bound(float(np.max(core.config.disturbance.bound(self.dim))))
 
+    def required_message_dim(self, mode: str) -> int:
+        if mode == "distributed":
+            return (self.m + 1) * self.dim + 1
+        return super().required_message_dim(mode)
+
+    @staticmethod
+    def message_dim_for(order: int, dim: int, mode: str = "distributed") -> int:
+        """``message_dim`` an HMAS env needs for this policy in ``mode``."""
+        return {"distributed": (order + 1) * dim + 1, "jacobi": dim, "centralized": 0}[mode]
+
     def _local_offset(self):
         return 0.0
+
+    def _leader_estimate(self, obs, nb):
+        """(q̂0 (B,N,m,c), û0 (B,N,c), hop (B,N)) of the min-hop relay; hop 0: no estimate."""
+        L, B, m, c = self.layout, obs.shape[0], self.m, self.dim
+        b = self._b
+        pinned = b > 0
+        inv_b = np.where(pinned, 1.0 / np.where(pinned, b, 1.0), 0.0)[..., None]
+        lq = (obs[..., L["leader"]] * inv_b).reshape(B, self.n, m, c)  # the leader block is b_i·q0
+        lu = obs[..., L["leader_input"]] * inv_b
+        q_lead = _predict_chain(lq, lu, obs[..., L["leader_age"]][..., 0], self.dt)
+        mc = m * c
+        msg = nb[..., mc: mc + mc + c + 1]
+        hop_j = msg[..., mc + c]
+        ok = (self._a > 0) & (hop_j >= 1.0)
+        hop_ok = np.where(ok, hop_j, np.inf)
+        hmin = hop_ok.min(axis=-1) if self.K else np.full((B, self.n), np.inf)
+        wts = np.where(ok & (hop_ok == hmin[..., None]), self._a, 0.0)
+        wsum = wts.sum(axis=-1)
+        have = wsum > 0
+        wn = (wts / np.where(have, wsum, 1.0)[..., None])[..., None, None]
+        q_nb = _predict_chain(msg[..., :mc].reshape(B, self.n, self.K, m, c), msg[..., mc: mc + c],
+                              1.0 + nb[..., -1], self.dt)
+        q_hat = np.where(pinned[..., None, None], q_lead, np.sum(wn * q_nb, axis=2))
+        u_hat = np.where(pinned[..., None], lu, np.sum(wn[..., 0] * msg[..., mc: mc + c], axis=2))
+        hop = np.where(pinned, 1.0, np.where(have, hmin + 1.0, 0.0))
+        return q_hat, u_hat, hop
 
     def _protocol(self, obs):
         L, B, m, c = self.layout, obs.shape[0], self.m, self.dim
         own = obs[..., L["own"]].reshape(B, self.n, m, c)
-        q0 = obs[..., L["leader"]].reshape(B, self.n, m, c)
-        u0 = obs[..., L["leader_input"]]
         nb = self._neighbors(obs, L["neighbor_size"])
-        nq = nb[..., : m * c].reshape(B, self.n, self.K, m, c)
-        msg = nb[..., m * c : m * c + c] if self.mode == "distributed" else None
-        e = self._consensus(own.reshape(B, self.n, -1), nq.reshape(B, self.n, self.K, -1), (own - q0).reshape(B, self.n, -1))
-        e = e.reshape(B, self.n, m, c)
+        if self.mode == "distributed":
+            q_hat, u_hat, hop = self._leader_estimate(obs, nb)
+            valid = (hop > 0)[..., None, None]
+            e = np.where(valid, own - q_hat, 0.0)
+            lead_u = np.where(valid[..., 0], u_hat, 0.0)
+            msg = None
+            self._msg_out = np.concatenate([q_hat.reshape(B, self.n, m * c), u_hat, hop[..., None]], axis=-1)
+        else:
+            q0 = obs[..., L["leader"]].reshape(B, self.n, m, c)
+            lead_u = self._b[..., None] * obs[..., L["leader_input"]]
+            nq = nb[..., : m * c].reshape(B, self.n, self.K, m, c)
+            msg = nb[..., m * c : m * c + c] if self.mode == "jacobi" else None
+            e = self._consensus(own.reshape(B, self.n, -1), nq.reshape(B, self.n, self.K, -1), (own - q0).reshape(B, self.n, -1))
+            e = e.reshape(B, self.n, m, c)
         y = own[:, :, m - 1, :]
         self._init_observer(y, self.params.observer)
         d_hat = self._d_hat(y)
         I = self._integral("I", (B, self.n, c))
         g = _chain_term(e, self.params.surface, self.linear)
         s = e[:, :, m - 1, :] + I
-        r = self._b[..., None] * u0 - g - _reaching_term(s, self.params.reaching, self.linear)
+        r = lead_u - g - _reaching_term(s, self.params.reaching, self.linear)
+        w = self._close_loop(r, msg)
+        if self.mode == "distributed":  # no estimate yet: no input (w = d̂ gives u = 0)
+            w = np.where(valid[..., 0], w, d_hat)
         self._pending = {"I": g}
         self.last.update(e=e, s=s)
-        return self._close_loop(r, msg), d_hat, y
+        return w, d_hat, y
 
 
 class FixedTimeWMRPolicy(_DistributedPolicy):
@@ -264,10 +388,11 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     """
 
     input_dim = 2
-    need_messages = 2
+    tracks_broadcast = True
 
-    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True, linear=False):
-        super().__init__(env, mode, observer, linear)
+    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True, linear=False,
+                 relaxation: float = 1.0):
+        super().__init__(env, mode, observer, linear, relaxation)
         core = self.core
         self.params = params if params is not None else WMRParams.default()
         from ftform_env import kernels as _kb  # light: imports no numba
@@ -300,7 +425,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     def _fast_setup(self):
         """Packed parameters of the compiled act, or None where it does not apply."""
         P, L = self.params, self.layout
-        if self.message_dim == 1:  # the reference fails on it; keep its error
+        if self.message_dim == 1 or self.relaxation != 1.0:  # the reference path handles these
             return None
         if len(P.surface_attitude.k) != 2 or len(P.surface_position.k) != 3:
             return None
@@ -313,7 +438,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         ip[K.I_N], ip[K.I_K] = self.n, self.K
         ip[K.I_OWN], ip[K.I_REF], ip[K.I_PIN], ip[K.I_NB] = L["own"].start, L["reference"].start, L["pinned"].start, L["neighbors"].start
         ip[K.I_PER], ip[K.I_LINEAR], ip[K.I_OBS] = L["neighbor_size"], int(self.linear), int(self.use_observer)
-        ip[K.I_DIST] = int(self.mode == "distributed")
+        ip[K.I_DIST] = int(self.mode == "jacobi")
         fp = np.zeros(K.F_SIZE)
         fp[K.F_W0MIN], fp[K.F_DT] = P.omega0_min, self.dt
         for ch, op in enumerate(P.observers):
@@ -329,7 +454,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     def act(self, obs: np.ndarray) -> np.ndarray:
         if self.backend != "numba":
             return super().act(obs)
-        key = (self.params, self.mode, self.use_observer, self.linear, self.dt, self.message_dim)
+        key = (self.params, self.mode, self.use_observer, self.linear, self.dt, self.message_dim, self.relaxation)
         cached = self.__dict__.get("_fast")
         if cached is None or cached[0] is not key[0] or cached[1:-1] != key[1:]:
             cached = self._fast = key + (self._fast_setup(),)
@@ -342,6 +467,12 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         B, n = obs.shape[0], self.n
         if B == 0:
             return super().act(obs)
+        if self.mode == "distributed":  # the law on H = I: pinned to the broadcast, no neighbour weights
+            obs = obs.copy()
+            obs[..., self.layout["pinned"]] = 1.0
+            per = self.layout["neighbor_size"]
+            nb0 = self.layout["neighbors"].start
+            obs[..., nb0 + per - 2: nb0 + self.K * per: per] = 0.0
         e = np.empty
         X, E, T, Z = e((B, n, 18)), e((B, n, 18)), e((B, n, 4)), e((B, n, 2))
         Fw, e12, e345, s, xs = e((B, n)), e((B, n, 2)), e((B, n, 3)), e((B, n, 2)), e((B, n, 5))
@@ -381,18 +512,23 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         r, d_hat, g = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
         w, out = e((B, n, 2)), e((B, n, self.input_dim + self.message_dim))
         u, ua, a = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
-        if self.mode == "distributed":
+        if self.mode == "jacobi":
             mx = K.wmr_finish(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g, Fw, sigma, I1, I2, fresh, w, out, u, ua, a)
         else:
             K.wmr_laws(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g)
-            N, c = n, 2
-            sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
-            w[...] = sol.reshape(N, B, c).transpose(1, 0, 2)
+            if self.mode == "centralized":
+                N, c = n, 2
+                sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
+                w[...] = sol.reshape(N, B, c).transpose(1, 0, 2)
+            else:
+                w[...] = r
             K.wmr_post(ip, fp, w, d_hat, Fw, g, sigma, I1, I2, out, u, ua, a)
+            if self.mode == "distributed":
+                out[..., 2:] = 0.0  # nothing to send
             fresh[:] = False
             mx = 0.0
         self.last.update(e_attitude=e12, e_position=e345, s=s, xs=xs)
-        if self.mode == "distributed" and mx > self.core.config.message_bound:
+        if self.mode == "jacobi" and mx > self.core.config.message_bound:
             raise ValueError(
                 f"protocol message |u + d̂| = {mx:.3g} exceeds the env's message_bound = "
                 f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
@@ -418,7 +554,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         check_turning(w0, P.omega0_min)
         nb = self._neighbors(obs, L["neighbor_size"])
         nblk = nb[..., :5]
-        msg = nb[..., 5:7] if self.mode == "distributed" else None
+        msg = nb[..., 5:7] if self.mode == "jacobi" else None
         # attitude subsystem (19a): consensus of θ̃ and ω̃
         tw_own = np.stack([own[..., 2], own[..., 3] - w0], axis=-1)
         tw_nb = np.stack([nblk[..., 2], nblk[..., 3] - w0[..., None]], axis=-1)

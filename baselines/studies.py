@@ -2,19 +2,19 @@
 scales (HMAS) and the cost of a coarse control rate (WMR)."""
 from __future__ import annotations
 
-import functools
 from typing import Callable, Dict, Iterable, Optional
 
 import numpy as np
 
 from ftform_env import Topology, hmas_formation_v0
 
-from .experiments import TOL, run_wmr, settling_time, wmr_metrics
+from .experiments import PAPER_SETUP, QBOT_LIMITS, TOL, run_wmr, settling_time, wmr_metrics
 from .fixed_time import theorem2_bound
 from .params import HMASParams, ObserverParams, ReachingParams, SurfaceParams
-from .policies import FixedTimeHMASPolicy, LinearConsensusPolicy
+from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy
 
-__all__ = ["study_graph", "study_params", "hmas_scale_run", "fixed_time_study", "control_rate_study"]
+__all__ = ["study_graph", "study_params", "hmas_scale_run", "fixed_time_study", "control_rate_study",
+           "box_corner_states", "wmr_limits_study"]
 
 
 def study_graph(n: int = 5) -> Topology:
@@ -22,28 +22,39 @@ def study_graph(n: int = 5) -> Topology:
     return Topology.ring(n)
 
 
-def study_params(m: int, k_bar: float = 0.5) -> HMASParams:
+#: gain sets of the scale study: name → linearised surface poles (all at −bandwidth)
+GAIN_SETS = {"default": 1.5, "alternate": 1.0}
+
+
+def study_params(m: int, k_bar: float = 0.5, gain_set: str = "default") -> HMASParams:
     """Fixed-time parameters for the scale study: homogeneous surface with κ_q = 0.25
     (the degree of the high-power chain: larger means the settling time saturates at
-    smaller initial errors), poles at −1.5, reaching a = (1, 0.5, 1), b = (1, 0.2, 1.2)."""
+    smaller initial errors), poles at −1.5 (``"alternate"``: −1.0), observer
+    ``ObserverParams.default(k_bar)`` (ε = 0.1), reaching a = (1, 0.5, 1), b = (1, 0.2, 1.2)."""
+    if gain_set not in GAIN_SETS:
+        raise ValueError(f"gain_set must be one of {sorted(GAIN_SETS)}, got {gain_set!r}")
     return HMASParams(
         ObserverParams.default(k_bar),
-        SurfaceParams.homogeneous(m, bandwidth=1.5, kappa_p=-0.1, kappa_q=0.25),
+        SurfaceParams.homogeneous(m, bandwidth=GAIN_SETS[gain_set], kappa_p=-0.1, kappa_q=0.25),
         ReachingParams(1.0, 0.5, 1.0, 1.0, 0.2, 1.2, 0.05),
     )
 
 
 def hmas_scale_run(policy_cls, m: int, scale: float, seed: int = 0, duration: float = 60.0, dt: float = 0.01,
-                   n: int = 5, params: Optional[HMASParams] = None, k_bar: float = 0.5) -> Dict[str, float]:
+                   n: int = 5, params: Optional[HMASParams] = None, k_bar: float = 0.5,
+                   mode: str = "distributed", relaxation: float = 1.0) -> Dict[str, float]:
     """One HMAS run with every initial derivative error of size ``scale`` (random
-    directions, seeded).  Returns the settling time of the position error
-    (max_i ‖q̃_i,1 − q0,1‖ < TOL) and the reaching time of s (first max_i |s_i| < TOL)."""
+    directions, seeded), one message exchange per control step.  Returns the settling
+    time of the position error (max_i ‖q̃_i,1 − q0,1‖ < TOL) and the reaching time of s
+    (first max_i |s_i| < TOL)."""
     env = hmas_formation_v0.parallel_env(
-        topology=study_graph(n), order=m, dim=2, message_dim=2, max_cycles=int(round(duration / dt)), dt=dt,
+        topology=study_graph(n), order=m, dim=2, message_dim=FixedTimeHMASPolicy.message_dim_for(m, 2, mode),
+        max_cycles=int(round(duration / dt)), dt=dt,
         max_input=1e12, message_bound=1e15, divergence_radius=1e15, disturbance="multisine", disturbance_amplitude=k_bar,
     )
     params = params or study_params(m, k_bar)
-    policy = policy_cls(env, params=params)
+    kw = {"relaxation": relaxation} if relaxation != 1.0 else {}
+    policy = policy_cls(env, params=params, mode=mode, **kw)
     rng = np.random.default_rng(seed)
     core = env.core
     q0, _ = core.reference.evaluate(np.zeros(1), m, 2)
@@ -81,21 +92,25 @@ def hmas_scale_run(policy_cls, m: int, scale: float, seed: int = 0, duration: fl
 
 
 def fixed_time_study(orders: Iterable[int] = (2, 3), scales: Iterable[float] = tuple(10.0**k for k in range(7)),
-                     duration: float = 60.0, n: int = 5, mode: str = "centralized",
-                     progress: Callable = lambda it, **kw: it) -> Dict:
+                     duration: float = 60.0, n: int = 5, mode: str = "distributed", gain_set: str = "default",
+                     relaxation: float = 1.0, progress: Callable = lambda it, **kw: it) -> Dict:
     """Settling and reaching times of the fixed-time and linear policies per order and scale.
 
-    ``mode="centralized"`` closes (10) exactly; ``"distributed"`` uses the neighbours'
-    previous-step messages, a delay of up to N − 1 steps along the graph that the
-    high-power terms do not tolerate at large initial errors (docs/results.md)."""
+    ``mode="distributed"`` (leader-estimate relay, the law on H = I) and
+    ``"centralized"`` (exact closure of (10)) hold the fixed-time property;
+    ``"jacobi"`` (one sweep on the neighbours' previous-step messages) delays the
+    information by up to N − 1 steps along the ring, which the high-power terms do not
+    tolerate at large initial errors (docs/results.md)."""
     rows = []
     jobs = [(m, s, name, cls) for m in orders for s in scales for name, cls in (("fixed_time", FixedTimeHMASPolicy), ("linear", LinearConsensusPolicy))]
     for m, s, name, cls in progress(jobs, desc="fixed-time study"):
-        r = hmas_scale_run(functools.partial(cls, mode=mode), m, s, duration=duration, n=n)
-        p = study_params(m).reaching
-        r.update(order=m, scale=s, policy=name, theorem2_bound_s=theorem2_bound(p.a1, p.a3, p.b1, p.b2, p.b3, n, a2=p.a2))
+        params = study_params(m, gain_set=gain_set)
+        r = hmas_scale_run(cls, m, s, duration=duration, n=n, params=params, mode=mode, relaxation=relaxation)
+        p = params.reaching
+        r.update(order=m, scale=s, policy=name, theorem2_bound_s=theorem2_bound(p.a1, p.a3, p.b1, p.b2, p.b3, 1 if mode == "distributed" else n, a2=p.a2))
         rows.append(r)
-    return {"rows": rows, "mode": mode, "n_followers": n, "graph": "directed ring, only follower_0 pinned", "duration_s": duration, "tol": TOL}
+    return {"rows": rows, "mode": mode, "gain_set": gain_set, "relaxation": relaxation, "n_followers": n,
+            "graph": "directed ring, only follower_0 pinned", "exchanges_per_step": 1, "duration_s": duration, "tol": TOL}
 
 
 def control_rate_study(rates_hz: Iterable[float] = (1000, 200, 100, 50), seeds: Iterable[int] = (0, 1, 2),
@@ -110,3 +125,70 @@ def control_rate_study(rates_hz: Iterable[float] = (1000, 200, 100, 50), seeds: 
         m.update(rate_hz=hz, seed=s)
         rows.append(m)
     return {"rows": rows, "duration_s": duration}
+
+
+def box_corner_states(core, position: float = 0.5, heading: float = 1.0):
+    """Every corner of the initial-error box: follower i at its slot ± ``position`` m in
+    x and y and at θ0 ± ``heading`` rad, at rest; 8^N teams (512 for N = 3)."""
+    x0, y0, th0 = core.reference.start_pose
+    n = core.n
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * (3 * n), indexing="ij")).reshape(3 * n, -1).T.reshape(-1, n, 3)
+    s = np.zeros(signs.shape[:2] + (5,))
+    s[..., 0] = x0 + core.offsets[:, 0] + position * signs[..., 0]
+    s[..., 1] = y0 + core.offsets[:, 1] + position * signs[..., 1]
+    s[..., 2] = th0 + heading * signs[..., 2]
+    return s
+
+
+def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0.5, heading: float = 1.0,
+                     duration: float = 20.0) -> Dict[str, float]:
+    """The paper's experiment from every corner of the ±``position`` m, ±``heading`` rad
+    box of initial errors, as one batch: peak commanded inputs (before any clip) and
+    speed against :data:`QBOT_LIMITS`, and the slowest settling (1 cm / 0.01 rad)."""
+    from ftform_env.config import WMRConfig
+    from ftform_env.simulation import spawn_streams
+    from ftform_env.wmr import WMRBatch
+
+    from .robustness import core_env
+
+    opts = dict(PAPER_SETUP, max_cycles=int(round(duration / 0.01)) + 1)
+    cfg = WMRConfig.from_options(**opts)
+    probe = WMRBatch(cfg, batch=1)
+    init = box_corner_states(probe, position, heading)
+    B = len(init)
+    core = WMRBatch(cfg, batch=B)
+    core.reset(None, [spawn_streams(s) for s in range(B)], list(init))
+    policy = FixedTimeWMRPolicy(core_env(core), params=params, mode=mode)
+    policy.reset()
+    obs = core.observe().astype(np.float64)
+    steps = opts["max_cycles"] - 1
+    peak_u = np.zeros((B, 2))
+    peak_v = np.zeros(B)
+    clipped = np.zeros(B, dtype=bool)
+    scale = core.input_scale()[:2]
+    over = np.zeros((steps + 1, B), dtype=bool)
+    over[0] = True
+    for k in range(steps):
+        a = policy.act(obs)
+        u = policy.last["u"]
+        peak_u = np.maximum(peak_u, np.abs(u).max(axis=1))
+        clipped |= (np.abs(u) > scale).any(axis=(1, 2))
+        obs, _, _, _, _ = core.step(a)
+        obs = obs.astype(np.float64)
+        peak_v = np.maximum(peak_v, np.abs(core.x[..., 4]).max(axis=1))
+        fe = core.formation_error()
+        over[k + 1] = np.maximum(np.linalg.norm(fe[..., :2], axis=-1).max(axis=1), np.abs(fe[..., 2]).max(axis=1)) > TOL
+    last = steps - np.argmax(over[::-1], axis=0)
+    settle = np.where(last >= steps, np.inf, (last + 1) * cfg.dt)
+    lim = QBOT_LIMITS
+    out = {
+        "teams": int(B), "box_position_m": position, "box_heading_rad": heading, "duration_s": duration, "mode": mode,
+        "peak_angular_accel_rad_s2": float(peak_u[:, 0].max()), "peak_linear_accel_m_s2": float(peak_u[:, 1].max()),
+        "peak_speed_m_s": float(peak_v.max()), "clipped_teams": int(clipped.sum()),
+        "settled_teams": int(np.isfinite(settle).sum()), "settling_time_max_s": float(settle.max()),
+        "settling_time_median_s": float(np.median(settle)),
+    }
+    out["within_qbot_limits"] = bool(out["peak_angular_accel_rad_s2"] <= lim["angular_accel"]
+                                     and out["peak_linear_accel_m_s2"] <= lim["linear_accel"]
+                                     and out["peak_speed_m_s"] <= lim["speed"] and out["clipped_teams"] == 0)
+    return out

@@ -219,7 +219,7 @@ def test_hmas_family_on_the_same_adapter():
     from agents.metrics import episode_metrics, rollout
     from baselines.policies import FixedTimeHMASPolicy
 
-    kw = dict(order=2, dim=2, message_dim=2, max_cycles=20)
+    kw = dict(order=2, dim=2, message_dim=FixedTimeHMASPolicy.message_dim_for(2, 2), max_cycles=20)
     venv = FormationVecEnv(kw, teams=2, env="hmas", reward="cost")
     venv.seed(0)
     obs = venv.reset()

@@ -62,8 +62,10 @@ def test_robustness_delay_raises_the_residual_error():
     from baselines.robustness import batch_rollout, condition_options
     from baselines.policies import FixedTimeWMRPolicy
 
-    ideal = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 0), duration=12.0, residual_window=2.0)
-    late = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 4), duration=12.0, residual_window=2.0)
-    assert np.all(late["residual_error_m"] > 3 * ideal["residual_error_m"])
+    # the delay reaches the distributed law through the leader broadcast (links default
+    # to the leader link): measured residual 1.6 / 0.5 mm ideal, 15 / 15 mm with 4 steps
+    ideal = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 0), duration=20.0, residual_window=5.0)
+    late = batch_rollout(FixedTimeWMRPolicy, [0, 1], condition_options("delay_steps", 4), duration=20.0, residual_window=5.0)
+    assert np.all(late["residual_error_m"] > 5 * ideal["residual_error_m"])
     with pytest.raises(ValueError, match="unknown factor"):
         condition_options("jitter", 1)

@@ -183,13 +183,19 @@ def test_switching_schedule_validation():
         wmr_formation_v0.parallel_env(switching={"topologies": ("paper",)})
 
 
-def test_baseline_follows_a_switching_graph():
+@pytest.mark.parametrize("mode", ["distributed", "jacobi"])
+def test_baseline_follows_a_switching_graph(mode):
+    import functools
+
     from baselines.experiments import run_wmr, wmr_metrics
+    from baselines.policies import FixedTimeWMRPolicy
 
     g2 = Topology.from_edges(3, [(0, 1), (1, 2), (0, 2), (2, 0)], pinned=[0])
-    r = run_wmr(seed=0, duration=20, env_options={"switching": {"topologies": ("paper", g2), "dwell_range": (1.0, 3.0)}})
+    r = run_wmr(functools.partial(FixedTimeWMRPolicy, mode=mode), seed=0, duration=30,
+                env_options={"switching": {"topologies": ("paper", g2), "dwell_range": (1.0, 3.0)}})
     m = wmr_metrics(r)
-    assert m["diverged"] == 0 and m["residual_position_error_max_m"] < 5e-3
+    # measured residual over the last 10 s: 7.3e-5 m (distributed), 2.7e-4 m (jacobi)
+    assert m["diverged"] == 0 and m["residual_position_error_max_m"] < {"distributed": 3.5e-4, "jacobi": 1.4e-3}[mode]
 
 
 # ---------------------------------------------------------------- actuators

@@ -216,7 +216,15 @@ def test_defaults_are_valid_and_sensible():
     assert w.observers == (w.observer_angular, w.observer_linear)
     assert w.surface_attitude.m == 2 and w.surface_position.m == 3
     att_poles, pos_poles = w.surface_attitude.linear_poles(2), w.surface_position.linear_poles(2)
-    assert 2.0 <= -att_poles.real.max() <= 3.0 and 1.0 <= -pos_poles.real.max() <= 2.0
+    # attitude faster than position (§4: the attitude settles first); values of the docstring
+    np.testing.assert_allclose(att_poles.real, -1.4, atol=1e-6)
+    np.testing.assert_allclose(pos_poles.real, -0.76, atol=1e-4)
+    assert (w.reaching_attitude.rho, w.reaching_position.rho) == (0.015, 0.005)
+    a = WMRParams.alternate()
+    assert not a.violations()
+    np.testing.assert_allclose(a.surface_attitude.linear_poles(2).real, -1.5, atol=1e-6)
+    np.testing.assert_allclose(a.surface_position.linear_poles(2).real, -1.0, atol=1e-4)
+    assert a.observer_angular.eps == a.observer_linear.eps == 0.1 and a.observer_angular.l1 == 0.5
     for r in (w.reaching_attitude, w.reaching_position):
         assert 0 < r.b1 - r.b2 < 1 < r.b1 + r.b2 and r.b3 > 1
     h = HMASParams.default(m=4)

@@ -69,6 +69,13 @@ WMR_CASES = [
     pytest.param(LinearConsensusWMRPolicy, dict(observer=False, mode="centralized"), dict(message_dim=2), id="linear-centralized"),
     pytest.param(FixedTimeWMRPolicy, dict(), dict(scenario="qbot_realistic", message_dim=2), id="qbot-switching"),
     pytest.param(FixedTimeWMRPolicy, dict(), dict(message_dim=4), id="message_dim-4"),
+    pytest.param(FixedTimeWMRPolicy, dict(), dict(message_dim=0), id="message_dim-0"),
+    pytest.param(FixedTimeWMRPolicy, dict(mode="jacobi"), dict(message_dim=2), id="default-jacobi"),
+    pytest.param(FixedTimeWMRPolicy, dict(mode="jacobi"),
+                 dict(topology="paper", formation="triangle", reference="circle", message_dim=2), id="paper-jacobi"),
+    pytest.param(FixedTimeWMRPolicy, dict(mode="jacobi"), dict(scenario="qbot_realistic", message_dim=2),
+                 id="qbot-switching-jacobi"),
+    pytest.param(LinearConsensusWMRPolicy, dict(mode="jacobi"), dict(message_dim=3), id="linear-jacobi-message_dim-3"),
 ]
 
 
@@ -87,9 +94,11 @@ def test_qbot_schedule_switches():
 
 @pytest.mark.parametrize("B", [1, 7])
 @pytest.mark.parametrize("m", [2, 3])
-def test_hmas_fast_path_matches_reference(m, B):
-    _pair(lambda b: hmas_formation_v0.vector_env(b, order=m, dim=2, message_dim=2, max_cycles=150),
-          lambda env: FixedTimeHMASPolicy(env), B, STEPS, HMAS_KEYS)
+@pytest.mark.parametrize("mode", ["distributed", "jacobi"])
+def test_hmas_fast_path_matches_reference(m, B, mode):
+    md = FixedTimeHMASPolicy.message_dim_for(m, 2, mode)
+    _pair(lambda b: hmas_formation_v0.vector_env(b, order=m, dim=2, message_dim=md, max_cycles=150),
+          lambda env: FixedTimeHMASPolicy(env, mode=mode), B, STEPS, HMAS_KEYS)
 
 
 def test_backend_follows_ftform_kernels():
