@@ -70,7 +70,7 @@ def _cmd_paper(args) -> int:
     m["centralized_closure"] = exact
     m["input_difference_to_centralized_rms"] = [float(v) for v in np.sqrt(np.mean(du**2, axis=(0, 1)))]
     print("  QBot 2e limits from the corners of the ±0.5 m, ±1 rad box (512 teams) …")
-    m["box_corners"] = wmr_limits_study(params, mode=args.mode)
+    m["box_corners"] = wmr_limits_study(params, mode=args.mode, duration=min(20.0, args.duration))
     m["wall_time_s"] = time.perf_counter() - t0
     _dump(out / "metrics.json", m)
     paths = plot_all(r, out)
@@ -99,7 +99,7 @@ def _cmd_fixed_time(args) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    scales = [10.0**k for k in range(args.max_decade + 1)]
+    scales = [10.0**k for k in range(args.min_decade, args.max_decade + 1)]
     res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode,
                            gain_set=args.gain_set, relaxation=args.relaxation, progress=_progress)
     _dump(out / "fixed_time.json", res)
@@ -197,7 +197,8 @@ def add_commands(sub) -> None:
     s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear")
     s.add_argument("--out", default="out/fixed_time")
     s.add_argument("--orders", type=int, nargs="+", default=[2, 3])
-    s.add_argument("--max-decade", type=int, default=6)
+    s.add_argument("--min-decade", type=int, default=0, help="smallest initial-error scale, 10^k")
+    s.add_argument("--max-decade", type=int, default=6, help="largest initial-error scale, 10^k")
     s.add_argument("--duration", type=float, default=60.0)
     s.add_argument("--mode", choices=["distributed", "jacobi", "centralized"], default="distributed",
                    help="closure of the protocol's loop; one message exchange per control step")

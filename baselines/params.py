@@ -572,6 +572,23 @@ class WMRParams:
         )
 
     @classmethod
+    def aggressive(cls, omega0_min: float = 0.05) -> "WMRParams":
+        """Faster gains that exceed the QBot 2e's limits (peaks of about 6.5 rad/s^2 and
+        4.4 m/s^2 on the paper's experiment): linearised poles at -2.5 (attitude) and
+        -1.5 rad/s (position), reaching (23) m = (1, 2, 1), rho1 = 0.01 and (26)
+        m = (0.5, 1, 0.5), rho2 = 0.005, observers as :meth:`default`.  For comparisons
+        with an idealised actuator only."""
+        return cls(
+            ObserverParams.default(0.5, eps=0.05),
+            ObserverParams.default(0.3, eps=0.05),
+            SurfaceParams.homogeneous(2, bandwidth=2.5),
+            SurfaceParams.homogeneous(3, bandwidth=1.5),
+            ReachingParams.from_wmr_attitude(1.0, 2.0, 1.0, 1.0, 0.2, 1.2, 0.01),
+            ReachingParams.from_wmr_position(0.5, 1.0, 0.5, 1.0, 0.2, 1.2, 0.005),
+            omega0_min=omega0_min,
+        )
+
+    @classmethod
     def alternate(cls, omega0_min: float = 0.05) -> "WMRParams":
         """A second valid set, used to check that results do not hinge on one tuning:
         linearised poles at -1.5 (attitude) and -1.0 rad/s (position), observers with

@@ -1,4 +1,4 @@
-"""Robustness of the baselines to the conditions the paper leaves out (issue 4 study).
+"""Robustness of the baselines to the conditions the paper leaves out.
 
 One factor at a time around the ideal scenario: link delay, loss rate, sensor noise
 level (multiples of the QBot 2e σ of ``ftform_env.conditions.QBOT_2E``) and actuator
@@ -17,11 +17,18 @@ from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch
 
 from .experiments import PAPER_SETUP, TOL, chattering_index
+from .params import WMRParams
 from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
 
 __all__ = ["GRID", "POLICIES", "condition_options", "batch_rollout", "robustness_study"]
 
-POLICIES = {"fixed-time": FixedTimeWMRPolicy, "linear": LinearConsensusWMRPolicy}
+def _jacobi_aggressive(env):
+    return FixedTimeWMRPolicy(env, params=WMRParams.aggressive(), mode="jacobi")
+
+
+#: the default baselines, and the one-round Jacobi closure with the aggressive gains for reference
+POLICIES = {"fixed-time": FixedTimeWMRPolicy, "linear": LinearConsensusWMRPolicy,
+            "fixed-time jacobi, aggressive gains": _jacobi_aggressive}
 
 #: factor → levels; level 0 of every factor is the ideal scenario
 GRID = {

@@ -592,3 +592,19 @@ def test_reset_forgets_policy_state():
             obs, *_ = env.step(act)
         runs.append(np.asarray(seq))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_jacobi_iteration_matrix_of_the_paper_graph():
+    # docs/derivation.md D.2: D⁻¹A of the paper graph has eigenvalues 0.5^(1/3)∠{0, ±120°};
+    # relaxing by λ = 1/2 moves the oscillatory pair to 0.457∠±48.7°
+    topo = ftform_env.Topology.paper()
+    A, b = np.asarray(topo.A), np.asarray(topo.b)
+    D = np.diag(A.sum(axis=1) + b)
+    M = np.linalg.solve(D, A)
+    ev = np.linalg.eigvals(M)
+    np.testing.assert_allclose(np.abs(ev), 0.5 ** (1 / 3), rtol=1e-12)
+    np.testing.assert_allclose(np.sort(np.angle(ev, deg=True)), [-120.0, 0.0, 120.0], atol=1e-9)
+    ev_r = np.linalg.eigvals(0.5 * np.eye(3) + 0.5 * M)
+    osc = ev_r[np.abs(ev_r.imag) > 1e-9]
+    np.testing.assert_allclose(np.abs(osc), 0.45724, atol=1e-5)
+    np.testing.assert_allclose(np.abs(np.angle(osc, deg=True)), 48.734, atol=1e-3)

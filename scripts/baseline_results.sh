@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Regenerates every baseline result of docs/results.md (one CPU-heavy job at a time).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OMP_NUM_THREADS=1 MPLBACKEND=Agg
+R=docs/results
+ftform paper --out "$R/paper"
+ftform paper --gain-set alternate --no-gif --out "$R/paper_alternate"
+ftform fixed-time --out "$R/fixed_time"
+ftform fixed-time --gain-set alternate --out "$R/fixed_time_alternate"
+ftform fixed-time --mode centralized --out "$R/fixed_time_centralized"
+ftform fixed-time --mode jacobi --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi"
+ftform fixed-time --mode jacobi --relaxation 0.5 --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi_relaxed"
+python -m baselines.printed_params_check | tee "$R/printed_params_check.txt"
+ftform control-rate --out "$R/control_rate"
+ftform robustness --seeds 20 --duration 20 --out "$R/robustness"
