@@ -34,7 +34,7 @@ def _dump(path: Path, obj) -> None:
 def _gain_set(name: str):
     from .params import WMRParams
 
-    return {"default": WMRParams.default, "alternate": WMRParams.alternate}[name]()
+    return {"default": WMRParams.default, "alternate": WMRParams.alternate, "aggressive": WMRParams.aggressive}[name]()
 
 
 def _cmd_paper(args) -> int:
@@ -93,6 +93,25 @@ def _paper_H():
     return Topology.paper().H
 
 
+def _fixed_time_lines(res) -> list:
+    """The markdown table and the per-order summary of a fixed-time study result."""
+    orders = sorted({r["order"] for r in res["rows"]})
+    scales = sorted({r["scale"] for r in res["rows"]})
+    lines = ["| m | scale | fixed-time settling [s] | linear settling [s] | fixed-time reaching of s [s] | Theorem 2 bound [s] |",
+             "|---|---|---|---|---|---|"]
+    for m in orders:
+        rows = {(r["policy"], r["scale"]): r for r in res["rows"] if r["order"] == m}
+        for s in scales:
+            ft, li = rows[("fixed_time", s)], rows[("linear", s)]
+            lines.append(f"| {m} | {s:.0e} | {ft['settling_time_s']:.2f} | {li['settling_time_s']:.2f} | {ft['reaching_time_s']:.2f} | {ft['theorem2_bound_s']:.1f} |")
+    lines.append("")
+    for m, sm in res["summary"].items():
+        mm, sl = sm["fixed_time_max_over_min"], sm["linear_seconds_per_decade"]
+        lines.append(f"m = {m}: fixed-time max/min settling {'∞' if mm is None else f'{mm:.2f}'}, "
+                     f"linear {'–' if sl is None else f'{sl:+.2f}'} s per decade")
+    return lines
+
+
 def _cmd_fixed_time(args) -> int:
     from .figures import plot_lines
     from .studies import fixed_time_study
@@ -103,14 +122,10 @@ def _cmd_fixed_time(args) -> int:
     res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode,
                            gain_set=args.gain_set, relaxation=args.relaxation, progress=_progress)
     _dump(out / "fixed_time.json", res)
-    lines = ["| m | scale | fixed-time settling [s] | linear settling [s] | fixed-time reaching of s [s] | Theorem 2 bound [s] |",
-             "|---|---|---|---|---|---|"]
+    lines = _fixed_time_lines(res)
     series = {}
     for m in args.orders:
         rows = {(r["policy"], r["scale"]): r for r in res["rows"] if r["order"] == m}
-        for s in scales:
-            ft, li = rows[("fixed_time", s)], rows[("linear", s)]
-            lines.append(f"| {m} | {s:.0e} | {ft['settling_time_s']:.2f} | {li['settling_time_s']:.2f} | {ft['reaching_time_s']:.2f} | {ft['theorem2_bound_s']:.1f} |")
         for name in ("fixed_time", "linear"):
             series[f"{name}, m={m}"] = [rows[(name, s)]["settling_time_s"] for s in scales]
     (out / "fixed_time.md").write_text("\n".join(lines) + "\n")
@@ -191,8 +206,8 @@ def add_commands(sub) -> None:
     s.add_argument("--no-gif", action="store_true")
     s.add_argument("--mode", choices=["distributed", "jacobi", "centralized"], default="distributed",
                    help="closure of the protocol's loop (the centralized closure is always run beside it)")
-    s.add_argument("--gain-set", choices=["default", "alternate"], default="default",
-                   help="WMRParams.default() or WMRParams.alternate()")
+    s.add_argument("--gain-set", choices=["default", "alternate", "aggressive"], default="default",
+                   help="WMRParams.default(), .alternate() or .aggressive()")
     s.set_defaults(func=_cmd_paper)
     s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear")
     s.add_argument("--out", default="out/fixed_time")

@@ -590,13 +590,15 @@ class LinearConsensusPolicy(FixedTimeHMASPolicy):
     """HMAS comparison: the same observer and structure with the linearised laws
     (surface Σ 2k_j e_j, reaching (a1 + a2 + a3)·s, no sign term)."""
 
-    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True):
-        super().__init__(env, params, mode, observer, linear=True)
+    def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True,
+                 relaxation: float = 1.0):
+        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation)
 
 
 class LinearConsensusWMRPolicy(FixedTimeWMRPolicy):
     """WMR comparison: the same observers, transformation and structure with the
     linearised surface and reaching laws."""
 
-    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True):
-        super().__init__(env, params, mode, observer, linear=True)
+    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True,
+                 relaxation: float = 1.0):
+        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation)

@@ -2,6 +2,7 @@
 scales (HMAS) and the cost of a coarse control rate (WMR)."""
 from __future__ import annotations
 
+import math
 from typing import Callable, Dict, Iterable, Optional
 
 import numpy as np
@@ -14,7 +15,7 @@ from .params import HMASParams, ObserverParams, ReachingParams, SurfaceParams
 from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy
 
 __all__ = ["study_graph", "study_params", "hmas_scale_run", "fixed_time_study", "control_rate_study",
-           "box_corner_states", "wmr_limits_study"]
+           "fixed_time_summary", "box_corner_states", "wmr_limits_study"]
 
 
 def study_graph(n: int = 5) -> Topology:
@@ -109,8 +110,30 @@ def fixed_time_study(orders: Iterable[int] = (2, 3), scales: Iterable[float] = t
         p = params.reaching
         r.update(order=m, scale=s, policy=name, theorem2_bound_s=theorem2_bound(p.a1, p.a3, p.b1, p.b2, p.b3, 1 if mode == "distributed" else n, a2=p.a2))
         rows.append(r)
-    return {"rows": rows, "mode": mode, "gain_set": gain_set, "relaxation": relaxation, "n_followers": n,
-            "graph": "directed ring, only follower_0 pinned", "exchanges_per_step": 1, "duration_s": duration, "tol": TOL}
+    return {"rows": rows, "summary": fixed_time_summary(rows), "mode": mode, "gain_set": gain_set, "relaxation": relaxation,
+            "n_followers": n, "graph": "directed ring, only follower_0 pinned", "exchanges_per_step": 1,
+            "duration_s": duration, "tol": TOL}
+
+
+def fixed_time_summary(rows) -> Dict[int, Dict]:
+    """Per order: whether every fixed-time run settles, the fixed-time max/min settling
+    over the scales (None if one never settles) and the linear law's added settling time
+    per decade of initial error, (last − first) / decades."""
+    out = {}
+    for m in sorted({r["order"] for r in rows}):
+        by = {(r["policy"], r["scale"]): r["settling_time_s"] for r in rows if r["order"] == m}
+        scales = sorted({s for _, s in by})
+        ft = [by[("fixed_time", s)] for s in scales]
+        li = [by[("linear", s)] for s in scales]
+        decades = math.log10(scales[-1] / scales[0]) if len(scales) > 1 else 0.0
+        settle = all(math.isfinite(v) for v in ft)
+        out[m] = {
+            "fixed_time_all_settle": settle,
+            "fixed_time_max_over_min": max(ft) / min(ft) if settle and min(ft) > 0 else None,
+            "linear_seconds_per_decade": ((li[-1] - li[0]) / decades
+                                          if decades > 0 and math.isfinite(li[0]) and math.isfinite(li[-1]) else None),
+        }
+    return out
 
 
 def control_rate_study(rates_hz: Iterable[float] = (1000, 200, 100, 50), seeds: Iterable[int] = (0, 1, 2),

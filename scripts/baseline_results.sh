@@ -6,6 +6,8 @@ export OMP_NUM_THREADS=1 MPLBACKEND=Agg
 R=docs/results
 ftform paper --out "$R/paper"
 ftform paper --gain-set alternate --no-gif --out "$R/paper_alternate"
+ftform paper --mode jacobi --no-gif --out "$R/paper_jacobi"
+ftform paper --mode jacobi --gain-set aggressive --no-gif --out "$R/paper_jacobi_aggressive"
 ftform fixed-time --out "$R/fixed_time"
 ftform fixed-time --gain-set alternate --out "$R/fixed_time_alternate"
 ftform fixed-time --mode centralized --out "$R/fixed_time_centralized"
