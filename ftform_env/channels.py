@@ -57,7 +57,26 @@ class GraphSchedule:
 
     @classmethod
     def single(cls, topology: Topology) -> "GraphSchedule":
-        return cls([(topology.A, topology.b)])
+        """The schedule of one fixed graph, built from its CSR form (O(N·K) memory, no
+        dense N×N array; the same arrays as ``cls([(topology.A, topology.b)])``)."""
+        self = cls.__new__(cls)
+        indptr, indices, weights = topology.csr
+        n = topology.n
+        self.graphs = None  # only the multi-graph constructor keeps them
+        self.T, self.n = 1, n
+        self.dwell_steps = self.dwell_range_steps = None
+        self.dst = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        self.src = np.array(indices, dtype=np.int64)
+        self.K = max(1, topology.max_in_degree)
+        slot = np.arange(self.src.size) - indptr[self.dst]
+        self.slot_edge = -np.ones((1, n, self.K), dtype=np.int64)
+        self.slot_edge[0, self.dst, slot] = np.arange(self.src.size)
+        self.slot_weight = np.zeros((1, n, self.K))
+        self.slot_weight[0, self.dst, slot] = weights
+        self.b = np.array(topology.b)[None]
+        self.slot_mask = self.slot_edge >= 0
+        self.slot_edge_safe = np.where(self.slot_mask, self.slot_edge, 0)
+        return self
 
     @classmethod
     def from_config(cls, switching, n: int, resolve, dt: float) -> "GraphSchedule":

@@ -10,32 +10,64 @@ import math
 from dataclasses import dataclass
 from typing import Any, Optional, Union
 
+import numpy as np
 
-from ._validation import build_dataclass, positive, positive_int
+from ._validation import build_dataclass, check_seed, positive, positive_int
 from .channels import GraphSchedule
 from .conditions import ActuatorConfig, LinkConfig, MismatchConfig, SensingConfig, SwitchingConfig, check_hmas_reference_feasible, check_reference_feasible, resolve_conditions
 from .disturbances import Disturbance, make_disturbance
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
 
-__all__ = ["WMRConfig", "HMASConfig", "make_topology"]
+__all__ = ["WMRConfig", "HMASConfig", "make_topology", "LIMITS"]
+
+#: Upper bounds of the numeric options (inclusive).  They keep every observation and
+#: reward a finite float32 / float64 (a larger scale overflows float32 observations)
+#: and every buffer the simulation allocates within reach; ``docs/reliability.md``.
+LIMITS = {
+    "n_followers": 1_000_000,
+    "dt": 1.0,
+    "substeps": 1000,
+    "max_cycles": 100_000_000,
+    "message_dim": 64,
+    "message_bound": 1e6,
+    "formation_scale": 1e6,
+    "order": 10,
+    "dim": 16,
+    "max_angular_accel": 1e6,
+    "max_linear_accel": 1e6,
+    "max_input": 1e6,
+    "disturbance_amplitude": 1e6,
+    "init_position_spread": 1e6,
+    "init_spread": 1e6,
+    "divergence_radius": 1e12,
+    "w_position": 1e6,
+    "w_heading": 1e6,
+    "w_derivatives": 1e6,
+    "w_effort": 1e6,
+}
 
 
 def make_topology(spec, n: Optional[int], seed: int = 0) -> Topology:
     """A ``Topology`` from a preset name (``paper``, ``chain``, ``ring``, ``random``) or
     an instance; presets other than ``paper`` need ``n_followers``."""
     if isinstance(spec, Topology):
-        if n is not None and n != spec.n:
+        if n is not None and positive_int("n_followers", n) != spec.n:
             raise ValueError(f"n_followers={n} contradicts the given topology with {spec.n} followers")
         return spec
+    if not isinstance(spec, str):
+        hint = " (build one with Topology(A, b) or Topology.from_adjacency(A, b))" if hasattr(spec, "shape") or isinstance(spec, (list, tuple)) else ""
+        raise TypeError(f"topology must be 'paper', 'chain', 'ring', 'random' or a Topology, got {type(spec).__name__}{hint}")
+    if n is not None:
+        n = positive_int("n_followers", n, maximum=LIMITS["n_followers"])
     if spec == "paper":
         if n not in (None, 3):
             raise ValueError(f"the paper topology has 3 followers, got n_followers={n}")
         return Topology.paper()
     if spec in ("chain", "ring", "random"):
-        n = 3 if n is None else positive_int("n_followers", n)
+        n = 3 if n is None else n
         if spec == "random":
-            return Topology.random(n, seed=seed)
+            return Topology.random(n, seed=check_seed("graph_seed", seed, allow_none=False))
         return getattr(Topology, spec)(n)
     raise ValueError(f"topology must be 'paper', 'chain', 'ring', 'random' or a Topology, got {spec!r}")
 
@@ -63,15 +95,22 @@ class _Common:
     mismatch: Union[None, dict, MismatchConfig] = None
 
     def _validate_common(self, dim: int, model: str, order: int = 1):
+        self.graph_seed = check_seed("graph_seed", self.graph_seed, allow_none=False)
         self.topology = make_topology(self.topology, self.n_followers, self.graph_seed)
         self.n_followers = self.topology.n
-        self.dt = positive("dt", self.dt)
-        self.substeps = positive_int("substeps", self.substeps)
-        self.max_cycles = positive_int("max_cycles", self.max_cycles)
-        self.message_dim = positive_int("message_dim", self.message_dim, minimum=0)
-        self.message_bound = positive("message_bound", self.message_bound)
+        self.dt = positive("dt", self.dt, maximum=LIMITS["dt"])
+        self.substeps = positive_int("substeps", self.substeps, maximum=LIMITS["substeps"])
+        self.max_cycles = positive_int("max_cycles", self.max_cycles, maximum=LIMITS["max_cycles"])
+        self.message_dim = positive_int("message_dim", self.message_dim, minimum=0, maximum=LIMITS["message_dim"])
+        self.message_bound = positive("message_bound", self.message_bound, maximum=LIMITS["message_bound"])
+        if not isinstance(self.team_reward, (bool, np.bool_)):
+            raise TypeError(f"team_reward must be True or False, got {self.team_reward!r}")
+        self.team_reward = bool(self.team_reward)
+        if not isinstance(self.scenario, str):
+            raise TypeError(f"scenario must be a string, got {self.scenario!r}")
+        self.formation_scale = positive("formation_scale", self.formation_scale, allow_zero=True, maximum=LIMITS["formation_scale"])
         self.offsets = formation_offsets(self.formation, self.topology.n, self.formation_scale, dim)
-        if self.render_mode not in (None, "rgb_array", "human"):
+        if self.render_mode is not None and (not isinstance(self.render_mode, str) or self.render_mode not in ("rgb_array", "human")):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {self.render_mode!r}")
         resolve_conditions(self, model, order)
         if self.switching is None:
@@ -106,9 +145,9 @@ class WMRConfig(_Common):
         self.reference = make_wmr_reference(self.reference)
         self.disturbance = make_disturbance(self.disturbance)
         for f in ("max_angular_accel", "max_linear_accel", "divergence_radius"):
-            setattr(self, f, positive(f, getattr(self, f)))
+            setattr(self, f, positive(f, getattr(self, f), maximum=LIMITS[f]))
         for f in ("init_position_spread", "init_heading_spread", "w_position", "w_heading", "w_effort"):
-            setattr(self, f, positive(f, getattr(self, f), allow_zero=True))
+            setattr(self, f, positive(f, getattr(self, f), allow_zero=True, maximum=LIMITS.get(f)))
         if self.init_heading_spread > math.pi:
             raise ValueError(f"init_heading_spread must be <= pi, got {self.init_heading_spread}")
         check_reference_feasible(self, self.reference, 2)
@@ -131,14 +170,14 @@ class HMASConfig(_Common):
     divergence_radius: float = 1e9
 
     def __post_init__(self):
-        self.order = positive_int("order", self.order)
-        self.dim = positive_int("dim", self.dim)
+        self.order = positive_int("order", self.order, maximum=LIMITS["order"])
+        self.dim = positive_int("dim", self.dim, maximum=LIMITS["dim"])
         self._validate_common(self.dim, "hmas", self.order)
         self.reference = make_hmas_reference(self.reference)
-        self.disturbance_amplitude = positive("disturbance_amplitude", self.disturbance_amplitude, allow_zero=True)
+        self.disturbance_amplitude = positive("disturbance_amplitude", self.disturbance_amplitude, allow_zero=True, maximum=LIMITS["disturbance_amplitude"])
         self.disturbance = make_disturbance(self.disturbance, default_amplitude=self.disturbance_amplitude)
         for f in ("max_input", "divergence_radius"):
-            setattr(self, f, positive(f, getattr(self, f)))
+            setattr(self, f, positive(f, getattr(self, f), maximum=LIMITS[f]))
         for f in ("init_spread", "w_position", "w_derivatives", "w_effort"):
-            setattr(self, f, positive(f, getattr(self, f), allow_zero=True))
+            setattr(self, f, positive(f, getattr(self, f), allow_zero=True, maximum=LIMITS[f]))
         check_hmas_reference_feasible(self)

@@ -16,7 +16,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from ._validation import positive
+from ._validation import positive, real_array
 
 __all__ = [
     "WMRReference",
@@ -256,11 +256,11 @@ def formation_offsets(shape, n: int, scale: float = 0.35, dim: int = 2) -> np.nd
     """
     scale = positive("formation_scale", scale, allow_zero=True)
     if not isinstance(shape, str):
-        arr = np.array(shape, dtype=np.float64)
+        arr = np.array(real_array("formation", shape))
         if arr.shape != (n, dim):
             raise ValueError(f"formation offsets must have shape ({n}, {dim}), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("formation offsets must be finite")
+        if not np.all(np.isfinite(arr)) or np.abs(arr).max(initial=0.0) > 1e6:
+            raise ValueError("formation offsets must be finite and at most 1e6 in magnitude")
         return arr
     out = np.zeros((n, dim))
     idx = np.arange(n)

@@ -12,6 +12,7 @@ from typing import Dict, NamedTuple, Optional, Sequence
 import numpy as np
 
 from . import kernels as _kernels
+from ._validation import check_seed, real_array
 from .channels import LinkChannel
 from .counter_rng import normal
 
@@ -34,7 +35,7 @@ def spawn_streams(seed) -> Streams:
     initial-state or condition options are, so two policies compared on a seed face the
     same d(t), delays, losses and noise.
     """
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(check_seed("seed", seed))
     return Streams(*(np.random.default_rng(c) for c in ss.spawn(3)))
 
 
@@ -221,7 +222,7 @@ class TeamBatch:
             self._kargs = None  # state arrays may have been (re)allocated
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array("actions", actions)
         want = (self.batch, self.n, self.action_dim)
         if a.shape != want:
             raise ValueError(f"actions must have shape {want} (batch, followers, {self.input_dim} inputs + {self.message_dim} message), got {a.shape}")
@@ -235,7 +236,7 @@ class TeamBatch:
         """Advance every team by one control period.  Returns
         ``obs (B,N,O) float32, rewards (B,N), terminated (B,), truncated (B,), infos``."""
         if self._kmod is not None:
-            a = np.asarray(actions, dtype=np.float64)
+            a = real_array("actions", actions)
             if a.shape != self._act_shape:
                 self.check_actions(a)  # raises with the shape
             out = self._step_compiled(a)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import operator
 from collections import deque
-from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Iterable, List, Optional, Sequence, Tuple
 
@@ -31,7 +30,7 @@ if TYPE_CHECKING:
 # scipy.sparse is imported where it is used (the Lemma 1 certificate, the sparse
 # matrices): it costs ~0.2 s of ``import ftform_env`` otherwise.
 
-__all__ = ["Topology", "unreachable_followers", "LEMMA1_TOL"]
+__all__ = ["Topology", "unreachable_followers", "LEMMA1_TOL", "MAX_WEIGHT"]
 
 #: Lemma 1 is accepted when every eigenvalue of H has real part above this.
 LEMMA1_TOL = 1e-12
@@ -48,6 +47,79 @@ def _names(idx: Iterable[int]) -> str:
 def _frozen(arr: np.ndarray) -> np.ndarray:
     arr.flags.writeable = False
     return arr
+
+
+#: Largest accepted edge or pinning weight: a_ij and b_i enter the observations (float32).
+MAX_WEIGHT = 1e6
+
+
+def _is_sparse(value) -> bool:
+    """A scipy.sparse matrix or array, detected without importing scipy."""
+    return type(value).__module__.startswith("scipy.sparse") and hasattr(value, "tocsr")
+
+
+def _check_values(field: str, arr: np.ndarray, where) -> None:
+    """Finite, non-negative and <= MAX_WEIGHT, else a ValueError naming the entry."""
+    for ok, rule in (
+        (np.isfinite(arr), "finite"),
+        (arr >= 0, "non-negative"),
+        (arr <= MAX_WEIGHT, f"<= {MAX_WEIGHT:g} (MAX_WEIGHT)"),
+    ):
+        if not ok.all():
+            at = tuple(int(k) for k in np.argwhere(~ok)[0])
+            raise ValueError(f"{field} must be {rule}; {field}{where(at)} = {arr[at]}")
+
+
+def _weight(w) -> float:
+    if isinstance(w, (bool, np.bool_)) or isinstance(w, (str, bytes)):
+        raise ValueError(f"edge weights must be numbers, got {w!r}")
+    try:
+        return float(w)
+    except (TypeError, ValueError):
+        raise ValueError(f"edge weights must be numbers, got {w!r}") from None
+
+
+def _dense_row_sums(n, indptr, indices, weights, rows) -> np.ndarray:
+    """Σ_j a_ij per row, bit-identical to ``A.sum(axis=1)`` of the dense A.
+
+    NumPy's pairwise summation groups a row's terms by column position, so where the
+    order can matter (a row with three or more non-integer weights) the row is summed
+    densely, a block of rows at a time (O(block·N) memory); elsewhere any order gives
+    the same float.
+    """
+    out = np.bincount(rows, weights=weights, minlength=n).astype(np.float64)
+    counts = np.diff(indptr)
+    integral = np.all(weights == np.floor(weights)) and weights.sum() < 2.0**52
+    if integral:
+        return out
+    redo = np.flatnonzero(counts >= 3)
+    step = max(1, (1 << 22) // n)
+    for start in range(0, redo.size, step):
+        block = redo[start:start + step]
+        dense = np.zeros((block.size, n))
+        sel = np.concatenate([np.arange(indptr[r], indptr[r + 1]) for r in block])
+        dense[np.repeat(np.arange(block.size), counts[block]), indices[sel]] = weights[sel]
+        out[block] = dense.sum(axis=1)
+    return out
+
+
+def _unreachable_csr(n, indptr, indices, b) -> List[int]:
+    """Followers the leader cannot reach over the CSR receive graph (row = receiver)."""
+    receivers = np.repeat(np.arange(n), np.diff(indptr))
+    senders = np.asarray(indices)
+    # Out-lists grouped by sender, so one search step reads one contiguous slice.
+    order = np.argsort(senders, kind="stable")
+    out = receivers[order]
+    start = np.searchsorted(senders[order], np.arange(n + 1))
+    reached = np.asarray(b) > 0
+    queue = deque(np.flatnonzero(reached).tolist())
+    while queue:
+        j = queue.popleft()
+        for i in out[start[j]:start[j + 1]].tolist():
+            if not reached[i]:
+                reached[i] = True
+                queue.append(i)
+    return np.flatnonzero(~reached).tolist()
 
 
 def _count(name: str, value, minimum: int = 1) -> int:
@@ -69,25 +141,24 @@ def unreachable_followers(A, b) -> List[int]:
     ``b_i > 0`` and j -> i when ``a_ij > 0``.  The graph has a directed spanning tree
     rooted at the leader (Assumption 1) exactly when the returned list is empty.
     """
-    A = np.asarray(A, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     n = b.shape[0]
+    if _is_sparse(A):
+        M = A.tocsr()
+        if M.shape != (n, n) or b.ndim != 1:
+            raise ValueError(f"A must have shape (N, N) and b shape (N,); got {M.shape} and {b.shape}")
+        M = M.copy()
+        M.data = (M.data > 0).astype(np.float64)
+        M.eliminate_zeros()
+        M.sort_indices()
+        return _unreachable_csr(n, M.indptr, M.indices, b)
+    A = np.asarray(A, dtype=np.float64)
     if A.shape != (n, n) or b.ndim != 1:
         raise ValueError(f"A must have shape (N, N) and b shape (N,); got {A.shape} and {b.shape}")
     receivers, senders = np.nonzero(A > 0)
-    # Out-lists grouped by sender, so one search step reads one contiguous slice.
-    order = np.argsort(senders, kind="stable")
-    out = receivers[order]
-    start = np.searchsorted(senders[order], np.arange(n + 1))
-    reached = b > 0
-    queue = deque(np.flatnonzero(reached).tolist())
-    while queue:
-        j = queue.popleft()
-        for i in out[start[j]:start[j + 1]].tolist():
-            if not reached[i]:
-                reached[i] = True
-                queue.append(i)
-    return np.flatnonzero(~reached).tolist()
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(receivers, minlength=n), out=indptr[1:])
+    return _unreachable_csr(n, indptr, senders, b)
 
 
 def _m_matrix_bound(H: "sp.csr_matrix", A: "sp.csr_matrix", D: np.ndarray) -> float:
@@ -114,56 +185,113 @@ def _m_matrix_bound(H: "sp.csr_matrix", A: "sp.csr_matrix", D: np.ndarray) -> fl
     return float(np.min((r - err) / x))
 
 
-@dataclass(frozen=True, eq=False, repr=False)
 class Topology:
     """Weighted digraph of N followers plus the virtual leader (paper §2.1).
 
     Parameters
     ----------
     A:
-        ``(N, N)`` adjacency; ``A[i, j] = a_ij > 0`` when follower ``i`` receives from
-        follower ``j``.  Zero diagonal.
+        ``(N, N)`` adjacency, a dense array or a ``scipy.sparse`` matrix;
+        ``A[i, j] = a_ij > 0`` when follower ``i`` receives from follower ``j``.  Zero
+        diagonal.
     b:
         ``(N,)`` pinning weights; ``b[i] > 0`` when follower ``i`` receives from the
         leader (the diagonal of the paper's ``B``).
 
-    Raises ``ValueError`` unless the graph satisfies Assumption 1 (directed spanning
-    tree rooted at the leader) and Lemma 1 (every eigenvalue of ``H = L + B`` has real
-    part > ``LEMMA1_TOL``).  Both arrays are stored as read-only float64 copies.
+    Every weight must be finite, non-negative and at most :data:`MAX_WEIGHT` (a larger
+    one overflows the float32 observations).  Raises ``ValueError`` naming the field
+    otherwise, and unless the graph satisfies Assumption 1 (directed spanning tree
+    rooted at the leader) and Lemma 1 (every eigenvalue of ``H = L + B`` has real part
+    > ``LEMMA1_TOL``).
+
+    The adjacency is stored sparse (:attr:`csr`, O(N + E) memory); the dense ``A``,
+    ``L``, ``B`` and ``H`` are built on access (O(N²) memory each).  Instances are
+    immutable and compare by value.
     """
 
-    A: np.ndarray
-    b: np.ndarray
+    __slots__ = ("_n", "_indptr", "_indices", "_weights", "_b", "__dict__")
 
-    def __post_init__(self) -> None:
-        A = self._as_float("A", self.A)
-        b = self._as_float("b", self.b)
-        if A.ndim != 2 or A.shape[0] != A.shape[1]:
-            raise ValueError(f"A must be a square (N, N) array, got shape {A.shape}")
-        n = A.shape[0]
-        if n < 1:
-            raise ValueError("A must describe at least one follower (N >= 1), got shape (0, 0)")
+    def __init__(self, A, b) -> None:
+        b = self._as_float("b", b)
+        if _is_sparse(A):
+            n, indptr, indices, weights = self._sparse_parts(A)
+        else:
+            n, indptr, indices, weights = self._dense_parts(A)
         if b.shape != (n,):
             hint = " (pass the diagonal of B, not B itself)" if b.ndim == 2 else ""
             raise ValueError(f"b must have shape (N,) = ({n},), got {b.shape}{hint}")
-        for field, arr in (("A", A), ("b", b)):
-            for ok, rule in ((np.isfinite(arr), "finite"), (arr >= 0, "non-negative")):
-                if not ok.all():
-                    at = tuple(int(k) for k in np.argwhere(~ok)[0])
-                    raise ValueError(f"{field} must be {rule}; {field}{list(at)} = {arr[at]}")
-        loops = np.flatnonzero(np.diag(A))
-        if loops.size:
-            raise ValueError(f"A must have a zero diagonal; self-loop on {_names(loops)}")
-        object.__setattr__(self, "A", _frozen(A))
-        object.__setattr__(self, "b", _frozen(b))
+        _check_values("b", b, lambda k: list(k))
+        self._init_parts(n, indptr, indices, weights, b)
 
-        lost = unreachable_followers(A, b)
+    def _init_parts(self, n, indptr, indices, weights, b) -> None:
+        object.__setattr__(self, "_n", int(n))
+        object.__setattr__(self, "_indptr", _frozen(np.asarray(indptr, dtype=np.int64)))
+        object.__setattr__(self, "_indices", _frozen(np.asarray(indices, dtype=np.int64)))
+        object.__setattr__(self, "_weights", _frozen(np.asarray(weights, dtype=np.float64)))
+        object.__setattr__(self, "_b", _frozen(b))
+        lost = _unreachable_csr(self._n, self._indptr, self._indices, b)
         if lost:
             raise ValueError(
                 "graph has no directed spanning tree rooted at the leader (Assumption 1): "
                 f"the leader cannot reach {_names(lost)}"
             )
         self._check_lemma1()
+
+    @classmethod
+    def _from_parts(cls, n, indptr, indices, weights, b) -> "Topology":
+        """From validated CSR parts (rows sorted, no zeros, no self-loops)."""
+        self = cls.__new__(cls)
+        self._init_parts(n, indptr, indices, weights, np.asarray(b, dtype=np.float64) + 0.0)
+        return self
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Topology is immutable; cannot set {name!r}")
+
+    def __delattr__(self, name):
+        raise AttributeError(f"Topology is immutable; cannot delete {name!r}")
+
+    @classmethod
+    def _dense_parts(cls, value):
+        A = cls._as_float("A", value)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise ValueError(f"A must be a square (N, N) array, got shape {A.shape}")
+        n = A.shape[0]
+        if n < 1:
+            raise ValueError("A must describe at least one follower (N >= 1), got shape (0, 0)")
+        _check_values("A", A, lambda k: list(k))
+        loops = np.flatnonzero(np.diag(A))
+        if loops.size:
+            raise ValueError(f"A must have a zero diagonal; self-loop on {_names(loops)}")
+        rows, cols = np.nonzero(A)
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return n, indptr, cols.astype(np.int64), A[rows, cols]
+
+    @staticmethod
+    def _sparse_parts(value):
+        M = value.tocsr(copy=True)
+        if M.ndim != 2 or M.shape[0] != M.shape[1]:
+            raise ValueError(f"A must be a square (N, N) array, got shape {M.shape}")
+        n = M.shape[0]
+        if n < 1:
+            raise ValueError("A must describe at least one follower (N >= 1), got shape (0, 0)")
+        try:
+            M = M.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"A must be a numeric array: {exc}") from None
+        M.sum_duplicates()
+        M.sort_indices()
+        rows = np.repeat(np.arange(n), np.diff(M.indptr))
+        data = M.data + 0.0
+        _check_values("A", data, lambda k: [int(rows[k[0]]), int(M.indices[k[0]])])
+        keep = data != 0
+        rows, cols, data = rows[keep], M.indices[keep].astype(np.int64), data[keep]
+        loops = np.unique(rows[rows == cols])
+        if loops.size:
+            raise ValueError(f"A must have a zero diagonal; self-loop on {_names(loops)}")
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return n, indptr, cols, data
 
     @staticmethod
     def _as_float(field: str, value) -> np.ndarray:
@@ -188,26 +316,48 @@ class Topology:
     @property
     def n(self) -> int:
         """Number of followers N."""
-        return int(self.b.shape[0])
+        return self._n
+
+    @property
+    def b(self) -> np.ndarray:
+        """``(N,)`` read-only pinning weights b_i."""
+        return self._b
+
+    @property
+    def A(self) -> np.ndarray:
+        """Dense ``(N, N)`` read-only adjacency, built on each access (O(N²) memory;
+        :attr:`csr` and :attr:`A_sparse` hold the same graph in O(N + E))."""
+        A = np.zeros((self.n, self.n))
+        A[self._rows, self._indices] = self._weights
+        return _frozen(A)
+
+    @cached_property
+    def _rows(self) -> np.ndarray:
+        return _frozen(np.repeat(np.arange(self.n), np.diff(self._indptr)))
+
+    @cached_property
+    def _row_sums(self) -> np.ndarray:
+        """Σ_j a_ij per row, bit-identical to the dense ``A.sum(axis=1)``."""
+        return _frozen(_dense_row_sums(self.n, self._indptr, self._indices, self._weights, self._rows))
 
     @cached_property
     def D(self) -> np.ndarray:
         """``(N,)`` in-degrees including the leader, Σ_j a_ij + b_i (the 1/D_i of (10), (23))."""
-        return _frozen(self.A.sum(axis=1) + self.b)
+        return _frozen(self._row_sums + self.b)
 
-    @cached_property
+    @property
     def L(self) -> np.ndarray:
-        """Graph Laplacian ``diag(Σ_j a_ij) − A`` of the follower graph."""
-        return _frozen(np.diag(self.A.sum(axis=1)) - self.A)
+        """Dense graph Laplacian ``diag(Σ_j a_ij) − A`` of the follower graph (built on access)."""
+        return _frozen(np.diag(self._row_sums) - self.A)
 
-    @cached_property
+    @property
     def B(self) -> np.ndarray:
-        """Leader adjacency ``B = diag(b)``."""
+        """Dense leader adjacency ``B = diag(b)`` (built on access)."""
         return _frozen(np.diag(self.b))
 
-    @cached_property
+    @property
     def H(self) -> np.ndarray:
-        """``H = L + B`` (Lemma 1), equal to ``diag(D) − A``."""
+        """Dense ``H = L + B`` (Lemma 1), equal to ``diag(D) − A`` (built on access)."""
         return _frozen(self.L + self.B)
 
     @cached_property
@@ -215,6 +365,11 @@ class Topology:
         """Eigenvalues of ``H`` sorted by real part (dense, O(N³); Lemma 1: all Re > 0)."""
         lam = np.linalg.eigvals(self.H)
         return _frozen(lam[np.argsort(lam.real, kind="stable")])
+
+    @property
+    def A_sparse(self) -> "sp.csr_matrix":
+        """``A`` as a ``scipy.sparse.csr_matrix`` (a copy)."""
+        return self._A_sparse.copy()
 
     @cached_property
     def _A_sparse(self) -> "sp.csr_matrix":
@@ -230,17 +385,11 @@ class Topology:
         return (sp.diags(self.D) - self._A_sparse).tocsr()
 
     # --------------------------------------------------------------- neighbours
-    @cached_property
+    @property
     def csr(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(indptr, indices, weights)``: row i of A is ``indices[indptr[i]:indptr[i+1]]``."""
-        rows, cols = np.nonzero(self.A)
-        indptr = np.zeros(self.n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=self.n), out=indptr[1:])
-        return (
-            _frozen(indptr),
-            _frozen(cols.astype(np.int64)),
-            _frozen(self.A[rows, cols]),
-        )
+        """``(indptr, indices, weights)``: row i of A is ``indices[indptr[i]:indptr[i+1]]``
+        (columns ascending), read-only."""
+        return self._indptr, self._indices, self._weights
 
     def in_neighbors(self, i: int) -> np.ndarray:
         """Sorted followers j with a_ij > 0 (those follower ``i`` receives from)."""
@@ -302,7 +451,13 @@ class Topology:
     def __eq__(self, other) -> bool:
         if not isinstance(other, Topology):
             return NotImplemented
-        return np.array_equal(self.A, other.A) and np.array_equal(self.b, other.b)
+        return (
+            self.n == other.n
+            and np.array_equal(self._indptr, other._indptr)
+            and np.array_equal(self._indices, other._indices)
+            and np.array_equal(self._weights, other._weights)
+            and np.array_equal(self.b, other.b)
+        )
 
     def __hash__(self) -> int:
         return self._hash
@@ -352,10 +507,11 @@ class Topology:
         """
         n = _count("n", n)
         edges = [tuple(e) for e in edges]
-        weights = [1.0] * len(edges) if weights is None else [float(w) for w in weights]
+        weights = [1.0] * len(edges) if weights is None else [_weight(w) for w in weights]
         if len(weights) != len(edges):
             raise ValueError(f"weights has {len(weights)} entries for {len(edges)} edges")
-        A = np.zeros((n, n))
+        seen = set()
+        rows, cols = [], []
         for e, w in zip(edges, weights):
             if len(e) != 2:
                 raise ValueError(f"edge {e} must be a (j, i) pair")
@@ -365,11 +521,13 @@ class Topology:
                     raise ValueError(f"edge ({j}, {i}) refers to {_name(k)}, but followers are 0..{n - 1}")
             if j == i:
                 raise ValueError(f"edge ({j}, {i}) is a self-loop on {_name(i)}")
-            if A[i, j]:
+            if (i, j) in seen:
                 raise ValueError(f"duplicate edge ({j}, {i})")
-            if not (math.isfinite(w) and w > 0):
-                raise ValueError(f"edge ({j}, {i}) needs a finite weight > 0, got {w}")
-            A[i, j] = w
+            if not (math.isfinite(w) and 0 < w <= MAX_WEIGHT):
+                raise ValueError(f"edge ({j}, {i}) needs a finite weight > 0 and <= {MAX_WEIGHT:g} (MAX_WEIGHT), got {w}")
+            seen.add((i, j))
+            rows.append(i)
+            cols.append(j)
         b = np.zeros(n)
         for p in pinned:
             k = operator.index(p)
@@ -378,7 +536,15 @@ class Topology:
             if b[k]:
                 raise ValueError(f"{_name(k)} is pinned twice")
             b[k] = 1.0
-        return cls(A, b)
+        return cls._from_coo(n, np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64), np.asarray(weights, dtype=np.float64), b)
+
+    @classmethod
+    def _from_coo(cls, n, rows, cols, weights, b) -> "Topology":
+        """From distinct, validated edges (receiver ``rows``, sender ``cols``)."""
+        order = np.lexsort((cols, rows))
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return cls._from_parts(n, indptr, cols[order], weights[order], b)
 
     @classmethod
     def from_networkx(cls, G) -> "Topology":
@@ -400,7 +566,9 @@ class Topology:
                 "G must have nodes 0 (leader) and 1..N (followers); "
                 f"missing node label(s): {', '.join(map(str, missing)) or '1'}"
             )
-        A = np.zeros((n, n))
+        import scipy.sparse as sp
+
+        rows, cols, data = [], [], []
         b = np.zeros(n)
         for u, v, w in G.edges(data="weight", default=1.0):
             if v == 0:
@@ -408,8 +576,14 @@ class Topology:
             if u == 0:
                 b[v - 1] = w
             else:
-                A[v - 1, u - 1] = w
-        return cls(A, b)
+                rows.append(v - 1)
+                cols.append(u - 1)
+                data.append(w)
+        try:
+            data = np.asarray(data, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"A must be a numeric array (edge weights): {exc}") from None
+        return cls(sp.coo_matrix((data, (rows, cols)), shape=(n, n)), b)
 
     def to_networkx(self):
         """``networkx.DiGraph`` in the paper's numbering (leader 0, follower k as node k+1)."""
@@ -469,21 +643,22 @@ class Topology:
         rng = np.random.default_rng(seed)
 
         order = rng.permutation(n)
-        A = np.zeros((n, n))
         parent = rng.integers(0, np.arange(n_pinned, n)) if n > n_pinned else np.zeros(0, np.int64)
-        A[order[n_pinned:], order[parent]] = 1.0
+        # Edges as sorted linear indices i·n + j of the (never allocated) dense A.
+        taken = np.sort(order[n_pinned:].astype(np.int64) * n + order[parent])
         b = np.zeros(n)
         b[order[:n_pinned]] = 1.0
 
         tree = n - n_pinned
         extra = min(round(mean_in_degree * n), n * (n - 1)) - tree
         free = n * (n - 1) - tree
-        flat = A.reshape(-1)
         if extra > 0 and 2 * extra >= free:
             # Dense request: choosing among the free slots directly beats rejection.
-            slots = np.flatnonzero(flat == 0)
+            occupied = np.zeros(n * n, dtype=bool)
+            occupied[taken] = True
+            slots = np.flatnonzero(~occupied)
             slots = slots[slots // n != slots % n]
-            flat[rng.choice(slots, size=extra, replace=False)] = 1.0
+            taken = np.sort(np.concatenate([taken, rng.choice(slots, size=extra, replace=False)]))
             extra = 0
         while extra > 0:
             # At least half the slots are free, so each batch fills most of what is left.
@@ -491,16 +666,20 @@ class Topology:
             i = rng.integers(0, n, m)
             j = (i + rng.integers(1, n, m)) % n  # never i: no self-loops
             lin = i * n + j
-            lin = lin[flat[lin] == 0]
+            pos = np.minimum(np.searchsorted(taken, lin), max(taken.size - 1, 0))
+            lin = lin[taken[pos] != lin] if taken.size else lin
             _, first = np.unique(lin, return_index=True)
             lin = lin[np.sort(first)][:extra]  # keep draw order, so the result is uniform
-            flat[lin] = 1.0
+            taken = np.sort(np.concatenate([taken, lin]))
             extra -= lin.size
-        return cls(A, b)
+        rows, cols = taken // n, taken % n
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return cls._from_parts(n, indptr, cols, np.ones(taken.size), b)
 
 
 def _rebuild(cls, n, indptr, indices, weights, b) -> Topology:
-    A = np.zeros((n, n))
-    rows = np.repeat(np.arange(n), np.diff(indptr))
-    A[rows, indices] = weights
-    return cls(A, b)
+    import scipy.sparse as sp
+
+    # Through the validating constructor: a pickle is data from outside.
+    return cls(sp.csr_matrix((np.asarray(weights, dtype=np.float64), indices, indptr), shape=(n, n)), b)

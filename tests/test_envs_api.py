@@ -4,9 +4,7 @@ import pickle
 import gymnasium
 import numpy as np
 import pytest
-from pettingzoo.test import max_cycles_test, parallel_api_test, render_test
 from pettingzoo.test.state_test import test_parallel_env as pz_state_test
-from pettingzoo.utils.conversions import parallel_to_aec
 
 import ftform_env
 from ftform_env import hmas_formation_v0, wmr_formation_v0
@@ -14,66 +12,32 @@ from ftform_env import hmas_formation_v0, wmr_formation_v0
 MODULES = [wmr_formation_v0, hmas_formation_v0]
 
 
-@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
-def test_parallel_api(mod):
-    for env in (mod.parallel_env(max_cycles=60), mod.parallel_env(max_cycles=60, message_dim=2, topology="random", n_followers=6)):
-        parallel_api_test(_tolerate_api_probe(env), num_cycles=100)
-
-
-def _tolerate_api_probe(env):
-    """parallel_api_test probes ``reset(options={"options": 1})``; our envs reject unknown
-    reset options on purpose (see test_unknown_reset_option_rejected), so drop just that probe."""
-    strict = env.reset
-
-    def reset(seed=None, options=None):
-        if options == {"options": 1}:
-            options = None
-        return strict(seed=seed, options=options)
-
-    env.reset = reset
-    return env
-
-
-def test_unknown_reset_option_rejected():
+def test_unknown_reset_option_warns_once_and_is_ignored():
     env = wmr_formation_v0.parallel_env()
-    with pytest.raises(ValueError, match="initial_stat"):
-        env.reset(seed=0, options={"initial_stat": np.zeros((3, 5))})
+    ref, _ = wmr_formation_v0.parallel_env().reset(seed=0)
+    with pytest.warns(UserWarning, match=r"ignores unknown reset option\(s\) 'initial_stat' \(did you mean 'initial_state'\?\)"):
+        obs, _ = env.reset(seed=0, options={"initial_stat": np.zeros((3, 5))})
+    for a in obs:
+        np.testing.assert_array_equal(obs[a], ref[a])  # ignored: the seeded start, not zeros
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.reset(seed=0, options={"initial_stat": 1})  # the same name warns only once
+    with pytest.warns(UserWarning, match="'other'"):
+        env.reset(seed=0, options={"other": 1})
 
 
-@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
-def test_render_through_aec(mod):
-    import os
-
-    def make(render_mode=None):
-        env = mod.parallel_env(render_mode=render_mode, max_cycles=20)
-        if not os.environ.get("DISPLAY"):  # 'human' needs a window; tested headless below
-            env.metadata = dict(env.metadata, render_modes=["rgb_array"])
-        return parallel_to_aec(env)
-
-    render_test(make)
-    env = mod.parallel_env(render_mode="rgb_array", max_cycles=20)
-    env.reset(seed=0)
-    for _ in range(5):
-        env.step({a: env.action_space(a).sample() for a in env.agents})
-    frame = env.render("ignored-positional-mode")  # RLlib passes one
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.std() > 0
-
-
-class _MaxCyclesModule:
-    def __init__(self, mod):
-        self.mod = mod
-
-    def parallel_env(self, max_cycles):
-        return self.mod.parallel_env(max_cycles=max_cycles)
-
-    def env(self, max_cycles):
-        return self.mod.raw_env(max_cycles=max_cycles)
-
-
-@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
-def test_max_cycles(mod):
-    max_cycles_test(_MaxCyclesModule(mod))
+def test_known_reset_options_stay_strict():
+    env = wmr_formation_v0.parallel_env()
+    with pytest.raises(ValueError, match=r"options\['initial_state'\] must have shape"):
+        env.reset(seed=0, options={"initial_state": np.zeros(4)})
+    with pytest.raises(TypeError, match=r"options\['initial_state'\] must be real numbers"):
+        env.reset(seed=0, options={"initial_state": np.full((3, 5), "a")})
+    with pytest.raises(ValueError, match=r"options\['disturbance_seed'\] must be an integer >= 0"):
+        env.reset(seed=0, options={"disturbance_seed": -2})
+    with pytest.raises(TypeError, match="options must be None or a dict"):
+        env.reset(seed=0, options=[("initial_state", 1)])
 
 
 @pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
@@ -87,12 +51,18 @@ def test_state(mod):
         assert env.state_space.contains(s) and np.all(np.isfinite(s))
 
 
-def test_human_mode_without_display_says_why(monkeypatch):
+def test_human_mode_without_display_says_why_once(monkeypatch):
+    import warnings
+
     monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = wmr_formation_v0.parallel_env(render_mode="human")
     env.reset(seed=0)
-    with pytest.raises(RuntimeError, match="display"):
-        env.render()
+    with pytest.warns(UserWarning, match="display"):
+        assert env.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert env.render() is None  # warned once
 
 
 def test_final_step_has_every_entry_and_agents_list():

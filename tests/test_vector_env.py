@@ -244,8 +244,12 @@ def test_bad_inputs_raise_clear_errors():
     bad[1, 3] = np.nan
     with pytest.raises(ValueError, match="non-finite action for follower_1 \\(team 1"):
         vec.step(bad)
-    with pytest.raises(ValueError, match="unknown reset option"):
-        vec.reset(options={"disturbance_sed": 1})
+    with pytest.warns(UserWarning, match="ignores unknown reset option.*'disturbance_sed'"):
+        vec.reset(options={"disturbance_sed": 1})  # reset options are advisory
+    with pytest.raises(ValueError, match=r"seed\[1\] must be an integer >= 0"):
+        vec.reset(seed=[1, -2])
+    with pytest.raises(TypeError, match="actions must be real numbers"):
+        vec.step(np.zeros((2, 6), dtype=complex))
     with pytest.raises(ValueError, match="num_envs = 2"):
         vec.reset(seed=[1, 2, 3])
     with pytest.raises(TypeError, match=r"seed\[1\]"):

@@ -11,6 +11,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._validation import check_seed, real_array
+
 __all__ = ["JointFormationEnv"]
 
 
@@ -36,12 +38,12 @@ class JointFormationEnv(gym.Env):
         return self.parallel.core
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed("seed", seed))
         obs, infos = self.parallel.reset_arrays(seed, options)
         return obs.reshape(-1), {k: v.copy() for k, v in infos.items()}
 
     def step(self, action):
-        act = np.asarray(action, dtype=np.float64)
+        act = real_array("action", action)
         if act.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {act.shape}")
         obs, rew, term, trunc, infos = self.parallel.step_arrays(act.reshape(self._act_shape))

@@ -2,16 +2,52 @@
 ``TeamBatch``.  Dict conversion happens here only; the simulation stays batch-first."""
 from __future__ import annotations
 
+import difflib
 import operator
+import warnings
 from typing import Any, Dict, Optional
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from .._validation import check_seed, real_array
 from ..simulation import spawn_streams
 
-__all__ = ["FormationParallelEnv"]
+__all__ = ["FormationParallelEnv", "reset_options_dict"]
+
+
+def reset_options_dict(env, options, valid) -> dict:
+    """The known reset options of ``options``.
+
+    Reset options are advisory (the Gymnasium and PettingZoo convention, and what
+    ``pettingzoo.test.parallel_api_test`` probes): an unknown name warns once per env
+    and is ignored.  ``options`` itself must be None or a mapping (``TypeError``).
+    """
+    if options is None:
+        return {}
+    if not hasattr(options, "keys"):
+        raise TypeError(f"options must be None or a dict of reset options, got {type(options).__name__}")
+    options = dict(options)
+    unknown = [k for k in options if k not in valid]
+    if unknown:
+        warned = env.__dict__.setdefault("_warned_reset_options", set())
+        new = [k for k in unknown if k not in warned]
+        if new:
+            warned.update(new)
+            hints = []
+            for k in new:
+                close = difflib.get_close_matches(str(k), list(valid), n=1)
+                hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+            warnings.warn(
+                f"{type(env).__name__}.reset ignores unknown reset option(s) {', '.join(hints)}; "
+                f"valid: {list(valid)} (warned once per env)",
+                UserWarning,
+                stacklevel=3,
+            )
+        for k in unknown:
+            del options[k]
+    return options
 
 _TRAIL = 400  # rendered trail length in control steps
 
@@ -44,8 +80,10 @@ class FormationParallelEnv(ParallelEnv):
         state_dim = self.core.state().shape[1]
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(state_dim,), dtype=np.float32)
         self._streams = None
+        self._was_reset = False
         self._trail = []
         self._viewer = None
+        self._warned_human = False
 
     # ------------------------------------------------------------------ spaces
     def _agent_index(self, agent) -> int:
@@ -68,19 +106,19 @@ class FormationParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ arrays API
     def reset_arrays(self, seed=None, options=None):
         """Reset and return ``obs (N, O)`` and the info arrays (leading axis N)."""
-        options = dict(options or {})
-        unknown = set(options) - set(self.reset_options)
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {list(self.reset_options)}")
-        if seed is not None or self._streams is None:
-            self._streams = spawn_streams(seed)
-        streams = self._streams
-        if options.get("disturbance_seed") is not None:
-            streams = streams._replace(disturbance=spawn_streams(options["disturbance_seed"]).disturbance)
+        seed = check_seed("seed", seed)
+        options = reset_options_dict(self, options, self.reset_options)
+        dseed = check_seed("options['disturbance_seed']", options.get("disturbance_seed"))
         init = options.get("initial_state")
         if init is not None:
             init = self._check_initial_state(init)
+        if seed is not None or self._streams is None:
+            self._streams = spawn_streams(seed)
+        streams = self._streams
+        if dseed is not None:
+            streams = streams._replace(disturbance=spawn_streams(dseed).disturbance)
         self.core.reset(None, [streams], None if init is None else [init])
+        self._was_reset = True
         self.agents = list(self.possible_agents)
         self._trail = []
         zeros = np.zeros(1, dtype=bool)
@@ -90,25 +128,30 @@ class FormationParallelEnv(ParallelEnv):
 
     def _check_initial_state(self, init):
         want = self.core.initial_state(np.random.default_rng(0)).shape
-        arr = np.asarray(init, dtype=np.float64)
+        arr = real_array("options['initial_state']", init)
         if arr.size != int(np.prod(want)):
-            raise ValueError(f"initial_state must have shape {want}, got {arr.shape}")
+            raise ValueError(f"options['initial_state'] must have shape {want}, got {arr.shape}")
         arr = arr.reshape(want)
         if not np.all(np.isfinite(arr)):
-            raise ValueError("initial_state must be finite")
+            raise ValueError("options['initial_state'] must be finite")
         return arr
 
     def step_arrays(self, actions: np.ndarray):
         """Step with ``actions (N, A)``; returns arrays with leading axis N (rewards
         (N,)), and team-level ``terminated``/``truncated`` booleans."""
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
-        obs, rew, term, trunc, infos = self.core.step(np.asarray(actions)[None])
+        self._check_can_step()
+        obs, rew, term, trunc, infos = self.core.step(real_array("actions", actions)[None])
         self._record_trail()
         done = bool(term[0] or trunc[0])
         if done:
             self.agents = []
         return obs[0], rew[0], bool(term[0]), bool(trunc[0]), {k: v[0] for k, v in infos.items()}
+
+    def _check_can_step(self):
+        if not self._was_reset:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
 
     # ------------------------------------------------------------------ PettingZoo API
     def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
@@ -119,6 +162,7 @@ class FormationParallelEnv(ParallelEnv):
         fast = self._step_fast(actions)
         if fast is not None:
             return fast
+        self._check_can_step()
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent name, got {type(actions).__name__}")
         unknown = [a for a in actions if a not in self._index]
@@ -130,7 +174,7 @@ class FormationParallelEnv(ParallelEnv):
         shape = self.action_spaces[self.possible_agents[0]].shape
         acts = np.empty((self.core.n,) + shape)
         for a, v in actions.items():
-            v = np.asarray(v, dtype=np.float64)
+            v = real_array(f"action for {a}", v)
             if v.shape != shape:
                 raise ValueError(f"action for {a} must have shape {shape}, got {v.shape}")
             if not np.all(np.isfinite(v)):
@@ -157,11 +201,13 @@ class FormationParallelEnv(ParallelEnv):
         if type(actions) is not dict or len(actions) != len(agents) or len(self.agents) != len(agents):
             return None
         try:
-            acts = np.array([[actions[a] for a in agents]], dtype=np.float64)
+            acts = np.array([[actions[a] for a in agents]])
         except (KeyError, TypeError, ValueError):
             return None
-        if acts.shape != self._act_rows:
-            return None
+        if acts.shape != self._act_rows or acts.dtype.kind not in "fiu":
+            return None  # bool, complex, strings, objects: step() names them
+        if acts.dtype != np.float64:
+            acts = acts.astype(np.float64)
         out = self.core._try_step(acts)
         if out is None:  # a non-finite action: let step() name it
             return None
@@ -203,15 +249,18 @@ class FormationParallelEnv(ParallelEnv):
     def render(self, mode: Optional[str] = None):
         """Render a frame; ``mode`` is accepted for RLlib and ignored (render_mode wins)."""
         if self.render_mode is None:
-            import warnings
-
             warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
             return None
         frame = self._frame()
         if self.render_mode == "human":
             from ..render import show_human
 
-            show_human(frame)
+            try:
+                show_human(frame)
+            except RuntimeError as exc:  # headless: no window to open
+                if not self._warned_human:
+                    self._warned_human = True
+                    warnings.warn(f"render_mode='human' shows nothing: {exc}", UserWarning, stacklevel=2)
             return None
         return frame
 

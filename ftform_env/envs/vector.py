@@ -25,10 +25,12 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._validation import check_seed, real_array
 from ..config import HMASConfig, WMRConfig
 from ..hmas import HMASBatch
 from ..simulation import spawn_streams
 from ..wmr import WMRBatch
+from .parallel import reset_options_dict
 
 __all__ = ["FormationVectorEnv", "WMRFormationVectorEnv", "HMASFormationVectorEnv"]
 
@@ -92,16 +94,13 @@ class FormationVectorEnv(VectorEnv):
     def _seeds(self, seed):
         if seed is None:
             return [None] * self.num_envs
-        if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
-            return [int(seed) + k for k in range(self.num_envs)]
+        if isinstance(seed, numbers.Integral) and not isinstance(seed, (bool, np.bool_)):
+            return [check_seed("seed", seed) + k for k in range(self.num_envs)]
         if isinstance(seed, (list, tuple, np.ndarray)):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed list must have num_envs = {self.num_envs} entries, got {len(seeds)}")
-            for k, s in enumerate(seeds):
-                if s is not None and (isinstance(s, bool) or not isinstance(s, numbers.Integral)):
-                    raise TypeError(f"seed[{k}] must be an int or None, got {s!r}")
-            return [None if s is None else int(s) for s in seeds]
+            return [check_seed(f"seed[{k}]", s) for k, s in enumerate(seeds)]
         raise TypeError(f"seed must be None, an int or a list of num_envs ints/None, got {type(seed).__name__}")
 
     def _mask(self, mask) -> np.ndarray:
@@ -118,7 +117,7 @@ class FormationVectorEnv(VectorEnv):
         if init is None:
             return None
         want = (self.num_envs,) + self._state_shape
-        arr = np.asarray(init, dtype=np.float64)
+        arr = real_array("options['initial_state']", init)
         if arr.shape != want:
             raise ValueError(f"options['initial_state'] must have shape {want} (num_envs, state), got {arr.shape}")
         if not np.all(np.isfinite(arr[ids])):
@@ -127,11 +126,8 @@ class FormationVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed=None, options: Optional[dict] = None):
-        options = dict(options or {})
-        unknown = set(options) - set(self.reset_options)
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {list(self.reset_options)}")
         seeds = self._seeds(seed)
+        options = reset_options_dict(self, options, self.reset_options)
         ids = self._mask(options.get("reset_mask"))
         init = self._initial_states(options.get("initial_state"), ids)
         if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
@@ -156,7 +152,7 @@ class FormationVectorEnv(VectorEnv):
                 f"step() called before reset() of sub-env(s) {np.flatnonzero(self._needs_reset)[:8].tolist()}; call reset() first"
             )
         b = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array("actions", actions)
         want = (b, self._act_shape[0] * self._act_shape[1])
         if a.shape != want:
             raise ValueError(f"actions must have shape {want} (num_envs, N*A = {self._act_shape[0]}*{self._act_shape[1]}), got {a.shape}")
