@@ -80,7 +80,7 @@ def structure_sizes(topo, core=None):
         csr_bytes=int(indptr.nbytes + indices.nbytes + weights.nbytes),
         neighbor_table_shape=list(table.shape), neighbor_table_bytes=int(table.nbytes + topo.neighbor_weights.nbytes),
         padding_fill=round(indices.size / table.size, 3),
-        dense_A_bytes_held_by_Topology=int(topo.A.nbytes),
+        dense_A_bytes_if_built=8 * topo.n * topo.n,  # Topology.A is built on access, not held
     )
     if core is not None:
         out["obs_dim_per_agent"] = int(core.obs_dim)
