@@ -201,13 +201,20 @@ class FormationParallelEnv(ParallelEnv):
         if type(actions) is not dict or len(actions) != len(agents) or len(self.agents) != len(agents):
             return None
         try:
-            acts = np.array([[actions[a] for a in agents]])
-        except (KeyError, TypeError, ValueError):
+            vals = [actions[a] for a in agents]
+        except (KeyError, TypeError):
             return None
-        if acts.shape != self._act_rows or acts.dtype.kind not in "fiu":
-            return None  # bool, complex, strings, objects: step() names them
-        if acts.dtype != np.float64:
-            acts = acts.astype(np.float64)
+        for v in vals:
+            # NumPy arrays of real numbers only: a bool / complex / string action (or a
+            # list, whose dtype np.array would promote) goes to step(), which names it.
+            if type(v) is not np.ndarray or v.dtype.kind not in "fiu":
+                return None
+        try:
+            acts = np.array([vals], dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if acts.shape != self._act_rows:
+            return None
         out = self.core._try_step(acts)
         if out is None:  # a non-finite action: let step() name it
             return None
