@@ -11,8 +11,9 @@ through the pinning weights ``b``.
 
 A :class:`Topology` is validated once, at construction: Assumption 1 (a directed
 spanning tree rooted at the leader) and Lemma 1 (``H`` positive stable).  Everything the
-simulation uses per step (``D``, ``H``, neighbour tables, CSR arrays) is cached as a
-read-only array, so no per-step work or Python loops remain.
+simulation uses (``D``, neighbour tables, CSR arrays) is a cached read-only array, so
+no per-step work or Python loops remain.  The graph is stored sparse (O(N + E)); the
+dense ``A``, ``L``, ``B`` and ``H`` are built on access.
 """
 from __future__ import annotations
 

@@ -186,7 +186,7 @@ def test_arrays_are_read_only_copies():
         with pytest.raises(ValueError):
             arr.flat[0] = 1
     with pytest.raises(AttributeError):
-        t.A = A  # frozen dataclass
+        t.A = A  # immutable
 
 
 # ------------------------------------------------------------------ constructors

@@ -65,7 +65,14 @@ class HMASFormationEnv(FormationParallelEnv):
     ``w_effort``, and the common ``topology``, ``n_followers``, ``graph_seed``,
     ``formation``, ``formation_scale``, ``dt``, ``substeps``, ``max_cycles``,
     ``message_dim``, ``message_bound``, ``team_reward``, ``divergence_radius``,
-    ``render_mode`` and the condition options above.  Unknown arguments raise ``TypeError``.
+    ``render_mode`` and the condition options above.  Unknown arguments raise ``TypeError``;
+    numeric arguments are bounded as in the WMR env (``ftform_env.config.LIMITS``).
+
+    ## Reset and step
+
+    As the WMR env: ``reset(seed=None | int >= 0, options=None | dict)`` warns once about
+    an unknown reset option and ignores it; ``reset(options={"initial_state": (N, m,
+    dim)})`` and ``{"disturbance_seed": s}`` are checked; actions must be real numbers.
     """
 
     metadata = {"name": "hmas_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}

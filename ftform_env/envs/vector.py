@@ -52,7 +52,8 @@ class FormationVectorEnv(VectorEnv):
     ``options``: ``reset_mask`` (bool ``(num_envs,)``, reset only those sub-envs; the
     others keep running and their current observation is returned) and
     ``initial_state`` (``(num_envs,) + state shape``, as the single env's
-    ``initial_state`` per sub-env; rows of sub-envs not reset are ignored).
+    ``initial_state`` per sub-env; rows of sub-envs not reset are ignored).  Unknown
+    options warn once and are ignored.  Actions must be real numbers (float or int).
     """
 
     config_cls: Any = None

@@ -118,7 +118,17 @@ class WMRFormationEnv(FormationParallelEnv):
     ``init_heading_spread``, ``w_position``, ``w_heading``, ``w_effort``,
     ``team_reward``, ``divergence_radius``, ``render_mode`` (None | "rgb_array" |
     "human"), ``scenario``, ``links``, ``leader_link``, ``switching``, ``actuators``,
-    ``sensing``, ``mismatch``.  Unknown arguments raise ``TypeError``.
+    ``sensing``, ``mismatch``.  Unknown arguments raise ``TypeError``; numeric arguments
+    must be real numbers (not strings or booleans) within the bounds of
+    ``ftform_env.config.LIMITS`` (``docs/reliability.md``).
+
+    ## Reset and step
+
+    ``reset(seed=None | int >= 0, options=None | dict)``: known options are checked;
+    unknown ones warn once per env and are ignored (reset options are advisory).
+    ``step`` takes one real-valued action per live agent; bool, complex or string
+    actions raise ``TypeError`` naming the agent.  With ``render_mode="human"`` and no
+    display, ``render()`` warns once and returns ``None``.
     """
 
     metadata = {"name": "wmr_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}
