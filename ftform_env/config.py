@@ -21,31 +21,36 @@ from .topology import Topology
 
 __all__ = ["WMRConfig", "HMASConfig", "make_topology", "LIMITS"]
 
-#: Upper bounds of the numeric options (inclusive).  They keep every observation and
-#: reward a finite float32 / float64 (a larger scale overflows float32 observations)
-#: and every buffer the simulation allocates within reach; ``docs/reliability.md``.
+#: Upper bounds of the numeric options (inclusive).  They keep what an option puts into
+#: an observation (weights, messages, positions up to the divergence radius) inside the
+#: float32 range and every buffer the simulation allocates within reach; see
+#: ``docs/reliability.md``.  The scales are far beyond physical use on purpose: the
+#: fixed-time studies run with inputs of 1e12 and messages of 1e15.
 LIMITS = {
     "n_followers": 1_000_000,
-    "dt": 1.0,
+    "dt": 100.0,
     "substeps": 1000,
     "max_cycles": 100_000_000,
     "message_dim": 64,
-    "message_bound": 1e6,
-    "formation_scale": 1e6,
+    "message_bound": 1e30,
+    "formation_scale": 1e20,
     "order": 10,
     "dim": 16,
-    "max_angular_accel": 1e6,
-    "max_linear_accel": 1e6,
-    "max_input": 1e6,
-    "disturbance_amplitude": 1e6,
-    "init_position_spread": 1e6,
-    "init_spread": 1e6,
-    "divergence_radius": 1e12,
-    "w_position": 1e6,
-    "w_heading": 1e6,
-    "w_derivatives": 1e6,
-    "w_effort": 1e6,
+    "max_angular_accel": 1e20,
+    "max_linear_accel": 1e20,
+    "max_input": 1e20,
+    "disturbance_amplitude": 1e20,
+    "init_position_spread": 1e20,
+    "init_spread": 1e20,
+    "divergence_radius": 1e30,
+    "w_position": 1e20,
+    "w_heading": 1e20,
+    "w_derivatives": 1e20,
+    "w_effort": 1e20,
 }
+
+#: Largest magnitude of an explicit initial state component.
+MAX_STATE = 1e30
 
 
 def make_topology(spec, n: Optional[int], seed: int = 0) -> Topology:

@@ -259,8 +259,8 @@ def formation_offsets(shape, n: int, scale: float = 0.35, dim: int = 2) -> np.nd
         arr = np.array(real_array("formation", shape))
         if arr.shape != (n, dim):
             raise ValueError(f"formation offsets must have shape ({n}, {dim}), got {arr.shape}")
-        if not np.all(np.isfinite(arr)) or np.abs(arr).max(initial=0.0) > 1e6:
-            raise ValueError("formation offsets must be finite and at most 1e6 in magnitude")
+        if not np.all(np.isfinite(arr)) or np.abs(arr).max(initial=0.0) > 1e20:
+            raise ValueError("formation offsets must be finite and at most 1e20 in magnitude")
         return arr
     out = np.zeros((n, dim))
     idx = np.arange(n)

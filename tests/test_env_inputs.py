@@ -129,6 +129,21 @@ def test_every_limit_is_enforced_and_named(name):
         cls.from_options(**opts)
 
 
+@pytest.mark.parametrize("mod", MODULES, ids=IDS)
+def test_initial_state_magnitude_is_bounded(mod):
+    from ftform_env.config import MAX_STATE
+
+    env = mod.parallel_env()
+    shape = env.core.initial_state(np.random.default_rng(0)).shape
+    obs, _ = env.reset(seed=0, options={"initial_state": np.full(shape, MAX_STATE)})
+    assert all(np.isfinite(o).all() for o in obs.values())
+    with pytest.raises(ValueError, match=r"options\['initial_state'\] must be finite and at most 1e\+30"):
+        env.reset(seed=0, options={"initial_state": np.full(shape, 1e300)})
+    venv = mod.vector_env(2)
+    with pytest.raises(ValueError, match=r"options\['initial_state'\] must be finite and at most 1e\+30"):
+        venv.reset(seed=0, options={"initial_state": np.full((2,) + shape, -1e300)})
+
+
 def test_team_reward_and_render_mode_types():
     with pytest.raises(TypeError, match="team_reward must be True or False"):
         WMRConfig.from_options(team_reward="yes")

@@ -69,23 +69,23 @@ def option_values(name, clean=False):
         "topology": topologies(),
         "n_followers": st.one_of(st.none(), st.integers(1, 6)),
         "graph_seed": st.integers(0, 2**40),
-        "dt": st.one_of(small_floats, st.sampled_from([1e-9, 1.0, 1.5])),
+        "dt": st.one_of(small_floats, st.sampled_from([1e-9, 1.0, 100.0, 101.0])),
         "substeps": st.integers(1, 4),
         "max_cycles": st.integers(1, 12),
         "message_dim": st.integers(0, 3),
-        "message_bound": st.sampled_from([1e-3, 1.0, 100.0, 1e6, 1e7]),
+        "message_bound": st.sampled_from([1e-3, 1.0, 100.0, 1e15, 1e30, 1e31]),
         "formation": st.sampled_from(["polygon", "line", "wedge", "none", "triangle", "star"]),
-        "formation_scale": st.sampled_from([0.0, 0.35, 10.0, 1e6, 1e7]),
+        "formation_scale": st.sampled_from([0.0, 0.35, 10.0, 1e20, 1e21]),
         "team_reward": st.booleans(),
         "disturbance": st.sampled_from(["multisine", "smooth_random", "constant", "none", "wind"]),
         "render_mode": st.sampled_from([None, "rgb_array", "ansi"]),
-        "divergence_radius": st.sampled_from([1e-3, 1.0, 5.0, 1e9, 1e12, 1e13]),
-        "w_effort": st.sampled_from([0.0, 0.01, 1e6, 1e7]),
+        "divergence_radius": st.sampled_from([1e-3, 1.0, 5.0, 1e9, 1e30, 1e31]),
+        "w_effort": st.sampled_from([0.0, 0.01, 1e20, 1e21]),
         "links": st.sampled_from([None, {"delay": 2}, {"loss": 0.5}, {"delay": -1}, {"los": 0.1}]),
         "order": st.integers(1, 4),
         "dim": st.integers(1, 3),
-        "max_input": st.sampled_from([1e-3, 50.0, 1e6, 1e7]),
-        "max_angular_accel": st.sampled_from([1e-3, 10.0, 1e6, 1e7]),
+        "max_input": st.sampled_from([1e-3, 50.0, 1e12, 1e20, 1e21]),
+        "max_angular_accel": st.sampled_from([1e-3, 10.0, 1e20, 1e21]),
         "no_such_option": st.integers(),
     }[name]
     return valid if clean else st.one_of(valid, valid, valid, junk)
@@ -153,10 +153,21 @@ def _build(mod, scenario, opts):
 
 def _rollout(env, data, steps):
     seed = data.draw(st.one_of(st.integers(0, 2**63), st.none(), junk), label="seed")
+    options = None
+    if data.draw(st.integers(0, 3)) == 0:
+        shape = env.core.initial_state(np.random.default_rng(0)).shape
+        values = st.sampled_from([0.0, 1.0, -5.0, 1e6, 1e30, 1e31, 1e300, float("nan"), float("inf")])
+        init = data.draw(st.one_of(
+            st.lists(values, min_size=int(np.prod(shape)), max_size=int(np.prod(shape))).map(lambda v: np.reshape(v, shape)),
+            st.just(np.zeros(shape[:-1])), junk), label="initial_state")
+        options = {"initial_state": init, data.draw(st.sampled_from(["disturbance_seed", "unknown"])): data.draw(
+            st.one_of(st.integers(0, 9), junk))}
     try:
-        obs, _ = env.reset(seed=seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an unknown reset option warns
+            obs, _ = env.reset(seed=seed, options=options)
     except ALLOWED as exc:
-        assert _mentions(exc, ["seed"]), exc
+        assert _mentions(exc, ["seed", "options"]), exc
         obs, _ = env.reset(seed=0)
     _check_finite(obs)
     shape = env.action_space(env.possible_agents[0]).shape

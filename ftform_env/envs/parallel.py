@@ -12,6 +12,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from .._validation import check_seed, real_array
+from ..config import MAX_STATE
 from ..simulation import spawn_streams
 
 __all__ = ["FormationParallelEnv", "reset_options_dict"]
@@ -132,8 +133,8 @@ class FormationParallelEnv(ParallelEnv):
         if arr.size != int(np.prod(want)):
             raise ValueError(f"options['initial_state'] must have shape {want}, got {arr.shape}")
         arr = arr.reshape(want)
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("options['initial_state'] must be finite")
+        if not np.all(np.isfinite(arr)) or np.abs(arr).max(initial=0.0) > MAX_STATE:
+            raise ValueError(f"options['initial_state'] must be finite and at most {MAX_STATE:g} in magnitude")
         return arr
 
     def step_arrays(self, actions: np.ndarray):

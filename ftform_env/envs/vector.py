@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .._validation import check_seed, real_array
-from ..config import HMASConfig, WMRConfig
+from ..config import MAX_STATE, HMASConfig, WMRConfig
 from ..hmas import HMASBatch
 from ..simulation import spawn_streams
 from ..wmr import WMRBatch
@@ -121,8 +121,9 @@ class FormationVectorEnv(VectorEnv):
         arr = real_array("options['initial_state']", init)
         if arr.shape != want:
             raise ValueError(f"options['initial_state'] must have shape {want} (num_envs, state), got {arr.shape}")
-        if not np.all(np.isfinite(arr[ids])):
-            raise ValueError("options['initial_state'] must be finite")
+        sel = arr[ids]
+        if not np.all(np.isfinite(sel)) or np.abs(sel).max(initial=0.0) > MAX_STATE:
+            raise ValueError(f"options['initial_state'] must be finite and at most {MAX_STATE:g} in magnitude")
         return [arr[k] for k in ids]
 
     # ------------------------------------------------------------------ API
