@@ -41,6 +41,17 @@ def test_known_reset_options_stay_strict():
 
 
 @pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+def test_render_accepts_rllibs_positional_mode(mod):
+    env = mod.parallel_env(render_mode="rgb_array", max_cycles=20)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    frame = env.render("ignored-positional-mode")  # RLlib passes one
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
 def test_state(mod):
     env = mod.parallel_env(max_cycles=30)
     pz_state_test(env)
