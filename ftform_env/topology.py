@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import operator
 from collections import deque
+from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Iterable, List, Optional, Sequence, Tuple
 
@@ -186,6 +187,7 @@ def _m_matrix_bound(H: "sp.csr_matrix", A: "sp.csr_matrix", D: np.ndarray) -> fl
     return float(np.min((r - err) / x))
 
 
+@dataclass(eq=False, repr=False, init=False)
 class Topology:
     """Weighted digraph of N followers plus the virtual leader (paper §2.1).
 
@@ -209,6 +211,11 @@ class Topology:
     ``L``, ``B`` and ``H`` are built on access (O(N²) memory each).  Instances are
     immutable and compare by value.
     """
+
+    # Dataclass fields (read-only properties below), so generic tools that walk
+    # dataclasses (fingerprints, ``dataclasses.fields``) see the graph as ``(A, b)``.
+    A: np.ndarray
+    b: np.ndarray
 
     __slots__ = ("_n", "_indptr", "_indices", "_weights", "_b", "__dict__")
 

@@ -289,6 +289,18 @@ def test_dense_views_agree_with_sparse_storage():
         t.foo = 1
 
 
+def test_topology_still_walks_as_the_dataclass_a_b():
+    # Tools that walk dataclasses (config fingerprints of saved agents) see (A, b), as
+    # before the storage became sparse, and never the cached helpers.
+    import dataclasses
+
+    t = Topology.paper()
+    t.D, t.neighbor_table  # populate caches
+    assert dataclasses.is_dataclass(t)
+    assert [(f.name, getattr(t, f.name).tolist()) for f in dataclasses.fields(t)] == [
+        ("A", np.array(Topology.paper().A).tolist()), ("b", [1.0, 0.0, 0.0])]
+
+
 def test_sparse_input_validated_like_dense():
     A = sp.csr_matrix(np.array(Topology.paper().A))
     bad = A.copy()
