@@ -7,7 +7,13 @@ seeds ``HELDOUT_SEED_BASE + i`` (identical initial states, disturbances, delays,
 and noise).  Output in ``--out``: ``compare.md`` (table, mean ± 95 % t-interval, and
 the verdict), ``compare.json`` (everything, per episode), ``error_curves.png`` (mean
 formation error ± 95 % band), ``trajectories.png`` (paths of the first seed, every
-policy overlaid) and ``cost.png`` (mean cost per policy).
+policy overlaid) and ``cost.png`` (mean cost per policy), and with a learned agent
+``formation_fixed_time_vs_best.gif``.  An ``--out`` that already holds a comparison is
+refused unless ``overwrite=True`` (:class:`baselines.io.RunDir`); the JSON is strict
+(a non-finite number is ``null`` with a ``<name>_reason`` beside it).
+
+Checkpoints are directories (:mod:`agents.loading`); an SB3 zip of the earlier format
+is refused unless ``trust=True`` (``--trust-checkpoint``), before any work starts.
 """
 from __future__ import annotations
 
@@ -20,10 +26,16 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
+from baselines.io import RunDir, UsageError, write_json, write_text
+
 from .common import HELDOUT_SEED_BASE, config_differences, family, make_env_kwargs, versions
 from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 
-__all__ = ["compare", "verdict", "TARGETS"]
+__all__ = ["compare", "verdict", "TARGETS", "COMPARE_RESULTS"]
+
+#: The files ``compare`` writes into ``out`` (the GIF only with a learned agent and plots).
+COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectories.png", "cost.png",
+                   "formation_fixed_time_vs_best.gif")
 
 #: Targets of the issue: relative change of the best learned agent's mean cost vs the
 #: fixed-time baseline (negative = better), and whether its divergence rate may exceed.
@@ -54,85 +66,95 @@ def _label(meta: Mapping[str, Any], path: str, taken: set) -> str:
 
 def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Optional[str] = None, seeds: int = 20,
             env_overrides: Optional[Mapping[str, Any]] = None, env: str = "wmr", cross_env: bool = False,
-            plots: bool = True, progress: bool = True) -> Dict[str, Any]:
-    """Run the comparison; returns the JSON written to ``out/compare.json``."""
+            plots: bool = True, progress: bool = True, trust: bool = False, overwrite: bool = False) -> Dict[str, Any]:
+    """Run the comparison; returns the document written to ``out/compare.json``.
+
+    ``trust`` allows SB3 zip checkpoints (their loading unpickles and can run code from
+    the file); ``overwrite`` replaces an earlier comparison in ``out``."""
     from .loading import CheckpointError, load_agent, read_metadata
 
     t_start = time.perf_counter()
     out = Path(out)
-    metas = [read_metadata(p) for p in checkpoints]
-    if metas:
-        env = metas[0]["env"]
-    if scenario is None:
+    run = RunDir(out, COMPARE_RESULTS, "compare", overwrite=overwrite)
+    run.check()  # before any work; the directory itself is prepared below
+    with run as stage:
+        checkpoints = [os.fspath(p) for p in checkpoints]
+        metas = [read_metadata(p, trust=trust) for p in checkpoints]
         if metas:
-            env_kwargs = dict(metas[0]["env_kwargs"])
-            env_kwargs.update(dict(env_overrides or {}))
+            env = metas[0]["env"]
+        if scenario is None:
+            if metas:
+                env_kwargs = dict(metas[0]["env_kwargs"])
+                env_kwargs.update(dict(env_overrides or {}))
+            else:
+                env_kwargs = make_env_kwargs("ideal", env, env_overrides)
         else:
-            env_kwargs = make_env_kwargs("ideal", env, env_overrides)
-    else:
-        env_kwargs = make_env_kwargs(scenario, env, env_overrides)
-    fam = family(env)
-    ref_cfg = fam.config_cls.from_options(**env_kwargs)
-    for p, m in zip(checkpoints, metas):
-        if m["env"] != env:
-            raise CheckpointError(f"{p} is a {m['env']} agent; the comparison runs the {env} env")
-        diff = config_differences(fam.config_cls.from_options(**m["env_kwargs"]), ref_cfg)
-        if diff and not cross_env:
-            raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
-                                  f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
-    seed_list = [HELDOUT_SEED_BASE + i for i in range(int(seeds))]
-    policies: List[tuple] = [("fixed-time", None, lambda e: fam.fixed_time_cls(e)), ("linear", None, lambda e: fam.linear_cls(e))]
-    taken = {"fixed-time", "linear"}
-    for p, m in zip(checkpoints, metas):
-        label = _label(m, p, taken)
-        policies.append((label, p, lambda e, p=p: load_agent(p, e, check_env=not cross_env)))
-    results: Dict[str, Any] = {}
-    curves: Dict[str, np.ndarray] = {}
-    trajs: Dict[str, Any] = {}
-    it = policies
-    if progress:
+            env_kwargs = make_env_kwargs(scenario, env, env_overrides)
+        fam = family(env)
         try:
-            from tqdm import tqdm
+            ref_cfg = fam.config_cls.from_options(**env_kwargs)
+        except (TypeError, ValueError, KeyError) as e:
+            raise UsageError(f"--env-kwargs/--scenario: the env options {json.dumps(env_kwargs)} are refused: {e}") from None
+        for p, m in zip(checkpoints, metas):
+            if m["env"] != env:
+                raise CheckpointError(f"{p} is a {m['env']} agent; the comparison runs the {env} env")
+            diff = config_differences(fam.config_cls.from_options(**m["env_kwargs"]), ref_cfg)
+            if diff and not cross_env:
+                raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
+                                      f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
+        seed_list = [HELDOUT_SEED_BASE + i for i in range(int(seeds))]
+        policies: List[tuple] = [("fixed-time", None, lambda e: fam.fixed_time_cls(e)), ("linear", None, lambda e: fam.linear_cls(e))]
+        taken = {"fixed-time", "linear"}
+        for p, m in zip(checkpoints, metas):
+            label = _label(m, p, taken)
+            policies.append((label, p, lambda e, p=p: load_agent(p, e, check_env=not cross_env, trust=trust)))
+        results: Dict[str, Any] = {}
+        curves: Dict[str, np.ndarray] = {}
+        trajs: Dict[str, Any] = {}
+        it = policies
+        if progress:
+            try:
+                from tqdm import tqdm
 
-            it = tqdm(policies, desc="compare", unit="policy")
-        except ImportError:
-            pass
-    for label, path, factory in it:
-        t0 = time.perf_counter()
-        r = rollout(factory, env_kwargs, seed_list, env=env, trajectory_team=0)
-        rows = episode_metrics(r)
-        results[label] = {"checkpoint": path, "summary": summarize(rows), "episodes": rows,
-                          "wall_s": time.perf_counter() - t0}
-        if path is not None:
-            m = metas[checkpoints.index(path)]
-            results[label]["agent"] = {k: m.get(k) for k in ("algo", "mode", "alpha", "env_kwargs", "training")}
-        curves[label] = r["pos_err"].mean(axis=2)  # (B, T+1)
-        t_axis = r["t"]
-        if "xy" in r:
-            trajs[label] = (r["xy"], r["slots"])
-    scen = scenario if scenario is not None else _scenario_of(env_kwargs)
-    v = verdict(results, scen)
-    doc = {
-        "scenario": scen,
-        "env": env,
-        "env_kwargs": env_kwargs,
-        "seeds": seed_list,
-        "cost": {"definition": "J = IAE + lambda*energy + mu*chattering", "lambda": LAMBDA_ENERGY, "mu": MU_CHATTER},
-        "policies": results,
-        "verdict": v,
-        "versions": versions(),
-        "wall_time_s": time.perf_counter() - t_start,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
-    (out / "compare.md").write_text(markdown(doc) + "\n")
-    if plots:
-        doc["figures"] = _plots(out, t_axis, curves, trajs, results, scen)
-        learned = [(lab, f) for lab, path, f in policies if path is not None]
-        if learned:
-            best = min(learned, key=lambda lf: results[lf[0]]["summary"]["cost"]["mean"])
-            doc["figures"].append(animate(env_kwargs, [("fixed-time", policies[0][2]), best], seed_list[0],
-                                          out / "formation_fixed_time_vs_best.gif", env=env))
+                it = tqdm(policies, desc="compare", unit="policy")
+            except ImportError:
+                pass
+        for label, path, factory in it:
+            t0 = time.perf_counter()
+            r = rollout(factory, env_kwargs, seed_list, env=env, trajectory_team=0)
+            rows = episode_metrics(r)
+            results[label] = {"checkpoint": path, "summary": summarize(rows), "episodes": rows,
+                              "wall_s": time.perf_counter() - t0}
+            if path is not None:
+                m = metas[checkpoints.index(path)]
+                results[label]["agent"] = {k: m.get(k) for k in ("algo", "mode", "alpha", "env_kwargs", "training")}
+            curves[label] = r["pos_err"].mean(axis=2)  # (B, T+1)
+            t_axis = r["t"]
+            if "xy" in r:
+                trajs[label] = (r["xy"], r["slots"])
+        scen = scenario if scenario is not None else _scenario_of(env_kwargs)
+        v = verdict(results, scen)
+        doc = {
+            "scenario": scen,
+            "env": env,
+            "env_kwargs": env_kwargs,
+            "seeds": seed_list,
+            "cost": {"definition": "J = IAE + lambda*energy + mu*chattering", "lambda": LAMBDA_ENERGY, "mu": MU_CHATTER},
+            "policies": results,
+            "verdict": v,
+            "versions": versions(),
+            "wall_time_s": time.perf_counter() - t_start,
+        }
+        write_json(stage / "compare.json", doc)
+        write_text(stage / "compare.md", markdown(doc) + "\n")
+        if plots:
+            figs = _plots(stage, t_axis, curves, trajs, results, scen)
+            learned = [(lab, f) for lab, path, f in policies if path is not None]
+            if learned:
+                best = min(learned, key=lambda lf: results[lf[0]]["summary"]["cost"]["mean"])
+                figs.append(animate(env_kwargs, [("fixed-time", policies[0][2]), best], seed_list[0],
+                                    stage / "formation_fixed_time_vs_best.gif", env=env))
+            doc["figures"] = [os.fspath(out / Path(f).name) for f in figs]
     return doc
 
 
@@ -263,20 +285,3 @@ def _plots(out: Path, t, curves, trajs, results, scenario) -> List[str]:
                        [results[k]["summary"]["cost"]["ci95"] for k in labels], path=out / "cost.png",
                        ylabel="comparison cost J", title=f"Comparison cost, {scenario}")
     return [os.fspath(p) for p in paths]
-
-
-def _clean(o):
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        f = float(o)
-        if not math.isfinite(f):
-            return None if math.isnan(f) else ("inf" if f > 0 else "-inf")
-        return f
-    if isinstance(o, np.integer):
-        return int(o)
-    return o

@@ -1,76 +1,197 @@
-"""Save and load learned agents.
+"""Save and load learned agents without running code from the checkpoint.
 
-A checkpoint is SB3's zip (``model.save``) with one more member, ``ftform_agent.json``:
-the algorithm, mode (residual / pure), α, env family, the exact env options, the
-sizes (N, observation, residual observation, input and action), the package versions
-and the training config.  ``load_agent(path, env)`` returns a :class:`ResidualAgent`
-with the baselines' interface, usable in the PettingZoo env::
+A checkpoint is a directory of two files::
+
+    DIR/ftform_agent.json   the manifest: format, algorithm, mode, α, env family and exact
+                            env options, sizes, the policy's architecture, the weights'
+                            file name and SHA-256, versions and the training record
+    DIR/policy.safetensors  the SB3 policy's tensors (safetensors: data only)
+
+``load_agent(path, env)`` validates every manifest field (named errors), rebuilds the
+SB3 policy from the manifest, loads the tensors (strict names and shapes) and returns a
+:class:`ResidualAgent` with the baselines' interface::
 
     env = wmr_formation_v0.parallel_env(**agent_env_kwargs)
-    agent = load_agent("out/ppo/best.zip", env)
+    agent = load_agent("out/train/ppo_residual_ideal_seed0/best", env)
     obs, _ = env.reset(seed=0); agent.reset(seed=0)
     while env.agents:
         obs, *_ = env.step(agent(obs))
 
-Every failure says what is wrong: a missing file, a file that is not a zip or whose zip
-is corrupt, a zip without ``ftform_agent.json`` (a plain SB3 model), an env with
-another number of followers, observation or action size, or other env options.
+Nothing in the checkpoint is unpickled: JSON and safetensors carry data only.  An SB3
+zip (the format before this one, ``model.save``) stores pickled Python objects, and
+loading one can run arbitrary code; it is refused unless ``trust=True``
+(``--trust-checkpoint`` on the command line), and :func:`convert_checkpoint` turns a
+trusted zip into a checkpoint directory once.
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import os
+import re
+import shutil
+import tempfile
 import zipfile
+from pathlib import Path
 from typing import Any, Dict, Mapping, Optional
 
 import numpy as np
 
+from baselines.io import UsageError, default_mode, dumps_strict
+
 from .common import POLICY_NEUTRAL_OPTIONS, config_differences, core_env, core_of, family, make_core
 
-__all__ = ["CheckpointError", "META_NAME", "FORMAT", "save_agent", "read_metadata", "load_agent", "load_model"]
+__all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent",
+           "read_metadata", "validate_manifest", "load_agent", "load_policy", "load_model", "convert_checkpoint",
+           "is_checkpoint", "predictor"]
 
-META_NAME = "ftform_agent.json"
-FORMAT = "ftform-agent/1"
+MANIFEST = "ftform_agent.json"
+WEIGHTS = "policy.safetensors"
+FORMAT = "ftform-agent/2"
+#: The manifest member of an SB3 zip checkpoint of the earlier format.
+LEGACY_FORMAT = "ftform-agent/1"
+META_NAME = MANIFEST
 ALGOS = ("ppo", "sac")
+MODES = ("residual", "pure")
+ENVS = ("wmr", "hmas")
+#: SB3 policy class of each algorithm.
+POLICY_CLASS = {"ppo": "ActorCriticPolicy", "sac": "SACPolicy"}
+ACTIVATIONS = ("tanh", "relu")
+#: Policy options a manifest may hold beyond net_arch / activation, with their types.
+POLICY_OPTIONS = {"log_std_init": float, "use_sde": bool, "ortho_init": bool, "squash_output": bool, "full_std": bool,
+                  "use_expln": bool, "clip_mean": float, "n_critics": int, "share_features_extractor": bool}
+SIZES = ("n_agents", "obs_dim", "residual_obs_dim", "input_dim", "action_dim")
+
+TRUST_HELP = ("an SB3 zip checkpoint stores pickled Python objects, and loading one can run arbitrary code: load it only "
+              "if you trust where it came from, with trust=True (--trust-checkpoint), or convert it once with "
+              "`ftform convert-checkpoint --trust-checkpoint SRC.zip DEST`")
 
 
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used (corrupt, not an ftform agent, or mismatched)."""
+class CheckpointError(UsageError):
+    """A checkpoint that cannot be used (missing, corrupt, not an ftform agent, invalid
+    manifest, or made for another env)."""
 
 
-def _algo_cls(algo: str):
-    from stable_baselines3 import PPO, SAC
+class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
+    """No file or directory at the checkpoint path."""
 
+
+class UntrustedCheckpointError(CheckpointError):
+    """A checkpoint whose loading would unpickle (an SB3 zip) without ``trust=True``."""
+
+
+# --------------------------------------------------------------------------- manifest checks
+def _fail(where, field: str, msg: str):
+    raise CheckpointError(f"{where}: {MANIFEST} field {field!r} {msg}")
+
+
+def _int_field(where, meta, key, lo=1) -> int:
+    v = meta.get(key)
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        _fail(where, key, f"must be an integer >= {lo}, got {v!r}")
+    return v
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _net_arch_ok(v, algo) -> bool:
+    def layers(x):
+        return isinstance(x, list) and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in x)
+
+    if layers(v):
+        return True
+    keys = {"ppo": {"pi", "vf"}, "sac": {"pi", "qf"}}[algo]
+    return isinstance(v, dict) and set(v) == keys and all(layers(x) for x in v.values())
+
+
+def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
+    """Check every field ``load_agent`` uses; a :class:`CheckpointError` naming the field.
+
+    Returns ``meta`` (unchanged) when it is valid."""
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{where}: {MANIFEST} must hold a JSON object, got {type(meta).__name__}")
+    fmt = meta.get("format")
+    if fmt != FORMAT:
+        _fail(where, "format", f"must be {FORMAT!r}, got {fmt!r}")
+    required = ("algo", "mode", "alpha", "env", "env_kwargs", *SIZES, "observer_sees_residual", "policy", "weights")
+    for k in required:
+        if k not in meta:
+            raise CheckpointError(f"{where}: {MANIFEST} lacks the field {k!r}")
+    algo = meta["algo"]
+    if algo not in ALGOS:
+        _fail(where, "algo", f"must be one of {ALGOS}, got {algo!r}")
+    if meta["mode"] not in MODES:
+        _fail(where, "mode", f"must be one of {MODES}, got {meta['mode']!r}")
+    if meta["env"] not in ENVS:
+        _fail(where, "env", f"must be one of {ENVS}, got {meta['env']!r}")
+    sizes = {k: _int_field(where, meta, k) for k in SIZES}
+    I = sizes["input_dim"]
+    want_r = sizes["obs_dim"] + (3 * I if meta["mode"] == "residual" else 0) + I
+    if sizes["residual_obs_dim"] != want_r:
+        _fail(where, "residual_obs_dim", f"must be obs_dim + {'4' if meta['mode'] == 'residual' else '1'} × input_dim "
+                                         f"= {want_r} in {meta['mode']} mode, got {sizes['residual_obs_dim']}")
+    if sizes["action_dim"] < I:
+        _fail(where, "action_dim", f"must be >= input_dim = {I}, got {sizes['action_dim']}")
+    alpha = meta["alpha"]
+    if not isinstance(alpha, list) or len(alpha) != I or not all(_finite(a) and a >= 0 for a in alpha):
+        _fail(where, "alpha", f"must be a list of {I} finite numbers >= 0 (one per input component), got {alpha!r}")
+    if not isinstance(meta["observer_sees_residual"], bool):
+        _fail(where, "observer_sees_residual", f"must be true or false, got {meta['observer_sees_residual']!r}")
+    kw = meta["env_kwargs"]
+    if not isinstance(kw, dict):
+        _fail(where, "env_kwargs", f"must be a JSON object of env options, got {type(kw).__name__}")
     try:
-        return {"ppo": PPO, "sac": SAC}[algo]
-    except KeyError:
-        raise CheckpointError(f"unknown algorithm {algo!r} in the checkpoint; known: {ALGOS}") from None
+        family(meta["env"]).config_cls.from_options(**kw)
+    except (TypeError, ValueError, KeyError) as e:
+        _fail(where, "env_kwargs", f"is not accepted by this ftform_env: {e}")
+    pol = meta["policy"]
+    if not isinstance(pol, dict):
+        _fail(where, "policy", f"must be a JSON object, got {type(pol).__name__}")
+    if pol.get("class") != POLICY_CLASS[algo]:
+        _fail(where, "policy.class", f"must be {POLICY_CLASS[algo]!r} for {algo}, got {pol.get('class')!r}")
+    if not _net_arch_ok(pol.get("net_arch"), algo):
+        _fail(where, "policy.net_arch", f"must be a list of layer widths (integers >= 1) or a dict of them, "
+                                        f"got {pol.get('net_arch')!r}")
+    if pol.get("activation") not in ACTIVATIONS:
+        _fail(where, "policy.activation", f"must be one of {ACTIVATIONS}, got {pol.get('activation')!r}")
+    for k, v in pol.items():
+        if k in ("class", "net_arch", "activation"):
+            continue
+        typ = POLICY_OPTIONS.get(k)
+        if typ is None:
+            _fail(where, f"policy.{k}", f"is not a known policy option (known: {sorted(POLICY_OPTIONS)})")
+        ok = isinstance(v, bool) if typ is bool else (
+            isinstance(v, int) and not isinstance(v, bool) and v >= 1 if typ is int else _finite(v))
+        if not ok:
+            _fail(where, f"policy.{k}", f"must be {'true or false' if typ is bool else 'a finite number'}, got {v!r}")
+    w = meta["weights"]
+    if not isinstance(w, dict) or w.get("file") != WEIGHTS:
+        _fail(where, "weights.file", f"must be {WEIGHTS!r}, got {w.get('file') if isinstance(w, dict) else w!r}")
+    if not isinstance(w.get("sha256"), str) or not re.fullmatch(r"[0-9a-f]{64}", w["sha256"]):
+        _fail(where, "weights.sha256", f"must be 64 lowercase hex digits, got {w.get('sha256')!r}")
+    for k in ("timesteps",):
+        if meta.get(k) is not None:
+            _int_field(where, meta, k, lo=0)
+    if meta.get("eval_cost") is not None and not _finite(meta["eval_cost"]):
+        _fail(where, "eval_cost", f"must be a finite number or null, got {meta['eval_cost']!r}")
+    return meta
 
 
-def save_agent(model, path, metadata: Mapping[str, Any]) -> str:
-    """``model.save(path)`` and add ``ftform_agent.json`` (``metadata``) to the zip."""
-    path = os.fspath(path)
-    if not path.endswith(".zip"):
-        path += ".zip"
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    meta = dict(metadata)
-    meta.setdefault("format", FORMAT)
-    text = json.dumps(meta, indent=2, allow_nan=False)
-    tmp = path + ".tmp.zip"
-    model.save(tmp)
-    with zipfile.ZipFile(tmp, "a") as z:
-        z.writestr(META_NAME, text)
-    os.replace(tmp, path)
-    return path
+# --------------------------------------------------------------------------- reading
+def is_checkpoint(path) -> bool:
+    """Whether ``path`` is a checkpoint directory (it holds a manifest)."""
+    return (Path(path) / MANIFEST).is_file()
 
 
-def read_metadata(path) -> Dict[str, Any]:
-    """The ``ftform_agent.json`` of a checkpoint (with the errors of the module doc)."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    if os.path.isdir(path):
-        raise CheckpointError(f"{path} is a directory, not a checkpoint zip (pass e.g. {os.path.join(path, 'best.zip')})")
+def _is_zip(path: Path) -> bool:
+    return path.suffix == ".zip" or zipfile.is_zipfile(path)
+
+
+def _read_legacy_metadata(path: Path) -> Dict[str, Any]:
+    """The manifest member of an SB3 zip checkpoint (only called with trust)."""
     if not zipfile.is_zipfile(path):
         raise CheckpointError(f"{path} is not a zip file: corrupt or truncated checkpoint (or not a checkpoint)")
     try:
@@ -80,12 +201,10 @@ def read_metadata(path) -> Dict[str, Any]:
                 raise CheckpointError(f"{path}: corrupt zip (member {bad!r} fails its CRC check)")
             names = z.namelist()
             if "data" not in names:
-                raise CheckpointError(f"{path}: corrupt or truncated checkpoint zip (no SB3 'data' member; "
-                                      f"found {names[:4]})")
-            if META_NAME not in names:
-                raise CheckpointError(f"{path} has no {META_NAME}: not an ftform agent checkpoint "
-                                      f"(a plain SB3 model? save with agents.loading.save_agent)")
-            raw = z.read(META_NAME)
+                raise CheckpointError(f"{path}: corrupt or truncated checkpoint zip (no SB3 'data' member)")
+            if MANIFEST not in names:
+                raise CheckpointError(f"{path} has no {MANIFEST}: not an ftform agent checkpoint (a plain SB3 model?)")
+            raw = z.read(MANIFEST)
     except CheckpointError:
         raise
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:
@@ -93,31 +212,273 @@ def read_metadata(path) -> Dict[str, Any]:
     try:
         meta = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{path}: {META_NAME} is not valid JSON ({e})") from None
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: unknown checkpoint format {meta.get('format')!r} (expected {FORMAT!r})")
-    for k in ("algo", "mode", "alpha", "env", "env_kwargs", "n_agents", "obs_dim", "residual_obs_dim", "input_dim", "action_dim"):
+        raise CheckpointError(f"{path}: {MANIFEST} is not valid JSON ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != LEGACY_FORMAT:
+        raise CheckpointError(f"{path}: unknown zip checkpoint format {meta.get('format') if isinstance(meta, dict) else None!r} "
+                              f"(expected {LEGACY_FORMAT!r})")
+    for k in ("algo", "mode", "alpha", "env", "env_kwargs", *SIZES):
         if k not in meta:
-            raise CheckpointError(f"{path}: {META_NAME} lacks {k!r}")
+            raise CheckpointError(f"{path}: {MANIFEST} lacks {k!r}")
     return meta
 
 
-def load_model(path, meta: Optional[Mapping[str, Any]] = None, device: str = "cpu"):
-    """The SB3 model of a checkpoint (``CheckpointError`` if SB3 cannot read it)."""
-    meta = read_metadata(path) if meta is None else meta
-    cls = _algo_cls(meta["algo"])
+def _checkpoint_dir(path) -> Path:
+    p = Path(os.fspath(path))
+    if not p.exists():
+        raise CheckpointNotFoundError(f"checkpoint not found: {p}")
+    if p.is_file() and p.name == MANIFEST:
+        p = p.parent
+    if p.is_dir():
+        if not (p / MANIFEST).is_file():
+            hint = [n for n in ("best", "last") if is_checkpoint(p / n)]
+            extra = f" (a training run? pass e.g. {p / hint[0]})" if hint else ""
+            raise CheckpointError(f"{p} is not an ftform checkpoint: no {MANIFEST} in it{extra}")
+        return p
+    if _is_zip(p):
+        raise UntrustedCheckpointError(f"refusing to load {p}: {TRUST_HELP}")
+    raise CheckpointError(f"{p} is not an ftform checkpoint (expected a directory with {MANIFEST} and {WEIGHTS})")
+
+
+def read_metadata(path, trust: bool = False) -> Dict[str, Any]:
+    """The validated manifest of a checkpoint.
+
+    Parameters
+    ----------
+    path : path
+        A checkpoint directory (or its ``ftform_agent.json``), or with ``trust`` an SB3
+        zip checkpoint of the earlier format.
+    trust : bool
+        Accept an SB3 zip (whose loading would unpickle).  Reading a manifest never
+        unpickles; the flag is asked here so that a command refuses such a file before
+        it starts any work.
+
+    Raises
+    ------
+    CheckpointError
+        With what is wrong: missing, not a checkpoint, invalid JSON, a field by name.
+    UntrustedCheckpointError
+        An SB3 zip without ``trust``.
+    """
+    p = Path(os.fspath(path))
+    if trust and p.is_file() and _is_zip(p):
+        return _read_legacy_metadata(p)
+    d = _checkpoint_dir(p)
     try:
-        model = cls.load(os.fspath(path), device=device)
+        meta = json.loads((d / MANIFEST).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{d}: {MANIFEST} is not valid JSON ({e})") from None
+    except OSError as e:
+        raise CheckpointError(f"{d}: cannot read {MANIFEST} ({e})") from None
+    return validate_manifest(meta, d)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _activation(name: str):
+    import torch
+
+    return {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[name]
+
+
+def _build_policy(meta: Mapping[str, Any]):
+    """The untrained SB3 policy the manifest describes (spaces from the sizes)."""
+    from gymnasium import spaces
+
+    if meta["algo"] == "ppo":
+        from stable_baselines3.common.policies import ActorCriticPolicy as cls
+    else:
+        from stable_baselines3.sac.policies import SACPolicy as cls
+    pol = dict(meta["policy"])
+    pol.pop("class")
+    kwargs = dict(net_arch=pol.pop("net_arch"), activation_fn=_activation(pol.pop("activation")), **pol)
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(int(meta["residual_obs_dim"]),), dtype=np.float32)
+    act_space = spaces.Box(-1.0, 1.0, shape=(int(meta["input_dim"]),), dtype=np.float32)
+    return cls(obs_space, act_space, lambda _progress: 0.0, **kwargs)
+
+
+def load_policy(path, meta: Optional[Mapping[str, Any]] = None, device: str = "cpu"):
+    """The SB3 policy of a checkpoint directory, in evaluation mode (``.predict``).
+
+    The weights file must match the manifest's SHA-256, hold exactly the tensors of the
+    architecture the manifest describes (names and shapes), all finite."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    d = _checkpoint_dir(path)
+    meta = read_metadata(d) if meta is None else meta
+    wpath = d / WEIGHTS
+    if not wpath.is_file():
+        raise CheckpointError(f"{d}: the weights file {WEIGHTS} is missing")
+    digest = _sha256(wpath)
+    if digest != meta["weights"]["sha256"]:
+        raise CheckpointError(f"{d}: {WEIGHTS} does not match the manifest (SHA-256 {digest[:12]}… instead of "
+                              f"{meta['weights']['sha256'][:12]}…): corrupt, truncated or replaced")
+    try:
+        state = load_file(os.fspath(wpath), device=device)
+    except (SafetensorError, OSError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{d}: {WEIGHTS} cannot be read ({e})") from None
+    policy = _build_policy(meta)
+    expected = policy.state_dict()
+    missing = sorted(set(expected) - set(state))
+    extra = sorted(set(state) - set(expected))
+    if missing or extra:
+        raise CheckpointError(f"{d}: {WEIGHTS} does not fit the manifest's policy: missing tensors {missing[:4]}, "
+                              f"unexpected tensors {extra[:4]}")
+    for k, t in state.items():
+        if tuple(t.shape) != tuple(expected[k].shape):
+            raise CheckpointError(f"{d}: tensor {k!r} has shape {tuple(t.shape)}, the manifest's policy needs "
+                                  f"{tuple(expected[k].shape)}")
+        if t.dtype != expected[k].dtype:
+            raise CheckpointError(f"{d}: tensor {k!r} has dtype {t.dtype}, expected {expected[k].dtype}")
+        if t.is_floating_point() and not bool(t.isfinite().all()):
+            raise CheckpointError(f"{d}: tensor {k!r} holds NaN or inf")
+    policy.load_state_dict(state, strict=True)
+    policy.to(device)
+    policy.set_training_mode(False)
+    return policy
+
+
+def load_model(path, meta: Optional[Mapping[str, Any]] = None, device: str = "cpu", trust: bool = False):
+    """The full SB3 model of an SB3 zip checkpoint: unpickles, so only with ``trust=True``."""
+    p = Path(os.fspath(path))
+    if not trust:
+        raise UntrustedCheckpointError(f"refusing to load {p}: {TRUST_HELP}")
+    meta = _read_legacy_metadata(p) if meta is None else meta
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}.get(meta["algo"])
+    if cls is None:
+        raise CheckpointError(f"{p}: unknown algorithm {meta['algo']!r}; known: {ALGOS}")
+    try:
+        model = cls.load(os.fspath(p), device=device)
     except Exception as e:  # SB3 raises many kinds (KeyError, RuntimeError, pickle errors …)
-        raise CheckpointError(f"{path}: the SB3 {meta['algo'].upper()} model cannot be loaded "
+        raise CheckpointError(f"{p}: the SB3 {meta['algo'].upper()} model cannot be loaded "
                               f"({type(e).__name__}: {e})") from None
     shape = tuple(getattr(model.observation_space, "shape", ()) or ())
     if shape != (int(meta["residual_obs_dim"]),):
-        raise CheckpointError(f"{path}: the network takes observations of shape {shape}, the metadata says "
+        raise CheckpointError(f"{p}: the network takes observations of shape {shape}, the metadata says "
                               f"({meta['residual_obs_dim']},)")
     return model
 
 
+# --------------------------------------------------------------------------- writing
+def _policy_spec(model, algo: str) -> Dict[str, Any]:
+    """The JSON description of an SB3 model's policy (refuses what it cannot describe)."""
+    import torch
+
+    cls_name = POLICY_CLASS.get(algo)
+    if cls_name is None or type(model.policy).__name__ != cls_name:
+        raise CheckpointError(f"cannot save a {type(model.policy).__name__} for algo {algo!r} (expected {cls_name})")
+    pk = dict(getattr(model, "policy_kwargs", {}) or {})
+    spec: Dict[str, Any] = {"class": cls_name}
+    act = pk.pop("activation_fn", torch.nn.Tanh if algo == "ppo" else torch.nn.ReLU)
+    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
+    if act not in names:
+        raise CheckpointError(f"cannot save the activation {act!r} (known: {ACTIVATIONS})")
+    spec["activation"] = names[act]
+    net = pk.pop("net_arch", None)
+    if net is None:
+        raise CheckpointError("cannot save a policy without an explicit net_arch")
+    spec["net_arch"] = json.loads(json.dumps(net))
+    for k, v in pk.items():
+        if k not in POLICY_OPTIONS:
+            raise CheckpointError(f"cannot save the policy option {k!r} as data (known: {sorted(POLICY_OPTIONS)})")
+        spec[k] = POLICY_OPTIONS[k](v)
+    spec["use_sde"] = bool(getattr(model, "use_sde", False))
+    return spec
+
+
+def save_agent(model, path, metadata: Mapping[str, Any]) -> str:
+    """Write ``model``'s policy as a checkpoint directory ``path`` (see the module doc).
+
+    ``metadata`` holds the agent fields (:func:`agents.train.agent_metadata`); the
+    format, policy architecture and weights record are added here, and the manifest is
+    validated before anything is written.  The directory is written beside ``path`` and
+    renamed into place, so ``path`` always holds a whole checkpoint; an existing ``path``
+    that is not a checkpoint is refused.  Returns ``path``."""
+    from safetensors.torch import save_file
+
+    path = Path(os.fspath(path))
+    if path.exists() and not is_checkpoint(path):
+        raise CheckpointError(f"{path} exists and is not an ftform checkpoint: not replacing it")
+    algo = metadata.get("algo")
+    meta = {k: v for k, v in dict(metadata).items() if k not in ("format", "policy", "weights")}
+    meta["format"] = FORMAT
+    meta["policy"] = _policy_spec(model, algo)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp-"))
+    try:
+        state = {k: v.detach().to("cpu").clone().contiguous() for k, v in model.policy.state_dict().items()}
+        save_file(state, os.fspath(tmp / WEIGHTS))
+        meta["weights"] = {"file": WEIGHTS, "sha256": _sha256(tmp / WEIGHTS)}
+        validate_manifest(json.loads(dumps_strict(meta)), path)
+        (tmp / MANIFEST).write_text(dumps_strict(meta) + "\n", encoding="utf-8")
+        os.chmod(tmp / WEIGHTS, default_mode())
+        os.chmod(tmp / MANIFEST, default_mode())
+        os.chmod(tmp, default_mode(directory=True))
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.old-"))
+            os.rename(path, old / "ckpt")
+        os.rename(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return os.fspath(path)
+
+
+def convert_checkpoint(src, dest, trust: bool = False, device: str = "cpu") -> str:
+    """Convert an SB3 zip checkpoint into a checkpoint directory ``dest``.
+
+    Loading the zip unpickles, so ``trust=True`` is required.  The converted policy must
+    give exactly the zip's deterministic actions on a batch of test observations, or
+    nothing is written.  Returns ``dest``."""
+    src = Path(os.fspath(src))
+    if not trust:
+        raise UntrustedCheckpointError(f"refusing to convert {src}: {TRUST_HELP}")
+    if not src.is_file():
+        raise CheckpointNotFoundError(f"checkpoint not found: {src}")
+    meta = _read_legacy_metadata(src)
+    model = load_model(src, meta, device=device, trust=True)
+    I = int(meta["input_dim"])
+    if tuple(model.action_space.shape) != (I,) or not (np.all(model.action_space.low == -1) and np.all(model.action_space.high == 1)):
+        raise CheckpointError(f"{src}: the network's action space {model.action_space} is not [-1, 1]^{I}")
+    new = {k: v for k, v in meta.items() if k != "format"}
+    new.setdefault("observer_sees_residual", True)
+    new["converted_from"] = {"file": src.name, "format": LEGACY_FORMAT, "sha256": _sha256(src)}
+    dest = Path(os.fspath(dest))
+    tmp_parent = Path(tempfile.mkdtemp(dir=dest.parent if dest.parent.exists() else None, prefix=".convert-"))
+    try:
+        staged = tmp_parent / "ckpt"
+        save_agent(model, staged, new)
+        policy = load_policy(staged, device=device)
+        rng = np.random.default_rng(0)
+        obs = rng.normal(0.0, 2.0, size=(256, int(meta["residual_obs_dim"]))).astype(np.float32)
+        a_old, _ = model.predict(obs, deterministic=True)
+        a_new, _ = policy.predict(obs, deterministic=True)
+        if not np.array_equal(a_old, a_new):
+            raise CheckpointError(f"{src}: the converted policy's actions differ from the zip's "
+                                  f"(max |Δ| = {np.abs(a_old - a_new).max():.3g}); nothing written")
+        if dest.exists() and not is_checkpoint(dest):
+            raise CheckpointError(f"{dest} exists and is not an ftform checkpoint: not replacing it")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if dest.exists():
+            shutil.rmtree(dest)
+        os.rename(staged, dest)
+    finally:
+        shutil.rmtree(tmp_parent, ignore_errors=True)
+    return os.fspath(dest)
+
+
+# --------------------------------------------------------------------------- agents
 def _check_env(path, meta, core) -> None:
     """Mismatches between a checkpoint and an env, each by name."""
     checks = (("n_agents", core.n, "number of followers N"), ("obs_dim", core.obs_dim, "observation size"),
@@ -137,15 +498,34 @@ def _check_env(path, meta, core) -> None:
                               f"was trained on (checkpoint env_kwargs = {json.dumps(meta['env_kwargs'])})")
 
 
-def load_agent(path, env=None, device: str = "cpu", check_env: bool = True):
-    """Load a checkpoint as a policy with the baselines' interface (``reset``,
-    ``__call__`` on dicts or arrays, ``act``).  ``env``: the PettingZoo env (or any
-    object with ``.core``) it will drive; None builds a batch core from the saved env
-    options (for array use).  ``check_env=False`` skips the env-options comparison
-    (the sizes are always checked)."""
+def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trust: bool = False):
+    """Load a checkpoint as a policy with the baselines' interface.
+
+    Parameters
+    ----------
+    path : path
+        A checkpoint directory (``best`` / ``last`` of ``ftform train``), or with
+        ``trust`` an SB3 zip of the earlier format.
+    env : env, optional
+        The PettingZoo env (or any object with ``.core``) the agent will drive; None
+        builds a batch core from the saved env options (for array use).
+    device : str
+        Torch device of the network.
+    check_env : bool
+        Compare the env's options with the saved ones (the sizes are always checked).
+    trust : bool
+        Allow an SB3 zip, whose loading unpickles and can run code from the file.
+
+    Returns
+    -------
+    ResidualAgent
+        With ``reset``, ``__call__`` on dicts or arrays, and ``act``.
+    """
     from .residual import ResidualAgent
 
-    meta = read_metadata(path)
+    p = Path(os.fspath(path))
+    legacy = trust and p.is_file() and _is_zip(p)
+    meta = read_metadata(p, trust=trust)
     if env is None:
         try:
             env = core_env(make_core(meta["env_kwargs"], 1, meta["env"]))
@@ -158,13 +538,13 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True):
         for key, have in (("n_agents", core.n), ("obs_dim", core.obs_dim), ("input_dim", core.input_dim)):
             if int(meta[key]) != int(have):
                 raise CheckpointError(f"{path}: {key} mismatch: checkpoint {meta[key]}, env {have}")
-    model = load_model(path, meta, device=device)
-    return ResidualAgent(env, residual_fn=predictor(model), mode=meta["mode"], alpha=meta["alpha"], metadata=meta,
+    net = load_model(p, meta, device=device, trust=True) if legacy else load_policy(p, meta, device=device)
+    return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=meta["alpha"], metadata=meta,
                          observer_sees_residual=bool(meta.get("observer_sees_residual", True)))
 
 
 def predictor(model):
-    """Deterministic action of an SB3 model on ``(M, R)`` residual observations."""
+    """Deterministic action of an SB3 model or policy on ``(M, R)`` residual observations."""
 
     def fn(r: np.ndarray) -> np.ndarray:
         a, _ = model.predict(np.asarray(r, dtype=np.float32), deterministic=True)

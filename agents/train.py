@@ -1,32 +1,48 @@
 """``ftform train``: PPO or SAC residual (or pure-RL) agents on the shared-parameter
 batch adapter, with a progress bar, TensorBoard logs, periodic deterministic
-evaluation on fixed seeds (the comparison cost), ``best.zip`` / ``last.zip`` and the
-exact ``config.json`` beside them.
+evaluation on fixed seeds (the comparison cost), the ``best`` / ``last`` checkpoints
+and the exact ``config.json`` beside them.
 
-Output directory::
+Output directory (default ``out/train/<algo>_<mode>_<scenario>_seed<seed>``, one per
+configuration; one that already holds a run is refused unless ``overwrite=True``, which
+first removes every entry below)::
 
     DIR/config.json   algorithm + hyperparameters, env options, α, mode, seeds, versions,
-                      and at the end the wall time, steps/s and the best evaluation
+                      the requested and the trained timesteps, and at the end the wall
+                      time, steps/s and the best evaluation
     DIR/eval.json     the evaluation history (timesteps, mean cost and metrics)
-    DIR/best.zip      the checkpoint with the lowest mean evaluation cost (the initial
+    DIR/best/         the checkpoint with the lowest mean evaluation cost (the initial
                       policy included: in residual mode that is the baseline itself)
-    DIR/last.zip      the final checkpoint
+    DIR/last/         the final checkpoint
     DIR/tb/           TensorBoard logs (when tensorboard is installed)
+
+Checkpoints are directories of a JSON manifest and safetensors weights
+(:mod:`agents.loading`).  Timesteps count transitions (rows × steps); SB3 collects
+whole rollouts, so the run trains :func:`effective_timesteps` of them (the request
+rounded up to a whole number of PPO rollouts of ``n_steps`` × rows, or of SAC
+collection steps of ``train_freq`` × rows), says so, and its progress bar counts to
+that number.
 """
 from __future__ import annotations
 
 import copy
-import json
 import math
 import sys
 import time
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Sequence
 
+from baselines.io import RunDir, claim_out_dir, write_json
+
 from .common import EVAL_SEED_BASE, make_env_kwargs, versions
 from .residual import DEFAULT_ALPHA, initial_log_std
 
-__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "train", "hyperparameters", "agent_metadata"]
+__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "TRAIN_RESULTS", "train", "hyperparameters", "agent_metadata",
+           "default_out", "effective_timesteps"]
+
+#: Entries of a training directory (the legacy zip names included): their presence marks
+#: a directory as holding a run.
+TRAIN_RESULTS = ("config.json", "eval.json", "best", "last", "tb", "best.zip", "last.zip")
 
 #: Proposed hyperparameters for a ≤ 30 min run on 2 CPU cores (see docs/agents.md).
 DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
@@ -42,6 +58,22 @@ DEFAULT_TEAMS = {"ppo": 16, "sac": 8}
 #: learning_starts of SAC: none in residual mode (SB3 would act uniformly at random
 #: before, i.e. a full ±α residual), 10 000 transitions for pure RL.
 SAC_LEARNING_STARTS = {"residual": 0, "pure": 10_000}
+
+
+def default_out(algo: str, mode: str, scenario: str, seed: int) -> Path:
+    """The default output directory of a run: one per configuration."""
+    return Path("out") / "train" / f"{algo}_{mode}_{scenario}_seed{int(seed)}"
+
+
+def effective_timesteps(algo: str, timesteps: int, rows: int, hp: Mapping[str, Any]) -> int:
+    """Transitions SB3 trains for a request of ``timesteps``: rounded up to whole PPO
+    rollouts (``n_steps`` × rows) or SAC collection steps (``train_freq`` × rows)."""
+    if algo == "ppo":
+        unit = int(hp["n_steps"]) * int(rows)
+    else:
+        tf = hp.get("train_freq", 1)
+        unit = (int(tf) if isinstance(tf, int) else 1) * int(rows)
+    return int(math.ceil(int(timesteps) / unit) * unit)
 
 
 def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
@@ -133,7 +165,7 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
 
     class EvalCheckpoint(BaseCallback):
         """Every ``eval_every`` timesteps (and at the start and the end): deterministic
-        episodes on the fixed eval seeds; ``best.zip`` when the mean cost improves."""
+        episodes on the fixed eval seeds; ``best`` when the mean cost improves."""
 
         def __init__(self):
             super().__init__()
@@ -154,10 +186,10 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
             if cost < self.best:
                 self.best = cost
                 rec["best"] = True
-                save_agent(self.model, out / "best.zip", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(self.num_timesteps),
+                save_agent(self.model, out / "best", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(self.num_timesteps),
                                                                                      eval_cost=cost)))
             self.logger.record("eval/best_cost", self.best)
-            (out / "eval.json").write_text(json.dumps(history, indent=2, default=float) + "\n")
+            write_json(out / "eval.json", history)
 
         def _on_training_start(self):
             self.evaluate()
@@ -203,27 +235,45 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
     return cbs
 
 
-def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out="out/train",
+def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out=None,
           pure_rl: bool = False, teams: Optional[int] = None, alpha=DEFAULT_ALPHA, env: str = "wmr",
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
-          progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None) -> Dict[str, Any]:
-    """Train one agent; returns the final config dict (also in ``out/config.json``)."""
+          progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
+          overwrite: bool = False) -> Dict[str, Any]:
+    """Train one agent; returns the final config dict (also in ``out/config.json``).
+
+    ``out`` defaults to :func:`default_out`; a directory that already holds a run is
+    refused (:class:`baselines.io.OutputExistsError`) unless ``overwrite``.  Bad values
+    raise ``ValueError`` naming the parameter before anything is written."""
     import torch
 
     from .loading import save_agent
     from .vec_adapter import FormationVecEnv
 
-    torch.set_num_threads(1)
     mode = "pure" if pure_rl else "residual"
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    for name, v, lo in (("timesteps", timesteps, 1), ("eval_seeds", eval_seeds, 1), ("teams", teams, 1),
+                        ("eval_every", eval_every, 1), ("seed", seed, 0)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    for name, v in (("tracking_weight", tracking_weight), ("reward_scale", reward_scale)):
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
     env_kwargs = make_env_kwargs(scenario, env, env_overrides)
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
                            tracking_weight=tracking_weight)
+    out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
+    RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
+    torch.set_num_threads(1)
     seeds = [EVAL_SEED_BASE + i for i in range(int(eval_seeds))]
+    requested = int(timesteps)
+    timesteps = effective_timesteps(algo, requested, venv.num_envs, hp)
+    if timesteps != requested:
+        unit = "n_steps" if algo == "ppo" else "train_freq"
+        print(f"timesteps: {requested} requested, {timesteps} trained ({algo.upper()} collects whole blocks of "
+              f"{unit} = {hp.get(unit, 1)} steps × {venv.num_envs} rows)", file=sys.stderr)
     if eval_every is None:
         eval_every = max(int(timesteps) // 10, venv.num_envs)
     tb = None
@@ -248,6 +298,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "tracking_weight": tracking_weight,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",
+        "timesteps_requested": requested,
         "timesteps": int(timesteps),
         "hyperparameters": hp,
         "eval_seeds": seeds,
@@ -258,14 +309,18 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "command": list(command) if command is not None else None,
         "torch_threads": torch.get_num_threads(),
     }
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     from stable_baselines3.common.vec_env import VecMonitor
 
-    model = _build_model(algo, VecMonitor(venv), hp, int(seed), tb)
+    try:
+        model = _build_model(algo, VecMonitor(venv), hp, int(seed), tb)
+    except (TypeError, ValueError, AssertionError, KeyError) as e:
+        raise ValueError(f"hyperparameters refused by SB3 ({type(e).__name__}: {e}); hyperparameters = {hp}") from None
+    # nothing is written before every value has been accepted
+    claim_out_dir(out, TRAIN_RESULTS, "train", overwrite=overwrite)
     # every scalar setting SB3 resolved (its defaults included), for the exact record
     config["sb3_resolved"] = {k: v for k, v in sorted(vars(model).items())
                               if not k.startswith("_") and isinstance(v, (bool, int, float, str)) and k != "num_timesteps"}
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    write_json(out / "config.json", config)
     history: list = []
     meta_extra = {"training": {k: config[k] for k in ("scenario", "seed", "reward", "teams", "hyperparameters")}}
     if mode == "residual":
@@ -274,11 +329,12 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     t0 = time.perf_counter()
     model.learn(total_timesteps=int(timesteps), callback=cbs, tb_log_name=algo, progress_bar=False)
     wall = time.perf_counter() - t0
-    save_agent(model, out / "last.zip", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(model.num_timesteps),
+    save_agent(model, out / "last", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(model.num_timesteps),
                                                                        eval_cost=history[-1]["cost"] if history else None)))
     best = min(history, key=lambda h: h["cost"]) if history else None
     config.update(wall_time_s=wall, steps_per_s=model.num_timesteps / wall if wall > 0 else None,
                   trained_timesteps=int(model.num_timesteps), best_eval=best, last_eval=history[-1] if history else None,
                   protocol_overflows=venv.protocol_overflows)
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=float) + "\n")
+    config["out"] = str(out)
+    write_json(out / "config.json", config)
     return config

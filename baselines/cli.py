@@ -1,11 +1,30 @@
-"""``ftform paper``, ``ftform fixed-time`` and ``ftform control-rate``: the baseline
-studies, each writing JSON, a markdown table and PNG figures into ``--out``."""
+"""``ftform paper``, ``ftform fixed-time``, ``ftform control-rate`` and ``ftform robustness``:
+the baseline studies, each writing strict JSON, a markdown table and PNG figures into
+``--out``.
+
+Every flag is typed with its range (:mod:`baselines.cliargs`); ``--out`` follows the
+policy of :class:`baselines.io.RunDir`: a directory that already holds the command's
+results is refused unless ``--overwrite``, and the results of a run appear only when it
+succeeds."""
 from __future__ import annotations
 
-import json
 import math
+import sys
 import time
 from pathlib import Path
+
+from .cliargs import HelpFormatter, bounded_int, out_dir, positive_float, positive_int, seed_int
+from .io import RunDir, UsageError, write_json, write_text
+
+#: File names each command writes into --out (its results; optional ones included).
+PAPER_RESULTS = ("metrics.json", "fig4_trajectories.png", "fig5_Xe.png", "fig6_Ye.png", "fig7_Thetae.png",
+                 "fig8_inputs.png", "fig9_disturbance_estimates.png", "formation.gif")
+FIXED_TIME_RESULTS = ("fixed_time.json", "fixed_time.md", "fixed_time_settling.png")
+CONTROL_RATE_RESULTS = ("control_rate.json", "control_rate.md", "control_rate_chattering.png")
+ROBUSTNESS_RESULTS = ("robustness.json", "robustness.md", "robustness_residual.png", "robustness_chattering.png",
+                      "robustness_iae.png")
+#: Largest --max-decade of ``ftform fixed-time``: the study env's divergence radius is 1e15.
+MAX_DECADE = 15
 
 
 def _progress(it, desc=""):
@@ -13,44 +32,73 @@ def _progress(it, desc=""):
         from tqdm import tqdm
     except ImportError:  # progress bars are a nicety, not a dependency of the core
         return it
-    return tqdm(it, desc=desc)
+    return tqdm(it, desc=desc, file=sys.stderr)
 
 
-def _dump(path: Path, obj) -> None:
-    def clean(o):
-        if isinstance(o, dict):
-            return {k: clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        if isinstance(o, float) and not math.isfinite(o):
-            return None if math.isnan(o) else ("inf" if o > 0 else "-inf")
-        if hasattr(o, "item"):
-            return clean(o.item())
-        return o
+def _steps(duration: float, dt: float, flags: str) -> int:
+    """Control steps of a run; a UsageError naming ``flags`` when there are none."""
+    n = duration / dt
+    if not math.isfinite(n) or round(n) < 1:
+        raise UsageError(f"{flags}: a duration of {duration:g} s at a step of {dt:g} s gives no control step")
+    return int(round(n))
 
-    path.write_text(json.dumps(clean(obj), indent=2) + "\n")
+
+class _StepProgress:
+    """Progress of one rollout: a line before the first step (which loads or compiles
+    the numba kernels), the time it took, then a bar over the steps (tqdm if installed)."""
+
+    def __init__(self, total: int, desc: str, enabled: bool = True):
+        self.total, self.desc, self.enabled = total, desc, enabled
+        self.bar = None
+        self.t0 = time.perf_counter()
+        if enabled:
+            print(f"{desc}: first step loads the compiled kernels (numba compiles them on the first run after "
+                  f"install, up to a minute; cached afterwards) …", file=sys.stderr, flush=True)
+
+    def __call__(self, k: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if k == 1:
+            dt = time.perf_counter() - self.t0
+            what = "compiled the kernels" if dt > 2.0 else "kernels ready"
+            print(f"{self.desc}: {what} in {dt:.1f} s; {total} steps", file=sys.stderr, flush=True)
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, initial=1, unit="step", desc=self.desc, file=sys.stderr)
+            except ImportError:
+                self.bar = None
+        elif self.bar is not None:
+            self.bar.update(1)
+        if k == total and self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _cmd_paper(args) -> int:
     from .experiments import run_wmr, wmr_metrics
+
+    steps = _steps(args.duration, args.dt, "--duration/--dt")
     from .figures import plot_all, save_gif
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at {1 / args.dt:g} Hz")
-    r = run_wmr(seed=args.seed, duration=args.duration, dt=args.dt, frames_every=0 if args.no_gif else 10)
-    m = wmr_metrics(r)
-    m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, wall_time_s=time.perf_counter() - t0)
-    _dump(out / "metrics.json", m)
-    paths = plot_all(r, out)
-    if not args.no_gif:
-        save_gif(r["frames"], out / "formation.gif", fps=10)
-        paths.append(out / "formation.gif")
+    with RunDir(args.out, PAPER_RESULTS, "paper", overwrite=args.overwrite) as stage:
+        t0 = time.perf_counter()
+        print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at "
+              f"{1 / args.dt:g} Hz ({steps} steps)")
+        progress = _StepProgress(steps, "paper", enabled=not args.no_progress)
+        r = run_wmr(seed=args.seed, duration=args.duration, dt=args.dt, frames_every=0 if args.no_gif else 10,
+                    on_step=progress)
+        m = wmr_metrics(r)
+        m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, wall_time_s=time.perf_counter() - t0)
+        write_json(stage / "metrics.json", m)
+        paths = plot_all(r, stage)
+        if not args.no_gif:
+            save_gif(r["frames"], stage / "formation.gif", fps=10)
+            paths.append(stage / "formation.gif")
     for k in ("settling_time_s", "residual_position_error_max_m", "observer_rms_error_ratio_angular",
               "observer_rms_error_ratio_linear", "peak_speed_m_s", "chattering_angular_rad_s2"):
         print(f"  {k:36s} {m[k]:.4g}")
-    print(f"wrote {out / 'metrics.json'} and {len(paths)} figures to {out}")
+    print(f"wrote {Path(args.out) / 'metrics.json'} and {len(paths)} figures to {args.out}")
     return 0 if not m["diverged"] else 1
 
 
@@ -58,11 +106,14 @@ def _cmd_fixed_time(args) -> int:
     from .figures import plot_lines
     from .studies import fixed_time_study
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    with RunDir(args.out, FIXED_TIME_RESULTS, "fixed-time", overwrite=args.overwrite) as stage:
+        _fixed_time_body(args, stage, plot_lines, fixed_time_study)
+    return 0
+
+
+def _fixed_time_body(args, stage, plot_lines, fixed_time_study) -> None:
     scales = [10.0**k for k in range(args.max_decade + 1)]
     res = fixed_time_study(orders=args.orders, scales=scales, duration=args.duration, mode=args.mode, progress=_progress)
-    _dump(out / "fixed_time.json", res)
     lines = ["| m | scale | fixed-time settling [s] | linear settling [s] | fixed-time reaching of s [s] | Theorem 2 bound [s] |",
              "|---|---|---|---|---|---|"]
     series = {}
@@ -73,11 +124,12 @@ def _cmd_fixed_time(args) -> int:
             lines.append(f"| {m} | {s:.0e} | {ft['settling_time_s']:.2f} | {li['settling_time_s']:.2f} | {ft['reaching_time_s']:.2f} | {ft['theorem2_bound_s']:.1f} |")
         for name in ("fixed_time", "linear"):
             series[f"{name}, m={m}"] = [rows[(name, s)]["settling_time_s"] for s in scales]
-    (out / "fixed_time.md").write_text("\n".join(lines) + "\n")
-    plot_lines(scales, series, out / "fixed_time_settling.png", xlabel="initial error scale", ylabel="settling time of ||e|| < 0.01 [s]",
+    write_json(stage / "fixed_time.json", res)
+    write_text(stage / "fixed_time.md", "\n".join(lines) + "\n")
+    plot_lines(scales, series, stage / "fixed_time_settling.png", xlabel="initial error scale",
+               ylabel="settling time of ||e|| < 0.01 [s]",
                title=f"Fixed-time vs linear ({res['n_followers']}-ring, 1 pinned, {args.mode})", logx=True)
     print("\n".join(lines))
-    return 0
 
 
 def _cmd_control_rate(args) -> int:
@@ -86,10 +138,15 @@ def _cmd_control_rate(args) -> int:
     from .figures import plot_lines
     from .studies import control_rate_study
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    for hz in args.rates:
+        _steps(args.duration, 1.0 / hz, f"--rates {hz:g}/--duration")
+    with RunDir(args.out, CONTROL_RATE_RESULTS, "control-rate", overwrite=args.overwrite) as stage:
+        _control_rate_body(args, stage, np, plot_lines, control_rate_study)
+    return 0
+
+
+def _control_rate_body(args, stage, np, plot_lines, control_rate_study) -> None:
     res = control_rate_study(rates_hz=args.rates, seeds=range(args.seeds), duration=args.duration, progress=_progress)
-    _dump(out / "control_rate.json", res)
     keys = ("settling_time_s", "residual_position_error_rms_m", "chattering_angular_rad_s2", "chattering_linear_m_s2", "observer_rms_error_ratio_linear")
     lines = ["| rate [Hz] | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     summary = {}
@@ -98,11 +155,12 @@ def _cmd_control_rate(args) -> int:
         vals = {k: np.array([r[k] for r in rows], dtype=float) for k in keys}
         summary[hz] = {k: float(np.mean(v)) for k, v in vals.items()}
         lines.append(f"| {hz:g} | " + " | ".join(f"{v.mean():.4g} ± {v.std():.2g}" for v in vals.values()) + " |")
-    (out / "control_rate.md").write_text("\n".join(lines) + "\n")
-    plot_lines(list(args.rates), {k: [summary[hz][k] for hz in args.rates] for k in keys[2:4]}, out / "control_rate_chattering.png",
-               xlabel="control rate [Hz]", ylabel="chattering index", title="Chattering vs control rate (fixed-time WMR)", logx=True)
+    write_json(stage / "control_rate.json", res)
+    write_text(stage / "control_rate.md", "\n".join(lines) + "\n")
+    plot_lines(list(args.rates), {k: [summary[hz][k] for hz in args.rates] for k in keys[2:4]},
+               stage / "control_rate_chattering.png", xlabel="control rate [Hz]", ylabel="chattering index",
+               title="Chattering vs control rate (fixed-time WMR)", logx=True)
     print("\n".join(lines))
-    return 0
 
 
 def _fmt(cell) -> str:
@@ -114,12 +172,16 @@ def _cmd_robustness(args) -> int:
     from .figures import plot_robustness
     from .robustness import robustness_study
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    _steps(args.duration, 0.01, "--duration")
+    with RunDir(args.out, ROBUSTNESS_RESULTS, "robustness", overwrite=args.overwrite) as stage:
+        _robustness_body(args, stage, plot_robustness, robustness_study)
+    return 0
+
+
+def _robustness_body(args, stage, plot_robustness, robustness_study) -> None:
     t0 = time.perf_counter()
     res = robustness_study(seeds=range(args.seeds), duration=args.duration, progress=_progress)
     res["wall_time_s"] = time.perf_counter() - t0
-    _dump(out / "robustness.json", res)
     head = ("| factor | level | policy | settled (1 cm) | settling time [s] (median) | residual error [m] | chattering [rad/s², m/s²] "
             "| IAE [m·s] | energy | divergence |")
     lines = [head, "|---" * 10 + "|"]
@@ -132,39 +194,64 @@ def _cmd_robustness(args) -> int:
             f"{'∞' if not math.isfinite(med) else f'{med:.2f}'} | {_fmt(r['residual_error_m'])} | {_fmt(r['chattering'])} | "
             f"{_fmt(r['iae_m_s'])} | {_fmt(r['energy'])} | {r['divergence_rate']:.2f} |"
         )
-    (out / "robustness.md").write_text("\n".join(lines) + "\n")
     rows = res["rows"]
-    plot_robustness(rows, out / "robustness_residual.png", "residual_error_m", "residual error [m]", logy=True)
-    plot_robustness(rows, out / "robustness_chattering.png", "chattering", "chattering index", logy=True)
-    plot_robustness(rows, out / "robustness_iae.png", "iae_m_s", "IAE [m·s]", logy=True)
+    write_json(stage / "robustness.json", res)
+    write_text(stage / "robustness.md", "\n".join(lines) + "\n")
+    plot_robustness(rows, stage / "robustness_residual.png", "residual_error_m", "residual error [m]", logy=True)
+    plot_robustness(rows, stage / "robustness_chattering.png", "chattering", "chattering index", logy=True)
+    plot_robustness(rows, stage / "robustness_iae.png", "iae_m_s", "IAE [m·s]", logy=True)
     print("\n".join(lines))
     print(f"wall time {res['wall_time_s']:.0f} s")
-    return 0
+
+
+def add_out_flags(s, default: str, what: str = "results") -> None:
+    """``--out`` (an existing or creatable directory) and ``--overwrite`` of a command."""
+    s.add_argument("--out", type=out_dir, default=default, metavar="DIR",
+                   help=f"directory for the {what} (created if needed); refused if it already holds this command's "
+                        f"results, unless --overwrite")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace this command's previous results in --out (and remove those of them this run does not "
+                        "write again); other files in --out are kept")
 
 
 def add_commands(sub) -> None:
-    s = sub.add_parser("paper", help="the paper's WMR experiment (§5): figures 4-9 as PNG, GIF, metrics.json")
-    s.add_argument("--out", default="out/paper")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--duration", type=float, default=30.0)
-    s.add_argument("--dt", type=float, default=0.01)
-    s.add_argument("--no-gif", action="store_true")
+    s = sub.add_parser("paper", help="the paper's WMR experiment (§5): figures 4-9 as PNG, GIF, metrics.json",
+                       formatter_class=HelpFormatter)
+    add_out_flags(s, "out/paper")
+    s.add_argument("--seed", type=seed_int, default=0, help="seed of the disturbances and initial state (integer >= 0)")
+    s.add_argument("--duration", type=positive_float, default=30.0, metavar="SECONDS",
+                   help="simulated time [s], finite > 0")
+    s.add_argument("--dt", type=positive_float, default=0.01, metavar="SECONDS",
+                   help="control step [s], finite > 0 and at most --duration")
+    s.add_argument("--no-gif", action="store_true", help="skip the animation formation.gif")
+    s.add_argument("--no-progress", action="store_true", help="no progress lines or bar on stderr")
     s.set_defaults(func=_cmd_paper)
-    s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear")
-    s.add_argument("--out", default="out/fixed_time")
-    s.add_argument("--orders", type=int, nargs="+", default=[2, 3])
-    s.add_argument("--max-decade", type=int, default=6)
-    s.add_argument("--duration", type=float, default=60.0)
-    s.add_argument("--mode", choices=["centralized", "distributed"], default="centralized")
+    s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear",
+                       formatter_class=HelpFormatter)
+    add_out_flags(s, "out/fixed_time")
+    s.add_argument("--orders", type=positive_int, nargs="+", default=[2, 3], metavar="M",
+                   help="orders m of the agents' integrator chains (integers >= 1)")
+    s.add_argument("--max-decade", type=bounded_int(0, MAX_DECADE), default=6, metavar="K",
+                   help=f"initial-error scales 1e0 … 1e{{K}} (integer 0 … {MAX_DECADE}: the study env's divergence "
+                        f"radius is 1e15)")
+    s.add_argument("--duration", type=positive_float, default=60.0, metavar="SECONDS",
+                   help="simulated time per run [s] at a 0.01 s step, finite > 0")
+    s.add_argument("--mode", choices=["centralized", "distributed"], default="centralized",
+                   help="closed-loop protocol: exact (10) or the neighbours' previous-step messages")
     s.set_defaults(func=_cmd_fixed_time)
-    s = sub.add_parser("control-rate", help="the WMR experiment at several control rates")
-    s.add_argument("--out", default="out/control_rate")
-    s.add_argument("--rates", type=float, nargs="+", default=[1000, 200, 100, 50])
-    s.add_argument("--seeds", type=int, default=3)
-    s.add_argument("--duration", type=float, default=30.0)
+    s = sub.add_parser("control-rate", help="the WMR experiment at several control rates",
+                       formatter_class=HelpFormatter)
+    add_out_flags(s, "out/control_rate")
+    s.add_argument("--rates", type=positive_float, nargs="+", default=[1000, 200, 100, 50], metavar="HZ",
+                   help="control rates [Hz], finite > 0")
+    s.add_argument("--seeds", type=positive_int, default=3, help="seeds per rate (seeds 0 … N-1, integer >= 1)")
+    s.add_argument("--duration", type=positive_float, default=30.0, metavar="SECONDS",
+                   help="simulated time per run [s], finite > 0")
     s.set_defaults(func=_cmd_control_rate)
-    s = sub.add_parser("robustness", help="fixed-time vs linear baseline under delay, loss, noise, saturation and the realistic preset")
-    s.add_argument("--out", default="out/robustness")
-    s.add_argument("--seeds", type=int, default=10)
-    s.add_argument("--duration", type=float, default=20.0)
+    s = sub.add_parser("robustness", help="fixed-time vs linear baseline under delay, loss, noise, saturation and the realistic preset",
+                       formatter_class=HelpFormatter)
+    add_out_flags(s, "out/robustness")
+    s.add_argument("--seeds", type=positive_int, default=10, help="seeds per cell (seeds 0 … N-1, integer >= 1)")
+    s.add_argument("--duration", type=positive_float, default=20.0, metavar="SECONDS",
+                   help="simulated time per run [s] at a 0.01 s step, finite > 0")
     s.set_defaults(func=_cmd_robustness)

@@ -22,13 +22,15 @@ TOL = 0.01  # m / rad, the settling threshold of the targets
 
 
 def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, duration: float = 30.0, dt: float = 0.01,
-            env_options: Optional[dict] = None, policy_options: Optional[dict] = None, frames_every: int = 0) -> Dict[str, np.ndarray]:
+            env_options: Optional[dict] = None, policy_options: Optional[dict] = None, frames_every: int = 0,
+            on_step: Optional[Callable[[int, int], None]] = None) -> Dict[str, np.ndarray]:
     """Roll out one WMR episode and record everything the figures and metrics need.
 
     Returns arrays with a leading time axis T+1 (reset included): ``t``, ``pose``
     (T+1, N, 5), ``leader`` (T+1, 3), ``slots`` (T+1, N, 2), ``tracking_error``
     (T+1, N, 3), and with T entries: ``u`` (commanded physical input), ``d`` (true
     disturbance over the step), ``d_hat``, ``s`` (sliding variables); ``frames`` if asked.
+    ``on_step(k, total)`` is called after each step k = 1 … total (progress display).
     """
     opts = dict(PAPER_SETUP, dt=dt, max_cycles=int(round(duration / dt)))
     opts.update(env_options or {})
@@ -63,6 +65,8 @@ def run_wmr(policy_factory: Callable = FixedTimeWMRPolicy, seed: int = 0, durati
         k += 1
         if frames_every and k % frames_every == 0:
             frames.append(env.render())
+        if on_step is not None:
+            on_step(k, opts["max_cycles"])
     out = {k: np.asarray(v) for k, v in rec.items()}
     out["diverged"] = np.array(diverged)
     out["dt"] = np.array(dt)
