@@ -16,6 +16,6 @@ ftform train --algo ppo --scenario ideal --timesteps 5000000 --seed 0 --eval-eve
 ftform train --algo ppo --scenario qbot_realistic --timesteps 10000000 --seed 0 --eval-every 500000 --tracking-weight 4 --out "$OUT/ppo_residual_realistic_w4"
 ftform train --algo ppo --scenario ideal --timesteps 5000000 --seed 0 --eval-every 500000 --tracking-weight 4 --out "$OUT/ppo_residual_ideal_w4"
 ftform compare --scenario qbot_realistic --seeds 20 --out "$OUT/compare_realistic" \
-  "$OUT/ppo_residual_realistic/best.zip" "$OUT/ppo_residual_realistic_w4/best.zip" "$OUT/sac_residual_realistic/best.zip" \
-  "$OUT/ppo_pure_realistic/best.zip"
-ftform compare --scenario ideal --seeds 20 --out "$OUT/compare_ideal" "$OUT/ppo_residual_ideal/best.zip" "$OUT/ppo_residual_ideal_w4/best.zip"
+  "$OUT/ppo_residual_realistic/best" "$OUT/ppo_residual_realistic_w4/best" "$OUT/sac_residual_realistic/best" \
+  "$OUT/ppo_pure_realistic/best"
+ftform compare --scenario ideal --seeds 20 --out "$OUT/compare_ideal" "$OUT/ppo_residual_ideal/best" "$OUT/ppo_residual_ideal_w4/best"
