@@ -1,9 +1,9 @@
 """Smoke training (PPO, SAC, pure RL) through the CLI, checkpoints and config, save →
-load → identical actions, every bad-checkpoint case, and a comparison smoke."""
+load → identical actions, env mismatches, and a comparison smoke (the checkpoint format
+itself: tests/test_checkpoints.py)."""
 from __future__ import annotations
 
 import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -43,7 +43,7 @@ def test_train_smoke_writes_best_last_config(algo, tmp_path, ppo_run):
     out = ppo_run if algo == "ppo" else tmp_path
     if algo == "sac":
         _train(out, "sac")
-    for name in ("best.zip", "last.zip", "config.json", "eval.json"):
+    for name in ("best", "last", "config.json", "eval.json"):
         assert (out / name).exists(), name
     assert any((out / "tb").rglob("events.out.tfevents*")), "no TensorBoard events"
     cfg = json.loads((out / "config.json").read_text())
@@ -52,13 +52,15 @@ def test_train_smoke_writes_best_last_config(algo, tmp_path, ppo_run):
     assert cfg["hyperparameters"]["net_arch"] == [16, 16] and "learning_rate" in cfg["hyperparameters"]
     assert cfg["eval_seeds"] == [500_000, 500_001]
     assert {"torch", "stable_baselines3", "numpy"} <= set(cfg["versions"])
-    assert cfg["trained_timesteps"] >= 300 and cfg["wall_time_s"] > 0
+    # the request is rounded up to whole rollouts / collection steps, and trained exactly
+    assert cfg["timesteps_requested"] == 300 and cfg["trained_timesteps"] == cfg["timesteps"] >= 300
+    assert cfg["wall_time_s"] > 0
     hist = json.loads((out / "eval.json").read_text())
     assert hist[0]["timesteps"] == 0 and len(hist) >= 3
     # the untrained residual is the baseline: its evaluation is the baseline's, bit for bit
     assert hist[0]["cost"] == cfg["baseline_eval_cost"]
     assert cfg["best_eval"]["cost"] <= cfg["baseline_eval_cost"]
-    meta = read_metadata(out / "best.zip")
+    meta = read_metadata(out / "best")
     assert meta["algo"] == algo and meta["n_agents"] == 3 and meta["env_kwargs"] == cfg["env_kwargs"]
 
 
@@ -66,7 +68,7 @@ def test_pure_rl_smoke(tmp_path):
     _train(tmp_path, "ppo", "--pure-rl")
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["mode"] == "pure" and cfg["hyperparameters"]["log_std_init"] == -0.5
-    agent = load_agent(tmp_path / "last.zip")
+    agent = load_agent(tmp_path / "last")
     assert agent.mode == "pure" and agent.baseline is None
 
 
@@ -88,7 +90,7 @@ def test_save_load_identical_actions(tmp_path):
     from agents.train import agent_metadata
 
     model, venv = _random_model()
-    path = save_agent(model, tmp_path / "agent.zip", agent_metadata(venv, "ppo"))
+    path = save_agent(model, tmp_path / "agent", agent_metadata(venv, "ppo"))
 
     def run(agent_factory, steps=60):
         env = wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=60))
@@ -114,44 +116,10 @@ def test_save_load_identical_actions(tmp_path):
     assert agent.act(obs).shape == (4, 3, 4)
 
 
-def test_bad_checkpoints_say_what_is_wrong(tmp_path, ppo_run):
-    good = ppo_run / "best.zip"
+def test_env_mismatches_say_what_is_wrong(tmp_path, ppo_run):
+    good = ppo_run / "best"
     env = wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=40))
     load_agent(good, env)  # fine
-    with pytest.raises(FileNotFoundError, match="not found"):
-        load_agent(tmp_path / "missing.zip")
-    junk = tmp_path / "junk.zip"
-    junk.write_bytes(b"definitely not a zip" * 10)
-    with pytest.raises(CheckpointError, match="not a zip"):
-        load_agent(junk)
-    trunc = tmp_path / "truncated.zip"
-    raw = good.read_bytes()
-    trunc.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(CheckpointError, match="corrupt|not a zip"):
-        load_agent(trunc)
-    with pytest.raises(CheckpointError, match="directory"):
-        load_agent(tmp_path)
-    # a plain SB3 model (no ftform metadata)
-    from stable_baselines3 import PPO
-
-    plain = tmp_path / "plain.zip"
-    PPO.load(good, device="cpu").save(plain)
-    with pytest.raises(CheckpointError, match="not an ftform agent"):
-        load_agent(plain)
-    # broken metadata
-    broken = tmp_path / "broken.zip"
-    with zipfile.ZipFile(good) as src, zipfile.ZipFile(broken, "w") as dst:
-        for item in src.namelist():
-            dst.writestr(item, b"{not json" if item == "ftform_agent.json" else src.read(item))
-    with pytest.raises(CheckpointError, match="not valid JSON"):
-        load_agent(broken)
-    # a damaged network inside an intact zip
-    bad_net = tmp_path / "bad_net.zip"
-    with zipfile.ZipFile(good) as src, zipfile.ZipFile(bad_net, "w") as dst:
-        for item in src.namelist():
-            dst.writestr(item, b"garbage" if item == "policy.pth" else src.read(item))
-    with pytest.raises(CheckpointError, match="cannot be loaded"):
-        load_agent(bad_net)
     # mismatched envs: N, observation size, options
     with pytest.raises(CheckpointError, match="number of followers N.*n_agents = 3.*has 4"):
         load_agent(good, wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, topology="ring", n_followers=4, formation="polygon")))
@@ -165,12 +133,12 @@ def test_bad_checkpoints_say_what_is_wrong(tmp_path, ppo_run):
     load_agent(good, wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=99)))
 
 
-def test_compare_smoke(tmp_path, ppo_run):
+def test_compare_smoke(tmp_path, ppo_run, capsys):
     out = tmp_path / "cmp"
-    assert main(["compare", "--out", str(out), "--seeds", "2", "--no-progress", str(ppo_run / "best.zip"),
-                 str(ppo_run / "last.zip")]) == 0
+    assert main(["compare", "--out", str(out), "--seeds", "2", "--no-progress", str(ppo_run / "best"),
+                 str(ppo_run / "last")]) == 0
     doc = json.loads((out / "compare.json").read_text())
-    assert list(doc["policies"]) == ["fixed-time", "linear", "ppo residual", "ppo residual (" + ppo_run.name + "/last.zip)"]
+    assert list(doc["policies"]) == ["fixed-time", "linear", "ppo residual", "ppo residual (" + ppo_run.name + "/last)"]
     assert doc["env_kwargs"] == dict(DEFAULT_ENV, max_cycles=40) and doc["seeds"] == [1_000_000, 1_000_001]
     assert doc["cost"]["lambda"] == LAMBDA_ENERGY and doc["cost"]["mu"] == MU_CHATTER
     for pol in doc["policies"].values():
@@ -183,7 +151,10 @@ def test_compare_smoke(tmp_path, ppo_run):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     gif = (out / "formation_fixed_time_vs_best.gif").read_bytes()
     assert gif[:6] == b"GIF89a" and len(gif) > 1000
-    # a checkpoint of another env is refused unless asked for
-    with pytest.raises(CheckpointError, match="--cross-env"):
-        main(["compare", "--out", str(out), "--seeds", "1", "--no-progress", "--no-plots",
-              "--env-kwargs", '{"formation_scale": 0.5, "max_cycles": 40}', "--scenario", "ideal", str(ppo_run / "best.zip")])
+    # a checkpoint of another env is refused unless asked for (a user error: exit 2)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(["compare", "--out", str(tmp_path / "other"), "--seeds", "1", "--no-progress", "--no-plots",
+              "--env-kwargs", '{"formation_scale": 0.5, "max_cycles": 40}', "--scenario", "ideal", str(ppo_run / "best")])
+    assert e.value.code == 2 and "--cross-env" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()  # nothing left behind
