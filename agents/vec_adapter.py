@@ -13,7 +13,9 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
       gives the team mean), or ``reward="cost"``: the comparison cost's density
       (:class:`agents.metrics.CostReward`); times ``reward_scale``.
     * episode ends: a team that terminates (diverges) or is truncated (``max_cycles``)
-      ends for its N rows; ``infos[row]["TimeLimit.truncated"]`` is True only for a
+      ends for its N rows, and so does a team whose baseline refuses a protocol message
+      beyond the env's ``message_bound`` (a terminal, ``infos[row]["protocol_overflow"]``;
+      the other teams go on); ``infos[row]["TimeLimit.truncated"]`` is True only for a
       truncation (never for a divergence), ``infos[row]["terminal_observation"]`` is
       the residual observation of the final state, and the team is reset at once
       (baseline rows too, ``policy.reset(ids=...)``), the others untouched.
@@ -87,7 +89,8 @@ class FormationVecEnv(VecEnv):
                       if reward == "cost" else None)
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
-        self.protocol_overflows = 0  # batches ended because the baseline refused a message
+        self.protocol_overflows = 0  # team episodes ended because the baseline refused a message
+        self._reset_obs: Optional[np.ndarray] = None
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: Optional[int] = None) -> List[Optional[int]]:
@@ -122,7 +125,8 @@ class FormationVecEnv(VecEnv):
         self.controller.reset()
         if self._cost is not None:
             self._cost.reset()
-        r = self.controller.observe(self.core.observe())
+        self._reset_obs = np.array(self.core.observe(), dtype=np.float64)
+        r = self.controller.observe(self._reset_obs)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -151,22 +155,31 @@ class FormationVecEnv(VecEnv):
         term = np.asarray(term, dtype=bool).copy()
         trunc = np.asarray(trunc, dtype=bool).copy()
         done = term | trunc
-        r_term = None
+        pre = self.controller.shadow()  # the state before this observation, to retry from
+        r_all = self._observe_or_none(self.controller, obs)
+        overflow = np.zeros(K, dtype=bool)
+        if r_all is None:  # the baseline refused a message: find the teams that sent one
+            overflow = self._overflowing_teams(pre, obs, done)
+            self.protocol_overflows += int(overflow.sum())
+            term |= overflow
+            trunc &= ~overflow
+            done |= overflow
         if not done.any():
-            r = self._observe_or_none(self.controller, obs)
-            if r is None:  # the baseline refused a message: end every team
-                self.protocol_overflows += 1
-                term[:], trunc[:], done[:] = True, False, True
-                r_term = prev_obs
-        if done.any():
+            r = r_all
+        else:
             ended = np.flatnonzero(done)
-            if r_term is None:
-                if ended.size == K:
-                    r_term = self._observe_or_none(self.controller, obs)
-                else:
-                    r_term = self._observe_or_none(self.controller.shadow(), obs)
+            if r_all is not None:
+                r_term = r_all
+            else:  # final observations of the others, with the overflowing teams masked out
+                c = pre.shadow()
+                o = obs.copy()
+                o[overflow] = self._reset_obs[overflow]
+                c.reset(ids=np.flatnonzero(overflow))
+                r_term = self._observe_or_none(c, o)
                 if r_term is None:  # a diverged state the baseline refuses: any finite placeholder
-                    r_term = prev_obs
+                    r_term = prev_obs.copy()
+                r_term[overflow] = prev_obs[overflow]
+            self.controller = pre  # the ended teams restart, the others observe once from here
             self.core.reset(ended, self._team_streams(ended))
             if ended.size == K:
                 self.controller.reset()
@@ -190,7 +203,33 @@ class FormationVecEnv(VecEnv):
                     inf["terminal_observation"] = r_term[k, i].copy()
                     inf["TimeLimit.truncated"] = bool(tl[k])
                     inf["diverged"] = bool(term[k])
+                    inf["protocol_overflow"] = bool(overflow[k])
         return r.reshape(K * N, -1), rew_rows, done_rows, infos
+
+    def _overflowing_teams(self, pre: ResidualController, obs: np.ndarray, done: np.ndarray) -> np.ndarray:
+        """Teams whose baseline refuses a protocol message on ``obs`` from state ``pre``.
+
+        The baseline treats the batch rows independently, so team k is tested alone:
+        from a copy of ``pre`` with every other team restarted on its reset observation
+        (which the baseline accepted).  Teams that ended anyway are not tested.  If no
+        single team is found (the refusal needs several), every team that has not ended
+        is reported."""
+        K = self.teams
+        flags = np.zeros(K, dtype=bool)
+        for k in np.flatnonzero(~done):
+            c = pre.shadow()
+            c.reset(ids=np.array([j for j in range(K) if j != k], dtype=np.int64))
+            o = self._reset_obs.copy()
+            o[k] = obs[k]
+            flags[k] = self._observe_or_none(c, o) is None
+        if not flags.any() and not done.all():
+            c = pre.shadow()
+            o = obs.copy()
+            o[done] = self._reset_obs[done]
+            c.reset(ids=np.flatnonzero(done))
+            if self._observe_or_none(c, o) is None:
+                flags = ~done
+        return flags
 
     @staticmethod
     def _observe_or_none(controller, obs):
