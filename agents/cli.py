@@ -162,6 +162,8 @@ TRUST_HELP = ("load SB3 zip checkpoints of the earlier format: loading one unpic
 def _add_agent_commands(sub) -> None:
     from baselines.cli import add_out_flags
 
+    from .train import DEFAULT_TEAMS
+
     s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
                        formatter_class=HelpFormatter)
     s.add_argument("--algo", choices=["ppo", "sac"], default="ppo", help="SB3 algorithm")
@@ -178,7 +180,8 @@ def _add_agent_commands(sub) -> None:
                         "removed first)")
     s.add_argument("--pure-rl", action="store_true", help="no baseline: the network outputs the whole input")
     s.add_argument("--teams", type=positive_int, default=None, metavar="K",
-                   help="teams K in the adapter (rows = K·N), integer >= 1; default %(default)s: 16 for PPO, 8 for SAC")
+                   help=f"teams K in the adapter (rows = K·N), integer >= 1; default %(default)s: {DEFAULT_TEAMS['ppo']} for "
+                        f"PPO, {DEFAULT_TEAMS['sac']} for SAC")
     s.add_argument("--alpha", type=nonnegative_float, nargs="+", default=None, metavar="A",
                    help="residual gain (fraction of the input range), one number or one per input, finite >= 0; "
                         "default %(default)s: 0.3")
