@@ -51,7 +51,10 @@ class _StepProgress:
         self.total, self.desc, self.enabled = total, desc, enabled
         self.bar = None
         self.t0 = time.perf_counter()
-        if enabled:
+        from ftform_env import kernels
+
+        self.compiled = kernels.resolve() == "numba"
+        if enabled and self.compiled:
             print(f"{desc}: first step loads the compiled kernels (numba compiles them on the first run after "
                   f"install, up to a minute; cached afterwards) …", file=sys.stderr, flush=True)
 
@@ -60,8 +63,8 @@ class _StepProgress:
             return
         if k == 1:
             dt = time.perf_counter() - self.t0
-            what = "compiled the kernels" if dt > 2.0 else "kernels ready"
-            print(f"{self.desc}: {what} in {dt:.1f} s; {total} steps", file=sys.stderr, flush=True)
+            what = ("compiled the kernels" if dt > 2.0 else "kernels ready") if self.compiled else "NumPy backend"
+            print(f"{self.desc}: {what}, first step in {dt:.1f} s; {total} steps", file=sys.stderr, flush=True)
             try:
                 from tqdm import tqdm
 

@@ -164,6 +164,21 @@ def test_convert_command(ppo, tmp_path, capsys):
     assert main(["convert-checkpoint", "--trust-checkpoint", "--overwrite", str(src)]) == 0
 
 
+def test_compare_takes_a_zip_only_with_trust(ppo, tmp_path, capsys):
+    _, _, d, z = ppo
+    out = tmp_path / "cmp"
+    argv = ["compare", "--out", str(out), "--seeds", "1", "--no-plots", "--no-progress",
+            "--env-kwargs", '{"max_cycles": 20}']
+    with pytest.raises(SystemExit) as e:
+        main([*argv, str(z)])
+    assert e.value.code == 2 and not out.exists()
+    assert main([*argv, "--trust-checkpoint", str(z)]) == 0
+    zdoc = json.loads((out / "compare.json").read_text())
+    assert main([*argv, "--overwrite", str(d)]) == 0
+    ddoc = json.loads((out / "compare.json").read_text())
+    assert ddoc["policies"]["ppo residual"]["summary"] == zdoc["policies"]["ppo residual"]["summary"]
+
+
 # --------------------------------------------------------------------------- untrusted code
 def test_malicious_zip_is_refused_and_its_payload_never_runs(ppo, tmp_path, capsys):
     _, _, _, good = ppo
