@@ -34,6 +34,7 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
 """
 from __future__ import annotations
 
+import copy
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
 
 import gymnasium as gym
@@ -48,6 +49,51 @@ from .residual import DEFAULT_ALPHA, ResidualController
 __all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS"]
 
 REWARDS = ("env", "cost")
+
+
+_STATE_MODULES = ("agents.", "baselines.")
+
+
+def _snapshot(controller: ResidualController) -> ResidualController:
+    """A copy of the residual controller's state, cheap enough for every step.
+
+    Arrays are copied, and so are the dicts, lists and tuples holding them and the
+    project's own objects (the baseline, its observer); everything else is shared: the
+    batch core, frozen parameter dataclasses, numbers, strings, compiled kernels.  The
+    copy is what ``controller`` was when taken, whatever ``controller`` does next."""
+    memo: Dict[int, Any] = {}
+
+    def rec(x):
+        i = id(x)
+        if i in memo:
+            return memo[i]
+        if isinstance(x, np.ndarray):
+            y = x.copy()
+        elif type(x) is dict:
+            y = {}
+            memo[i] = y
+            y.update((k, rec(v)) for k, v in x.items())
+            return y
+        elif type(x) is list:
+            y = []
+            memo[i] = y
+            y.extend(rec(v) for v in x)
+            return y
+        elif type(x) is tuple:
+            y = tuple(rec(v) for v in x)
+        elif (hasattr(x, "__dict__") and type(x).__module__.startswith(_STATE_MODULES)
+              and not isinstance(x, type) and not getattr(getattr(x, "__dataclass_params__", None), "frozen", False)):
+            y = copy.copy(x)
+            memo[i] = y
+            y.__dict__.update((k, rec(v)) for k, v in vars(x).items())
+            return y
+        else:
+            y = x
+        memo[i] = y
+        return y
+
+    memo[id(controller.core)] = controller.core
+    return rec(controller)
 
 
 def _protocol_overflow(e: Exception) -> bool:
@@ -74,6 +120,8 @@ class FormationVecEnv(VecEnv):
                                              observer_sees_residual=observer_sees_residual)
         self.mode = mode
         self.alpha = self.controller.alpha
+        base = self.controller.baseline
+        self._may_refuse = base is not None and getattr(base, "mode", "distributed") == "distributed"
         self.reward_mode = reward
         self.reward_scale = float(reward_scale)
         self.render_mode = None
@@ -155,9 +203,13 @@ class FormationVecEnv(VecEnv):
         term = np.asarray(term, dtype=bool).copy()
         trunc = np.asarray(trunc, dtype=bool).copy()
         done = term | trunc
-        pre = self.controller.shadow()  # the state before this observation, to retry from
+        # the state before this observation, to go back to when teams end (only a distributed
+        # baseline refuses messages, so otherwise a step without an ending needs none)
+        pre = _snapshot(self.controller) if (self._may_refuse or done.any()) else None
         r_all = self._observe_or_none(self.controller, obs)
         overflow = np.zeros(K, dtype=bool)
+        if r_all is None and pre is None:
+            raise RuntimeError("the baseline refused a protocol message but is not in distributed mode")
         if r_all is None:  # the baseline refused a message: find the teams that sent one
             overflow = self._overflowing_teams(pre, obs, done)
             self.protocol_overflows += int(overflow.sum())
@@ -171,7 +223,7 @@ class FormationVecEnv(VecEnv):
             if r_all is not None:
                 r_term = r_all
             else:  # final observations of the others, with the overflowing teams masked out
-                c = pre.shadow()
+                c = _snapshot(pre)
                 o = obs.copy()
                 o[overflow] = self._reset_obs[overflow]
                 c.reset(ids=np.flatnonzero(overflow))
@@ -217,13 +269,13 @@ class FormationVecEnv(VecEnv):
         K = self.teams
         flags = np.zeros(K, dtype=bool)
         for k in np.flatnonzero(~done):
-            c = pre.shadow()
+            c = _snapshot(pre)
             c.reset(ids=np.array([j for j in range(K) if j != k], dtype=np.int64))
             o = self._reset_obs.copy()
             o[k] = obs[k]
             flags[k] = self._observe_or_none(c, o) is None
         if not flags.any() and not done.all():
-            c = pre.shadow()
+            c = _snapshot(pre)
             o = obs.copy()
             o[done] = self._reset_obs[done]
             c.reset(ids=np.flatnonzero(done))
