@@ -8,7 +8,8 @@ are resolved lazily, on first use (see docs/agents.md).
 * ``agents.train``       ``ftform train``
 * ``agents.compare``     ``ftform compare``
 * ``agents.metrics``     rollouts on held-out seeds, metrics, ``comparison_cost``
-* ``agents.loading``     ``load_agent`` / ``save_agent``
+* ``agents.loading``     ``load_agent`` / ``save_agent`` / ``convert_checkpoint`` (safetensors
+  checkpoints; SB3 zips only with ``trust=True``)
 """
 
 _LAZY = {
@@ -20,6 +21,8 @@ _LAZY = {
     "load_agent": "agents.loading",
     "save_agent": "agents.loading",
     "CheckpointError": "agents.loading",
+    "UntrustedCheckpointError": "agents.loading",
+    "convert_checkpoint": "agents.loading",
     "scenario_kwargs": "agents.common",
 }
 
