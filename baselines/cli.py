@@ -35,12 +35,41 @@ def _progress(it, desc=""):
     return tqdm(it, desc=desc, file=sys.stderr)
 
 
-def _steps(duration: float, dt: float, flags: str) -> int:
-    """Control steps of a run; a UsageError naming ``flags`` when there are none."""
+#: Window of the chattering index [s] (baselines.experiments.chattering_index): a WMR run
+#: must be at least this long.
+CHATTER_WINDOW_S = 0.2
+
+
+def _steps(duration: float, dt: float, flags: str, min_duration: float = 0.0) -> int:
+    """Control steps of a run; a UsageError naming ``flags`` when there are none, or
+    fewer than ``min_duration`` needs."""
     n = duration / dt
     if not math.isfinite(n) or round(n) < 1:
         raise UsageError(f"{flags}: a duration of {duration:g} s at a step of {dt:g} s gives no control step")
+    need = max(1, int(round(min_duration / dt)))
+    if round(n) < need:
+        raise UsageError(f"{flags}: a duration of {duration:g} s is shorter than the {min_duration:g} s window of the "
+                         f"chattering index (at least {need} steps of {dt:g} s)")
     return int(round(n))
+
+
+def _check_wmr_setup(dt: float, flags: str, env_options=None) -> None:
+    """Build the WMR env and the fixed-time policy of a run once, so that a step the
+    policy or env refuses (e.g. an unstable discrete-time observer) is a UsageError
+    naming ``flags`` before any work."""
+    from ftform_env import wmr_formation_v0
+
+    from .experiments import PAPER_SETUP
+    from .policies import FixedTimeWMRPolicy
+
+    try:
+        env = wmr_formation_v0.parallel_env(**dict(PAPER_SETUP, dt=dt, max_cycles=1, **(env_options or {})))
+        policy = FixedTimeWMRPolicy(env)
+        obs, _ = env.reset(seed=0)
+        policy.reset(seed=0)
+        policy(obs)
+    except (TypeError, ValueError) as e:
+        raise UsageError(f"{flags} = {dt:g} s: {e}") from None
 
 
 class _StepProgress:
@@ -81,7 +110,8 @@ class _StepProgress:
 def _cmd_paper(args) -> int:
     from .experiments import run_wmr, wmr_metrics
 
-    steps = _steps(args.duration, args.dt, "--duration/--dt")
+    steps = _steps(args.duration, args.dt, "--duration/--dt", CHATTER_WINDOW_S)
+    _check_wmr_setup(args.dt, "--dt")
     from .figures import plot_all, save_gif
 
     with RunDir(args.out, PAPER_RESULTS, "paper", overwrite=args.overwrite) as stage:
@@ -142,7 +172,9 @@ def _cmd_control_rate(args) -> int:
     from .studies import control_rate_study
 
     for hz in args.rates:
-        _steps(args.duration, 1.0 / hz, f"--rates {hz:g}/--duration")
+        dt = 1.0 / hz
+        _steps(args.duration, dt, f"--rates {hz:g}/--duration", CHATTER_WINDOW_S)
+        _check_wmr_setup(dt, f"--rates {hz:g}: control step", {"substeps": max(1, int(round(dt / 0.005)))})
     with RunDir(args.out, CONTROL_RATE_RESULTS, "control-rate", overwrite=args.overwrite) as stage:
         _control_rate_body(args, stage, np, plot_lines, control_rate_study)
     return 0
@@ -175,7 +207,7 @@ def _cmd_robustness(args) -> int:
     from .figures import plot_robustness
     from .robustness import robustness_study
 
-    _steps(args.duration, 0.01, "--duration")
+    _steps(args.duration, 0.01, "--duration", CHATTER_WINDOW_S)
     with RunDir(args.out, ROBUSTNESS_RESULTS, "robustness", overwrite=args.overwrite) as stage:
         _robustness_body(args, stage, plot_robustness, robustness_study)
     return 0
