@@ -76,8 +76,43 @@ def effective_timesteps(algo: str, timesteps: int, rows: int, hp: Mapping[str, A
     return int(math.ceil(int(timesteps) / unit) * unit)
 
 
+#: Ranges of the hyperparameters checked before SB3 sees them: (kind, low, high).
+_HP_RANGES = {
+    "n_steps": ("int", 1, None), "batch_size": ("int", 1, None), "n_epochs": ("int", 1, None),
+    "buffer_size": ("int", 1, None), "gradient_steps": ("int", 1, None), "train_freq": ("int", 1, None),
+    "learning_starts": ("int", 0, None), "learning_rate": ("float", 0.0, None), "gamma": ("float", 0.0, 1.0),
+    "gae_lambda": ("float", 0.0, 1.0), "tau": ("float", 0.0, 1.0), "clip_range": ("float", 0.0, None),
+    "max_grad_norm": ("float", 0.0, None), "vf_coef": ("float", 0.0, None), "log_std_init": ("float", None, None),
+}
+
+
+def _check_hp(k: str, v: Any) -> None:
+    if k == "net_arch":
+        if not (isinstance(v, list) and v and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in v)):
+            raise ValueError(f"hyperparameter net_arch must be a list of layer widths (integers >= 1), got {v!r}")
+        return
+    if k == "activation":
+        if v not in ("tanh", "relu"):
+            raise ValueError(f"hyperparameter activation must be 'tanh' or 'relu', got {v!r}")
+        return
+    rng = _HP_RANGES.get(k)
+    if rng is None:
+        return
+    kind, lo, hi = rng
+    if kind == "int":
+        ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo
+        what = f"an integer >= {lo}"
+    else:
+        ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+              and (lo is None or v > lo) and (hi is None or v <= hi))
+        what = "a finite number" + (f" in ({lo:g}, {hi:g}]" if hi is not None else f" > {lo:g}" if lo is not None else "")
+    if not ok:
+        raise ValueError(f"hyperparameter {k} must be {what}, got {v!r}")
+
+
 def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
-    """The algorithm's JSON-able hyperparameters (defaults + overrides)."""
+    """The algorithm's JSON-able hyperparameters (defaults + overrides), each override
+    checked against its range (``ValueError`` naming it)."""
     if algo not in DEFAULT_HYPERPARAMS:
         raise ValueError(f"algo must be one of {sorted(DEFAULT_HYPERPARAMS)}, got {algo!r}")
     hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
@@ -87,6 +122,7 @@ def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]]
     for k, v in dict(overrides or {}).items():
         if k not in hp and k not in ("use_sde", "sde_sample_freq", "learning_starts", "target_entropy", "policy_delay"):
             raise ValueError(f"unknown {algo} hyperparameter {k!r}; known: {sorted(hp)}")
+        _check_hp(k, v)
         hp[k] = v
     return hp
 

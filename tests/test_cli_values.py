@@ -82,6 +82,10 @@ LATE_ERRORS = [
     (["train", "--env-kwargs", '{"bogus_option": 1}'], "--env-kwargs"),
     (["train", "--env-kwargs", '{"dt": -1}'], "--env-kwargs"),
     (["train", "--hp", "bogus=1"], "--hp"),
+    (["train", "--hp", "n_steps=0"], "--hp: hyperparameter n_steps must be an integer >= 1"),
+    (["train", "--hp", "gamma=1.5"], "--hp: hyperparameter gamma"),
+    (["train", "--hp", "net_arch=5"], "--hp: hyperparameter net_arch"),
+    (["train", "--hp", "activation=gelu"], "--hp: hyperparameter activation"),
     (["train", "--alpha", "0.1", "0.2", "0.3"], "--alpha"),
     (["compare", "--env-kwargs", '{"bogus_option": 1}', "--seeds", "1", "--no-plots"], "--env-kwargs"),
 ]
