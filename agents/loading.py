@@ -51,7 +51,6 @@ WEIGHTS = "policy.safetensors"
 FORMAT = "ftform-agent/2"
 #: The manifest member of an SB3 zip checkpoint of the earlier format.
 LEGACY_FORMAT = "ftform-agent/1"
-META_NAME = MANIFEST
 ALGOS = ("ppo", "sac")
 MODES = ("residual", "pure")
 ENVS = ("wmr", "hmas")
@@ -455,7 +454,10 @@ def convert_checkpoint(src, dest, trust: bool = False, device: str = "cpu") -> s
     new.setdefault("observer_sees_residual", True)
     new["converted_from"] = {"file": src.name, "format": LEGACY_FORMAT, "sha256": _sha256(src)}
     dest = Path(os.fspath(dest))
-    tmp_parent = Path(tempfile.mkdtemp(dir=dest.parent if dest.parent.exists() else None, prefix=".convert-"))
+    if dest.exists() and not is_checkpoint(dest):
+        raise CheckpointError(f"{dest} exists and is not an ftform checkpoint: not replacing it")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp_parent = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{dest.name}.convert-"))
     try:
         staged = tmp_parent / "ckpt"
         save_agent(model, staged, new)
@@ -467,9 +469,6 @@ def convert_checkpoint(src, dest, trust: bool = False, device: str = "cpu") -> s
         if not np.array_equal(a_old, a_new):
             raise CheckpointError(f"{src}: the converted policy's actions differ from the zip's "
                                   f"(max |Δ| = {np.abs(a_old - a_new).max():.3g}); nothing written")
-        if dest.exists() and not is_checkpoint(dest):
-            raise CheckpointError(f"{dest} exists and is not an ftform checkpoint: not replacing it")
-        dest.parent.mkdir(parents=True, exist_ok=True)
         if dest.exists():
             shutil.rmtree(dest)
         os.rename(staged, dest)
