@@ -111,14 +111,16 @@ def test_unusable_out_directories(tmp_path, capsys):
     assert "--out /proc/x" in err
 
 
-@pytest.mark.parametrize("argv", [["paper", "--duration", "-5"], ["paper", "--dt", "0", "--out", "/proc/x"],
-                                  ["paper", "--duration", "0.05", "--no-gif", "--no-progress", "--out", "/proc/x"],
-                                  ["train", "--timesteps", "0"]])
-def test_no_traceback_from_the_entry_point(argv, tmp_path):
+@pytest.mark.parametrize("argv,says", [(["paper", "--duration", "-5"], "argument --duration"),
+                                       (["paper", "--dt", "0", "--out", "/proc/x"], "argument --dt"),
+                                       (["paper", "--duration", "0.2", "--no-gif", "--no-progress", "--out", "/proc/x"],
+                                        "--out /proc/x: cannot create"),
+                                       (["train", "--timesteps", "0"], "argument --timesteps")])
+def test_no_traceback_from_the_entry_point(argv, says, tmp_path):
     r = subprocess.run([sys.executable, "-m", "agents.cli", *argv], capture_output=True, text=True, cwd=tmp_path,
                        timeout=300, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"})
     assert r.returncode == 2, r.stderr
-    assert "Traceback" not in r.stderr and "error:" in r.stderr
+    assert "Traceback" not in r.stderr and says in r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
