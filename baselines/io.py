@@ -303,7 +303,11 @@ class RunDir:
                 except OSError:
                     break
             return False
-        self.check()  # another process may have written meanwhile
+        try:
+            self.check()  # another process may have written meanwhile
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
         written = set(os.listdir(stage))
         remove_entries(self.out, [n for n in self.results if n not in written])
         for name in sorted(written):
