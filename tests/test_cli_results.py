@@ -89,9 +89,14 @@ def test_paper_json_is_strict_with_reasons(tmp_path):
 def test_paper_shows_progress_and_the_kernel_line(tmp_path, capsys):
     assert main(["paper", "--duration", "0.2", "--no-gif", "--out", str(tmp_path / "p")]) == 0
     err = capsys.readouterr().err
-    assert "compiles them on the first run" in err
-    assert "kernels ready" in err or "compiled the kernels" in err
-    assert "20 steps" in err
+    from ftform_env import kernels
+
+    if kernels.resolve() == "numba":
+        assert "compiles them on the first run" in err
+        assert "kernels ready" in err or "compiled the kernels" in err
+    else:
+        assert "NumPy backend" in err
+    assert "first step in" in err and "20 steps" in err and "20/20" in err
 
 
 def test_study_commands_refuse_a_used_out(tmp_path, capsys):
