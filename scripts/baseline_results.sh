@@ -4,15 +4,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export OMP_NUM_THREADS=1 MPLBACKEND=Agg
 R=docs/results
-ftform paper --out "$R/paper"
-ftform paper --gain-set alternate --no-gif --out "$R/paper_alternate"
-ftform paper --mode jacobi --no-gif --out "$R/paper_jacobi"
-ftform paper --mode jacobi --gain-set aggressive --no-gif --out "$R/paper_jacobi_aggressive"
-ftform fixed-time --out "$R/fixed_time"
-ftform fixed-time --gain-set alternate --out "$R/fixed_time_alternate"
-ftform fixed-time --mode centralized --out "$R/fixed_time_centralized"
-ftform fixed-time --mode jacobi --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi"
-ftform fixed-time --mode jacobi --relaxation 0.5 --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi_relaxed"
+ftform paper --out "$R/paper" --overwrite
+ftform paper --gain-set alternate --no-gif --out "$R/paper_alternate" --overwrite
+ftform paper --mode jacobi --no-gif --out "$R/paper_jacobi" --overwrite
+ftform paper --mode jacobi --gain-set aggressive --no-gif --out "$R/paper_jacobi_aggressive" --overwrite
+ftform fixed-time --out "$R/fixed_time" --overwrite
+ftform fixed-time --gain-set alternate --out "$R/fixed_time_alternate" --overwrite
+ftform fixed-time --mode centralized --out "$R/fixed_time_centralized" --overwrite
+ftform fixed-time --mode jacobi --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi" --overwrite
+ftform fixed-time --mode jacobi --relaxation 0.5 --max-decade 3 --duration 40 --out "$R/fixed_time_jacobi_relaxed" --overwrite
 python -m baselines.printed_params_check | tee "$R/printed_params_check.txt"
-ftform control-rate --out "$R/control_rate"
-ftform robustness --seeds 20 --duration 20 --out "$R/robustness"
+ftform control-rate --out "$R/control_rate" --overwrite
+ftform robustness --seeds 20 --duration 20 --out "$R/robustness" --overwrite

@@ -8,7 +8,14 @@ ENV = dict(DEFAULT_ENV, max_cycles=50, divergence_radius=1e6)  # no env divergen
 
 
 def _venv():
+    # the jacobi closure shares u_j + d̂_j, which a far-off team pushes past message_bound
+    # (the default distributed WMR law sends no message and cannot overflow)
+    from agents.common import core_env
+    from baselines.params import WMRParams
+    from baselines.policies import FixedTimeWMRPolicy
+
     v = FormationVecEnv(ENV, teams=3)
+    v.controller.baseline = FixedTimeWMRPolicy(core_env(v.core), mode="jacobi", params=WMRParams.aggressive())
     v.seed(0)
     return v, v.reset()
 
