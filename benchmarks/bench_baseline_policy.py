@@ -1,5 +1,5 @@
-"""Issue 6, target 3: the fixed-time baseline (``FixedTimeWMRPolicy``, distributed
-mode) over a batch vs the env step it drives, and the wall time of a baseline rollout
+"""The fixed-time baseline (``FixedTimeWMRPolicy``, distributed mode, and the jacobi
+closure for comparison) over a batch vs the env step it drives, and the wall time of a baseline rollout
 of B = 1024 teams for 60 s of simulated time (6000 steps at dt = 0.01).
 
     python benchmarks/bench_baseline_policy.py [--repeats 5] [--batch 1024] [--steps 20]
@@ -28,22 +28,22 @@ import numpy as np  # noqa: E402
 HORIZON_STEPS = 6000  # 60 s at dt = 0.01
 
 
-def _closed_loop(B, max_cycles=2000):
+def _closed_loop(B, max_cycles=2000, mode="distributed"):
     from baselines.policies import FixedTimeWMRPolicy
 
     from ftform_env import wmr_formation_v0
 
     env = wmr_formation_v0.vector_env(B, message_dim=2, max_cycles=max_cycles)
-    policy = FixedTimeWMRPolicy(env, mode="distributed")
+    policy = FixedTimeWMRPolicy(env, mode=mode)
     obs, _ = env.reset(seed=0)
     policy.reset(seed=0)
     shape = (B, env.core.n, env.core.obs_dim)
     return env, policy, obs.reshape(shape), shape
 
 
-def timing_case(B, steps, which):
+def timing_case(B, steps, which, mode="distributed"):
     def setup():
-        env, policy, obs0, shape = _closed_loop(B)
+        env, policy, obs0, shape = _closed_loop(B, mode=mode)
         state = {"obs": obs0}
 
         def measure():
@@ -66,7 +66,7 @@ def timing_case(B, steps, which):
 
         return measure
 
-    name = f"FixedTimeWMRPolicy.act B={B} (distributed)" if which == "act" else f"VectorEnv.step B={B} (message_dim=2)"
+    name = f"FixedTimeWMRPolicy.act B={B} ({mode})" if which == "act" else f"VectorEnv.step B={B} (message_dim=2)"
     return Case(name, setup, "ms per step", higher_is_better=False)
 
 
@@ -104,14 +104,16 @@ def main(argv=None):
     roll = 5 if args.smoke else (HORIZON_STEPS if args.full else args.rollout_steps)
     repeats = 2 if args.smoke else args.repeats
     act, step = timing_case(B, steps, "act"), timing_case(B, steps, "step")
-    res = run([act, step], repeats, title=f"Baseline policy over a batch, B={B}, {steps} closed-loop steps per run, {repeats} interleaved runs",
-              ratios=[Ratio("policy act / env step (target 3: <= 1)", act.name, step.name, 1.0, "<=")])
+    jac = timing_case(B, steps, "act", mode="jacobi")
+    res = run([act, jac, step], repeats, title=f"Baseline policy over a batch, B={B}, {steps} closed-loop steps per run, {repeats} interleaved runs",
+              ratios=[Ratio("policy act / env step (target: <= 1)", act.name, step.name, 1.0, "<="),
+                      Ratio("distributed act / jacobi act", act.name, jac.name, None, "<=")])
     info = {}
     roll_case = rollout_case(B, roll, info)
     rres = run([roll_case], 1, warmup=0)
     res.cases.append(roll_case)
     res.samples.update(rres.samples)
-    res.ratios.append(Ratio("rollout wall s per 60 s simulated (target 3: well under a minute)", roll_case.name, None, 30.0, "<="))
+    res.ratios.append(Ratio("rollout wall s per 60 s simulated (target: well under a minute)", roll_case.name, None, 30.0, "<="))
     res.extra.update({f"rollout: {k}": v for k, v in info.items()})
     return res.report(args.json)
 
