@@ -29,25 +29,33 @@ class GraphSchedule:
 
     def __init__(self, graphs: Sequence[Tuple[np.ndarray, np.ndarray]], dwell_steps: Optional[int] = None,
                  dwell_range_steps: Optional[Tuple[int, int]] = None):
-        self.graphs = [(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)) for A, b in graphs]
+        import scipy.sparse as sp
+
+        # CSR per graph, O(N + E) memory: no dense N×N array for large teams
+        mats = []
+        for A, _ in graphs:
+            M = sp.csr_matrix(A, dtype=np.float64, copy=True)
+            M.data[M.data <= 0] = 0.0  # only positive weights are edges
+            M.eliminate_zeros()
+            M.sort_indices()
+            mats.append(M)
+        self.graphs = [(M, np.asarray(b, dtype=np.float64)) for M, (_, b) in zip(mats, graphs)]
         self.T = len(self.graphs)
-        self.n = self.graphs[0][0].shape[0]
+        self.n = n = mats[0].shape[0]
         self.dwell_steps = dwell_steps
         self.dwell_range_steps = dwell_range_steps
-        union = sum(A > 0 for A, _ in self.graphs)
-        dst, src = np.nonzero(union)  # row-major: ordered by receiver, then sender
-        self.src, self.dst = src.astype(np.int64), dst.astype(np.int64)
-        edge_id = -np.ones((self.n, self.n), dtype=np.int64)
-        edge_id[dst, src] = np.arange(dst.size)
-        self.K = max(1, max(int((A > 0).sum(axis=1).max()) for A, _ in self.graphs))
-        self.slot_edge = -np.ones((self.T, self.n, self.K), dtype=np.int64)
-        self.slot_weight = np.zeros((self.T, self.n, self.K))
+        keys = [np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr)) * n + M.indices for M in mats]
+        union = np.unique(np.concatenate(keys))  # row-major: ordered by receiver, then sender
+        self.dst, self.src = (union // n).astype(np.int64), (union % n).astype(np.int64)
+        self.K = max(1, max(int(np.diff(M.indptr).max(initial=0)) for M in mats))
+        self.slot_edge = -np.ones((self.T, n, self.K), dtype=np.int64)
+        self.slot_weight = np.zeros((self.T, n, self.K))
         self.b = np.stack([b for _, b in self.graphs])
-        for t, (A, _) in enumerate(self.graphs):
-            for i in range(self.n):
-                js = np.flatnonzero(A[i] > 0)
-                self.slot_edge[t, i, : js.size] = edge_id[i, js]
-                self.slot_weight[t, i, : js.size] = A[i, js]
+        for t, (M, key) in enumerate(zip(mats, keys)):  # T graphs (a few), vectorised over edges
+            rows = key // n
+            slot = np.arange(key.size) - M.indptr[rows]
+            self.slot_edge[t, rows, slot] = np.searchsorted(union, key)
+            self.slot_weight[t, rows, slot] = M.data
         self.slot_mask = self.slot_edge >= 0
         self.slot_edge_safe = np.where(self.slot_mask, self.slot_edge, 0)
 
@@ -82,7 +90,9 @@ class GraphSchedule:
     def from_config(cls, switching, n: int, resolve, dt: float) -> "GraphSchedule":
         """Build from a ``SwitchingConfig``; ``resolve(spec)`` turns a preset name or a
         ``Topology`` into a validated ``Topology``."""
-        graphs: List[Tuple[np.ndarray, np.ndarray]] = []
+        import scipy.sparse as sp
+
+        graphs: List[Tuple[object, np.ndarray]] = []
         for k, spec in enumerate(switching.topologies):
             where = f"switching.topologies[{k}]"
             if isinstance(spec, (tuple, list)) and len(spec) == 2 and not isinstance(spec, str):
@@ -92,19 +102,25 @@ class GraphSchedule:
                         Topology(A, b)
                     except ValueError as exc:
                         raise ValueError(f"{where} is not a valid graph: {exc}") from None
+                if A.ndim != 2 or A.shape != (n, n) or b.shape != (n,):
+                    raise ValueError(f"{where} has {A.shape[0] if A.ndim else 0} followers, the env has {n}")
+                A = sp.csr_matrix(A)
             else:
                 try:
                     topo = resolve(spec)
                 except (ValueError, TypeError) as exc:
                     raise ValueError(f"{where} is not a valid graph: {exc}") from None
-                A, b = topo.A, topo.b
+                A, b = topo.A_sparse, np.asarray(topo.b, dtype=np.float64)
             if A.shape != (n, n) or b.shape != (n,):
                 raise ValueError(f"{where} has {A.shape[0]} followers, the env has {n}")
-            if not (np.all(np.isfinite(A)) and np.all(A >= 0) and np.all(np.isfinite(b)) and np.all(b >= 0)) or np.any(np.diag(A)):
+            if not (np.all(np.isfinite(A.data)) and np.all(A.data >= 0) and np.all(np.isfinite(b)) and np.all(b >= 0)) \
+                    or np.any(A.diagonal()):
                 raise ValueError(f"{where} must have finite non-negative weights and no self-loops")
             graphs.append((A, b))
         if switching.connectivity == "joint":
-            A_u = np.maximum.reduce([A for A, _ in graphs])
+            A_u = graphs[0][0]
+            for A, _ in graphs[1:]:
+                A_u = A_u.maximum(A)
             b_u = np.maximum.reduce([b for _, b in graphs])
             lost = unreachable_followers(A_u, b_u)
             if lost:

@@ -280,10 +280,11 @@ QBOT_2E = dict(
 
 
 def _symmetric_closure(topology):
+    """The graph with every edge made bidirectional (sparse: no dense N×N array)."""
     from .topology import Topology
 
-    A = np.maximum(topology.A, topology.A.T)
-    return Topology(A, topology.b)
+    S = topology.A_sparse
+    return Topology(S.maximum(S.T).tocsr(), topology.b)
 
 
 def _preset(scenario: str, model: str, topology, m: int = 1):

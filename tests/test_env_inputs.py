@@ -313,3 +313,41 @@ def test_sparse_input_validated_like_dense():
         Topology(neg, [1, 0, 0])
     with pytest.raises(ValueError, match="square"):
         Topology(sp.csr_matrix(np.zeros((2, 3))), [1, 0])
+
+
+def test_large_realistic_team_holds_no_dense_matrix():
+    # qbot_realistic switches between the graph and its symmetric closure: both schedules sparse
+    n = 10_000
+    tracemalloc.start()
+    try:
+        cfg = WMRConfig.from_options(topology=Topology.chain(n), scenario="qbot_realistic", max_cycles=5)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20, f"peak {peak / 2**20:.1f} MiB"
+    sched = cfg.schedule
+    assert sched.switching and sched.T == 2 and sched.src.size == 2 * (n - 1) and sched.K == 2
+
+
+def test_switching_schedule_matches_the_dense_construction():
+    # the CSR schedule gives the arrays the dense per-row construction gives
+    rng = np.random.default_rng(0)
+    graphs = []
+    for _ in range(3):
+        A = (rng.uniform(size=(7, 7)) < 0.35) * rng.uniform(0.5, 2.0, size=(7, 7))
+        np.fill_diagonal(A, 0.0)
+        graphs.append((A, (rng.uniform(size=7) < 0.5).astype(float)))
+    s = GraphSchedule(graphs, dwell_steps=3)
+    union = sum(A > 0 for A, _ in graphs)
+    dst, src = np.nonzero(union)
+    np.testing.assert_array_equal(s.dst, dst)
+    np.testing.assert_array_equal(s.src, src)
+    edge = {(i, j): e for e, (i, j) in enumerate(zip(dst, src))}
+    for t, (A, b) in enumerate(graphs):
+        np.testing.assert_array_equal(s.b[t], b)
+        for i in range(7):
+            js = np.flatnonzero(A[i] > 0)
+            np.testing.assert_array_equal(s.slot_edge[t, i, :js.size], [edge[(i, j)] for j in js])
+            np.testing.assert_array_equal(s.slot_edge[t, i, js.size:], -1)
+            np.testing.assert_array_equal(s.slot_weight[t, i, :js.size], A[i, js])
+    assert s.K == max(int((A > 0).sum(axis=1).max()) for A, _ in graphs)
