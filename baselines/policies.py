@@ -106,8 +106,8 @@ class _DistributedPolicy:
         self.core = core
         self.mode, self.use_observer, self.linear = mode, bool(observer), bool(linear)
         self.n, self.dt = core.n, core.config.dt
-        # a_ij and b_i come with each observation; H only serves the centralised reference
-        self.H = np.asarray(core.topology.H, dtype=np.float64)
+        # a_ij and b_i come with each observation; H (dense N×N) only serves the centralised reference
+        self.H = np.asarray(core.topology.H, dtype=np.float64) if mode == "centralized" else None
         self.K = core.K
         self.layout = core.layout
         self.message_dim = core.message_dim
