@@ -32,7 +32,6 @@ def _cmd_demo(args) -> int:
     import numpy as np
 
     from ftform_env import wmr_formation_v0
-    from ftform_env.render import save_png
 
     run = RunDir(args.out, DEMO_RESULTS, "demo", overwrite=args.overwrite)
     run.check()
@@ -45,8 +44,11 @@ def _cmd_demo(args) -> int:
         if k % args.every == 0 or not env.agents:
             errs = [np.linalg.norm(info[a]["formation_error"][:2]) for a in env.possible_agents]
             print(f"{k:4d} {k * env.config.dt:6.2f}   " + "  ".join(f"{e:9.4f}" for e in errs))
+    frame = env.render()  # needs Pillow: DependencyNotInstalled with the install hint otherwise
+    from PIL import Image
+
     with run as stage:
-        save_png(stage / "frame.png", env.render())
+        Image.fromarray(frame).save(stage / "frame.png")
     print(f"saved {Path(args.out) / 'frame.png'}")
     return 0
 

@@ -4,8 +4,9 @@ Every function takes a rollout dict of :func:`baselines.experiments.run_wmr` (or
 arrays), writes PNG file(s) and returns the list of written paths.  matplotlib and PIL
 are imported inside the functions only, so ``import baselines.figures`` stays light.
 
-Colours follow the paper's Fig. 4: follower 1 red, 2 blue, 3 cyan (further followers
-from the tab10 cycle, green left out), the virtual leader / desired trajectory green.
+Colours come from :mod:`ftform_env.palette`, shared with the env frames: the paper's
+Fig. 4, follower 1 red, 2 blue, 3 cyan (further followers from the tab10 cycle, green
+left out), the virtual leader / desired trajectory green.
 """
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import os
 from typing import Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
+
+from ftform_env import palette
 
 __all__ = [
     "follower_color",
@@ -28,21 +31,13 @@ __all__ = [
 
 DPI = 120
 TOL = 0.01  # m / rad, the band shaded in Figs. 5–7 (the settling threshold of the targets)
-LEADER_COLOR = "green"
-_FIRST_COLORS = ("red", "blue", "cyan")
-# tab10 without its green (reserved for the leader): used from the 4th follower on.
-_TAB10_NO_GREEN = ("tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive",
-                   "tab:blue", "tab:red", "tab:cyan")
+LEADER_COLOR = palette.hex_color(palette.LEADER)
 
 
 def follower_color(i: int) -> str:
-    """Colour of follower ``i`` (0-based): red, blue, cyan, then a tab10 cycle."""
-    i = int(i)
-    if i < 0:
-        raise ValueError(f"follower index must be >= 0, got {i}")
-    if i < len(_FIRST_COLORS):
-        return _FIRST_COLORS[i]
-    return _TAB10_NO_GREEN[(i - len(_FIRST_COLORS)) % len(_TAB10_NO_GREEN)]
+    """``"#rrggbb"`` colour of follower ``i`` (0-based), as in the env frames
+    (:func:`ftform_env.palette.follower`: red, blue, cyan, then a tab10 cycle)."""
+    return palette.hex_color(palette.follower(i))
 
 
 # --------------------------------------------------------------------------- helpers

@@ -83,11 +83,20 @@ def test_individual_functions_and_names(tmp_path):
     assert_png_ok(p)
 
 
-def test_follower_colors_match_paper():
-    assert [figures.follower_color(i) for i in range(3)] == ["red", "blue", "cyan"]
+def test_follower_colors_match_paper_and_env_frames():
+    from matplotlib.colors import to_hex
+
+    from ftform_env import palette
+
+    assert [figures.follower_color(i) for i in range(3)] == [to_hex(c) for c in ("red", "blue", "cyan")]
+    assert figures.LEADER_COLOR == to_hex("green")
     more = [figures.follower_color(i) for i in range(3, 20)]
-    assert all("green" not in c for c in more)  # green is the leader's
+    assert figures.LEADER_COLOR not in more  # green is the leader's
     assert len(set(more[:9])) == 9
+    # the env frames use the same colours (ftform_env.palette, RGB 0..255)
+    for i in range(20):
+        assert figures.follower_color(i) == to_hex(np.array(palette.follower(i)) / 255)
+    assert figures.LEADER_COLOR == to_hex(np.array(palette.LEADER) / 255)
     with pytest.raises(ValueError):
         figures.follower_color(-1)
 

@@ -259,20 +259,24 @@ class FormationParallelEnv(ParallelEnv):
         if self.render_mode is None:
             warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
             return None
-        frame = self._frame()
         if self.render_mode == "human":
-            from ..render import show_human
+            from ..render import HumanWindow
 
+            if self._viewer is None:
+                self._viewer = HumanWindow(self.metadata["render_fps"])
             try:
-                show_human(frame)
-            except RuntimeError as exc:  # headless: no window to open
+                self._viewer.check()
+                self._viewer.show(self._frame())
+            except RuntimeError as exc:  # headless (or pygame cannot open a window): nothing to show
                 if not self._warned_human:
                     self._warned_human = True
                     warnings.warn(f"render_mode='human' shows nothing: {exc}", UserWarning, stacklevel=2)
             return None
-        return frame
+        return self._frame()
 
     def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
         self._viewer = None
 
     def __getstate__(self):
