@@ -1,4 +1,5 @@
-"""Milliseconds per rgb_array frame: 30 robots, 500-point trails, ring edges.
+"""Milliseconds per rgb_array frame: 30 robots, 500-point trails, ring edges; and one
+frame of the default WMR env (3 robots, 250-step trails).
 
     python benchmarks/bench_render.py [--repeats 15]
 """
@@ -8,7 +9,18 @@ import time
 
 import numpy as np
 
+from ftform_env import wmr_formation_v0
 from ftform_env.render import render_formation
+
+
+def _times(fn, repeats):
+    fn()  # warm-up (imports Pillow)
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
 
 
 def main(argv=None):
@@ -23,13 +35,14 @@ def main(argv=None):
     trails = lead[:, None, :] + off[None] * (1 + 0.3 * np.sin(5 * t))[:, None, None]
     kw = dict(positions=trails[-1], headings=ang, leader=lead[-1], leader_heading=0.3, slots=lead[-1] + off,
               edges=[(j, (j + 1) % n) for j in range(n)], pinned=[0, 15], trails=trails, leader_trail=lead)
-    render_formation(**kw)
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        render_formation(**kw)
-        times.append((time.perf_counter() - t0) * 1e3)
-    print(f"render_formation 30 robots: median {statistics.median(times):.2f} ms, min {min(times):.2f}, max {max(times):.2f}")
+    env = wmr_formation_v0.parallel_env(render_mode="rgb_array", max_cycles=1000)
+    env.reset(seed=0)
+    for _ in range(250):
+        env.step({a: np.array([0.3, 0.1]) for a in env.agents})
+    for name, fn in (("render_formation 30 robots", lambda: render_formation(**kw)),
+                     ("wmr_formation_v0 env.render() 3 robots", env.render)):
+        times = _times(fn, args.repeats)
+        print(f"{name}: median {statistics.median(times):.2f} ms, min {min(times):.2f}, max {max(times):.2f}")
 
 
 if __name__ == "__main__":
