@@ -1,4 +1,6 @@
-"""The ``ftform`` command line.  Each subcommand imports what it needs lazily.
+"""The ``ftform`` command line: a dispatcher.  Each layer adds its own subcommands, and
+only the layer of the command being run is imported (all of them for ``ftform --help``),
+so ``ftform paper`` imports neither torch nor SB3 nor the agent layer.
 
 Every flag has a type with its range (:mod:`baselines.cliargs`) and help with its
 default and unit.  A bad value, an unusable or already used ``--out`` and an unusable
@@ -8,263 +10,45 @@ status 2, no traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from pathlib import Path
+from typing import Optional
 
-from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, out_dir, positive_int, seed_int
-from baselines.io import RunDir, UsageError
+from baselines.cliargs import HelpFormatter
+from baselines.io import UsageError
 
-#: Results of ``ftform demo``.
-DEMO_RESULTS = ("frame.png",)
-
-
-def _cmd_envs(args) -> int:
-    import ftform_env
-
-    for env_id, (_, _, summary) in ftform_env.ENV_IDS.items():
-        print(f"{env_id:28s} {summary}")
-    return 0
-
-
-def _cmd_demo(args) -> int:
-    """A short rollout with zero input (no controller): prints the per-step formation
-    errors and saves the last rendered frame."""
-    import numpy as np
-
-    from ftform_env import wmr_formation_v0
-
-    run = RunDir(args.out, DEMO_RESULTS, "demo", overwrite=args.overwrite)
-    run.check()
-    env = wmr_formation_v0.parallel_env(render_mode="rgb_array", max_cycles=args.steps)
-    env.reset(seed=args.seed)
-    print("step  t[s]   " + "  ".join(f"|P_{i}|[m]" for i in range(len(env.possible_agents))))
-    while env.agents:
-        obs, rew, term, trunc, info = env.step({a: np.zeros(2) for a in env.agents})
-        k = int(env.core.steps[0])
-        if k % args.every == 0 or not env.agents:
-            errs = [np.linalg.norm(info[a]["formation_error"][:2]) for a in env.possible_agents]
-            print(f"{k:4d} {k * env.config.dt:6.2f}   " + "  ".join(f"{e:9.4f}" for e in errs))
-    frame = env.render()  # needs Pillow: DependencyNotInstalled with the install hint otherwise
-    from PIL import Image
-
-    with run as stage:
-        Image.fromarray(frame).save(stage / "frame.png")
-    print(f"saved {Path(args.out) / 'frame.png'}")
-    return 0
+#: Subcommand -> the module whose ``add_commands(sub)`` defines it (in help order).
+COMMANDS = {
+    "envs": "agents.env_commands",
+    "demo": "agents.env_commands",
+    "paper": "baselines.cli",
+    "fixed-time": "baselines.cli",
+    "control-rate": "baselines.cli",
+    "robustness": "baselines.cli",
+    "train": "agents.commands",
+    "compare": "agents.commands",
+    "convert-checkpoint": "agents.commands",
+}
 
 
-def _json_arg(text: str):
-    import json
-
-    try:
-        v = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise argparse.ArgumentTypeError(f"not valid JSON: {e}") from None
-    if not isinstance(v, dict):
-        raise argparse.ArgumentTypeError("must be a JSON object, e.g. '{\"max_cycles\": 1000}'")
-    return v
-
-
-def _hp_arg(text: str):
-    import json
-
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    k, v = text.split("=", 1)
-    if not k:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with a non-empty KEY, got {text!r}")
-    try:
-        return k, json.loads(v)
-    except json.JSONDecodeError:
-        return k, v
-
-
-def _env_kwargs(scenario, env, overrides, flags="--env-kwargs"):
-    """Env options of a command, validated by the env's config (UsageError naming ``flags``)."""
-    from .common import family, make_env_kwargs
-
-    try:
-        kw = make_env_kwargs(scenario, env, overrides)
-        family(env).config_cls.from_options(**kw)
-    except (TypeError, ValueError, KeyError) as e:
-        raise UsageError(f"{flags}: {e}") from None
-    return kw
-
-
-def _cmd_train(args) -> int:
-    from .residual import alpha_vector
-    from .train import default_out, hyperparameters, train
-
-    mode = "pure" if args.pure_rl else "residual"
-    _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
-    alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or 0.3)
-    if args.alpha and len(args.alpha) > 1:
-        from .common import make_core, make_env_kwargs
-
-        try:
-            alpha_vector(alpha, make_core(make_env_kwargs(args.scenario, args.env, args.env_kwargs), 1, args.env).input_dim)
-        except ValueError as e:
-            raise UsageError(f"--alpha: {e}") from None
-    hp = dict(args.hp or [])
-    try:
-        hyperparameters(args.algo, mode, hp)
-    except ValueError as e:
-        raise UsageError(f"--hp: {e}") from None
-    out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)
-    try:
-        cfg = train(algo=args.algo, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=out,
-                    pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
-                    hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
-                    reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
-                    command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite)
-    except UsageError:
-        raise
-    except ValueError as e:
-        if str(e).startswith("hyperparameters refused"):
-            raise UsageError(f"--hp: {e}") from None
-        raise
-    best = cfg.get("best_eval") or {}
-    cost = best.get("cost")
-    print(f"trained {cfg['trained_timesteps']} timesteps in {cfg['wall_time_s']:.1f} s ({cfg['steps_per_s']:.0f} steps/s); "
-          f"best eval cost {'n/a' if cost is None else f'{cost:.4g}'} at {best.get('timesteps')} steps"
-          + (f" (fixed-time baseline {cfg['baseline_eval_cost']:.4g})" if "baseline_eval_cost" in cfg else ""))
-    print(f"wrote {Path(out) / 'best'}, {Path(out) / 'last'}, {Path(out) / 'config.json'}")
-    return 0
-
-
-def _cmd_compare(args) -> int:
-    from .compare import compare
-
-    doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
-                  cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
-                  trust=args.trust_checkpoint, overwrite=args.overwrite)
-    print((Path(args.out) / "compare.md").read_text())
-    print(f"wrote {Path(args.out) / 'compare.json'} and the figures to {args.out} ({doc['wall_time_s']:.1f} s)")
-    return 0
-
-
-def _cmd_convert(args) -> int:
-    from .loading import convert_checkpoint, is_checkpoint
-
-    dest = args.dest if args.dest is not None else args.src.with_suffix("")
-    if dest.exists() and not args.overwrite:
-        what = "a checkpoint" if is_checkpoint(dest) else "something else"
-        raise UsageError(f"DEST {dest} already exists ({what}); pass --overwrite to replace a checkpoint there")
-    if dest.exists() and not is_checkpoint(dest):
-        raise UsageError(f"DEST {dest} exists and is not a checkpoint: not replacing it")
-    path = convert_checkpoint(args.src, dest, trust=args.trust_checkpoint)
-    print(f"wrote {path} (same actions as {args.src})")
-    return 0
-
-
-TRUST_HELP = ("load SB3 zip checkpoints of the earlier format: loading one unpickles Python objects from the file, which "
-              "can run arbitrary code, so pass this only for files you trust")
-
-
-def _add_agent_commands(sub) -> None:
-    from baselines.cli import add_out_flags
-
-    from .train import DEFAULT_TEAMS
-
-    s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
-                       formatter_class=HelpFormatter)
-    s.add_argument("--algo", choices=["ppo", "sac"], default="ppo", help="SB3 algorithm")
-    s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
-    s.add_argument("--timesteps", type=positive_int, default=200_000, metavar="N",
-                   help="agent transitions (rows × steps), integer >= 1; rounded up to whole PPO rollouts "
-                        "(n_steps × rows) or SAC collection steps, and the rounding is reported")
-    s.add_argument("--seed", type=seed_int, default=0, help="seed of the model and of the training teams (integer >= 0)")
-    s.add_argument("--out", type=out_dir, default=None, metavar="DIR",
-                   help="run directory; default %(default)s: out/train/<algo>_<mode>_<scenario>_seed<seed>; refused if it "
-                        "already holds a run, unless --overwrite")
-    s.add_argument("--overwrite", action="store_true",
-                   help="replace the run in --out (its checkpoints, config, evaluations and TensorBoard logs are "
-                        "removed first)")
-    s.add_argument("--pure-rl", action="store_true", help="no baseline: the network outputs the whole input")
-    s.add_argument("--teams", type=positive_int, default=None, metavar="K",
-                   help=f"teams K in the adapter (rows = K·N), integer >= 1; default %(default)s: {DEFAULT_TEAMS['ppo']} for "
-                        f"PPO, {DEFAULT_TEAMS['sac']} for SAC")
-    s.add_argument("--alpha", type=nonnegative_float, nargs="+", default=None, metavar="A",
-                   help="residual gain (fraction of the input range), one number or one per input, finite >= 0; "
-                        "default %(default)s: 0.3")
-    s.add_argument("--reward", choices=["cost", "env"], default="cost", help="comparison-cost density or the env reward")
-    s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
-                   help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
-                        "finite >= 0")
-    s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
-                   help="episodes per evaluation (integer >= 1)")
-    s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
-                   help="transitions between evaluations (integer >= 1); default %(default)s: timesteps/10")
-    s.add_argument("--env", choices=["wmr", "hmas"], default="wmr", help="env family")
-    s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
-                   help="JSON object of env options over the scenario's")
-    s.add_argument("--hp", type=_hp_arg, action="append", metavar="KEY=VALUE",
-                   help="hyperparameter override (JSON value), repeatable; default %(default)s: docs/agents.md")
-    s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    s.set_defaults(func=_cmd_train)
-    s = sub.add_parser("compare", help="baselines vs checkpoints on held-out seeds: table, JSON, plots, verdict",
-                       formatter_class=HelpFormatter)
-    s.add_argument("checkpoints", nargs="*", type=existing_path, metavar="CHECKPOINT",
-                   help="checkpoint directories (best / last of ftform train)")
-    add_out_flags(s, "out/compare", "comparison")
-    s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default=None,
-                   help="env conditions; default %(default)s: the checkpoints' env (ideal without checkpoints)")
-    s.add_argument("--seeds", type=positive_int, default=20, metavar="N", help="held-out episodes per policy (integer >= 1)")
-    s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
-                   help="JSON object of env options over the scenario's")
-    s.add_argument("--cross-env", action="store_true", help="allow checkpoints trained in another env (sizes must match)")
-    s.add_argument("--trust-checkpoint", action="store_true", help=TRUST_HELP)
-    s.add_argument("--no-plots", action="store_true", help="no figures or GIF")
-    s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    s.set_defaults(func=_cmd_compare)
-    s = sub.add_parser("convert-checkpoint", formatter_class=HelpFormatter,
-                       help="convert a trusted SB3 zip checkpoint into a checkpoint directory (safetensors + JSON)")
-    s.add_argument("src", type=existing_path, metavar="SRC", help="the SB3 zip checkpoint")
-    s.add_argument("dest", type=out_dir, nargs="?", default=None, metavar="DEST",
-                   help="the checkpoint directory to write; default %(default)s: SRC without .zip")
-    s.add_argument("--trust-checkpoint", action="store_true", help="required: " + TRUST_HELP)
-    s.add_argument("--overwrite", action="store_true", help="replace a checkpoint at DEST")
-    s.set_defaults(func=_cmd_convert)
-
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
+    """The ``ftform`` parser: with ``command`` one of :data:`COMMANDS`, only its layer's
+    subcommands (the others' modules are not imported); otherwise every subcommand."""
     p = argparse.ArgumentParser(prog="ftform", description="Fixed-time formation tracking envs, baselines and agents.",
                                 formatter_class=HelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("envs", help="list the registered env ids", formatter_class=HelpFormatter)
-    s.set_defaults(func=_cmd_envs)
-    s = sub.add_parser("demo", help="short uncontrolled rollout: per-step errors and a rendered frame",
-                       formatter_class=HelpFormatter)
-    _add_demo_flags(s)
-    _add_study_commands(sub)
-    _add_agent_commands(sub)
+    modules = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for module in modules:
+        importlib.import_module(module).add_commands(sub)
     for name, sp in sub.choices.items():
         sp.set_defaults(_parser=sp)
     return p
 
 
-def _add_demo_flags(s) -> None:
-    from baselines.cli import add_out_flags
-
-    add_out_flags(s, "out/demo", "rendered frame")
-    s.add_argument("--steps", type=positive_int, default=200, metavar="N", help="control steps (0.01 s each), integer >= 1")
-    s.add_argument("--every", type=positive_int, default=20, metavar="N", help="print the errors every N steps (integer >= 1)")
-    s.add_argument("--seed", type=seed_int, default=0, help="seed of the initial state and disturbances (integer >= 0)")
-    s.set_defaults(func=_cmd_demo)
-
-
-def _add_study_commands(sub) -> None:
-    try:
-        from baselines.cli import add_commands
-    except ImportError:  # baselines not installed alongside
-        return
-    add_commands(sub)
-
-
 def main(argv=None) -> int:
     """Run ``ftform ARGV``; returns the exit status (argparse and user errors exit 2)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     args.argv = argv
     try:

@@ -1,0 +1,185 @@
+"""``ftform train``, ``compare`` and ``convert-checkpoint``: the agent layer's commands.
+
+torch and SB3 are imported only inside the commands that run them.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from baselines.cli import add_out_flags
+from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, out_dir, positive_int, seed_int
+from baselines.io import UsageError
+
+
+def _json_arg(text: str):
+    import json
+
+    try:
+        v = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"not valid JSON: {e}") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError("must be a JSON object, e.g. '{\"max_cycles\": 1000}'")
+    return v
+
+
+def _hp_arg(text: str):
+    import json
+
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    if not k:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with a non-empty KEY, got {text!r}")
+    try:
+        return k, json.loads(v)
+    except json.JSONDecodeError:
+        return k, v
+
+
+def _env_kwargs(scenario, env, overrides, flags="--env-kwargs"):
+    """Env options of a command, validated by the env's config (UsageError naming ``flags``)."""
+    from .common import family, make_env_kwargs
+
+    try:
+        kw = make_env_kwargs(scenario, env, overrides)
+        family(env).config_cls.from_options(**kw)
+    except (TypeError, ValueError, KeyError) as e:
+        raise UsageError(f"{flags}: {e}") from None
+    return kw
+
+
+def _cmd_train(args) -> int:
+    from .residual import alpha_vector
+    from .train import default_out, hyperparameters, train
+
+    mode = "pure" if args.pure_rl else "residual"
+    _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
+    alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or 0.3)
+    if args.alpha and len(args.alpha) > 1:
+        from .common import make_core, make_env_kwargs
+
+        try:
+            alpha_vector(alpha, make_core(make_env_kwargs(args.scenario, args.env, args.env_kwargs), 1, args.env).input_dim)
+        except ValueError as e:
+            raise UsageError(f"--alpha: {e}") from None
+    hp = dict(args.hp or [])
+    try:
+        hyperparameters(args.algo, mode, hp)
+    except ValueError as e:
+        raise UsageError(f"--hp: {e}") from None
+    out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)
+    try:
+        cfg = train(algo=args.algo, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=out,
+                    pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
+                    hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
+                    reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
+                    command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite)
+    except UsageError:
+        raise
+    except ValueError as e:
+        if str(e).startswith("hyperparameters refused"):
+            raise UsageError(f"--hp: {e}") from None
+        raise
+    best = cfg.get("best_eval") or {}
+    cost = best.get("cost")
+    print(f"trained {cfg['trained_timesteps']} timesteps in {cfg['wall_time_s']:.1f} s ({cfg['steps_per_s']:.0f} steps/s); "
+          f"best eval cost {'n/a' if cost is None else f'{cost:.4g}'} at {best.get('timesteps')} steps"
+          + (f" (fixed-time baseline {cfg['baseline_eval_cost']:.4g})" if "baseline_eval_cost" in cfg else ""))
+    print(f"wrote {Path(out) / 'best'}, {Path(out) / 'last'}, {Path(out) / 'config.json'}")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare
+
+    doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
+                  cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
+                  trust=args.trust_checkpoint, overwrite=args.overwrite)
+    print((Path(args.out) / "compare.md").read_text())
+    print(f"wrote {Path(args.out) / 'compare.json'} and the figures to {args.out} ({doc['wall_time_s']:.1f} s)")
+    return 0
+
+
+def _cmd_convert(args) -> int:
+    from .loading import convert_checkpoint, is_checkpoint
+
+    dest = args.dest if args.dest is not None else args.src.with_suffix("")
+    if dest.exists() and not args.overwrite:
+        what = "a checkpoint" if is_checkpoint(dest) else "something else"
+        raise UsageError(f"DEST {dest} already exists ({what}); pass --overwrite to replace a checkpoint there")
+    if dest.exists() and not is_checkpoint(dest):
+        raise UsageError(f"DEST {dest} exists and is not a checkpoint: not replacing it")
+    path = convert_checkpoint(args.src, dest, trust=args.trust_checkpoint)
+    print(f"wrote {path} (same actions as {args.src})")
+    return 0
+
+
+TRUST_HELP = ("load SB3 zip checkpoints of the earlier format: loading one unpickles Python objects from the file, which "
+              "can run arbitrary code, so pass this only for files you trust")
+
+
+def add_commands(sub) -> None:
+    """Add ``train``, ``compare`` and ``convert-checkpoint`` to the subparsers ``sub``."""
+    from .train import DEFAULT_TEAMS
+
+    s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
+                       formatter_class=HelpFormatter)
+    s.add_argument("--algo", choices=["ppo", "sac"], default="ppo", help="SB3 algorithm")
+    s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
+    s.add_argument("--timesteps", type=positive_int, default=200_000, metavar="N",
+                   help="agent transitions (rows × steps), integer >= 1; rounded up to whole PPO rollouts "
+                        "(n_steps × rows) or SAC collection steps, and the rounding is reported")
+    s.add_argument("--seed", type=seed_int, default=0, help="seed of the model and of the training teams (integer >= 0)")
+    s.add_argument("--out", type=out_dir, default=None, metavar="DIR",
+                   help="run directory; default %(default)s: out/train/<algo>_<mode>_<scenario>_seed<seed>; refused if it "
+                        "already holds a run, unless --overwrite")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace the run in --out (its checkpoints, config, evaluations and TensorBoard logs are "
+                        "removed first)")
+    s.add_argument("--pure-rl", action="store_true", help="no baseline: the network outputs the whole input")
+    s.add_argument("--teams", type=positive_int, default=None, metavar="K",
+                   help=f"teams K in the adapter (rows = K·N), integer >= 1; default %(default)s: {DEFAULT_TEAMS['ppo']} for "
+                        f"PPO, {DEFAULT_TEAMS['sac']} for SAC")
+    s.add_argument("--alpha", type=nonnegative_float, nargs="+", default=None, metavar="A",
+                   help="residual gain (fraction of the input range), one number or one per input, finite >= 0; "
+                        "default %(default)s: 0.3")
+    s.add_argument("--reward", choices=["cost", "env"], default="cost", help="comparison-cost density or the env reward")
+    s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
+                   help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
+                        "finite >= 0")
+    s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
+                   help="episodes per evaluation (integer >= 1)")
+    s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
+                   help="transitions between evaluations (integer >= 1); default %(default)s: timesteps/10")
+    s.add_argument("--env", choices=["wmr", "hmas"], default="wmr", help="env family")
+    s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
+                   help="JSON object of env options over the scenario's")
+    s.add_argument("--hp", type=_hp_arg, action="append", metavar="KEY=VALUE",
+                   help="hyperparameter override (JSON value), repeatable; default %(default)s: docs/agents.md")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    s.set_defaults(func=_cmd_train)
+    s = sub.add_parser("compare", help="baselines vs checkpoints on held-out seeds: table, JSON, plots, verdict",
+                       formatter_class=HelpFormatter)
+    s.add_argument("checkpoints", nargs="*", type=existing_path, metavar="CHECKPOINT",
+                   help="checkpoint directories (best / last of ftform train)")
+    add_out_flags(s, "out/compare", "comparison")
+    s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default=None,
+                   help="env conditions; default %(default)s: the checkpoints' env (ideal without checkpoints)")
+    s.add_argument("--seeds", type=positive_int, default=20, metavar="N", help="held-out episodes per policy (integer >= 1)")
+    s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
+                   help="JSON object of env options over the scenario's")
+    s.add_argument("--cross-env", action="store_true", help="allow checkpoints trained in another env (sizes must match)")
+    s.add_argument("--trust-checkpoint", action="store_true", help=TRUST_HELP)
+    s.add_argument("--no-plots", action="store_true", help="no figures or GIF")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    s.set_defaults(func=_cmd_compare)
+    s = sub.add_parser("convert-checkpoint", formatter_class=HelpFormatter,
+                       help="convert a trusted SB3 zip checkpoint into a checkpoint directory (safetensors + JSON)")
+    s.add_argument("src", type=existing_path, metavar="SRC", help="the SB3 zip checkpoint")
+    s.add_argument("dest", type=out_dir, nargs="?", default=None, metavar="DEST",
+                   help="the checkpoint directory to write; default %(default)s: SRC without .zip")
+    s.add_argument("--trust-checkpoint", action="store_true", help="required: " + TRUST_HELP)
+    s.add_argument("--overwrite", action="store_true", help="replace a checkpoint at DEST")
+    s.set_defaults(func=_cmd_convert)
