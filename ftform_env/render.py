@@ -24,7 +24,6 @@ INSTALL_HINT = 'pip install "ftform[render]"'
 
 def _need(name: str):
     """Import ``name``, or raise ``DependencyNotInstalled`` with the install hint."""
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     try:
         return importlib.import_module(name)
     except ImportError as exc:
@@ -203,9 +202,8 @@ def render_formation(positions: Any, headings: Any = None, leader: Any = None, l
     for i in range(n):
         pen.disk(p[i], r + 1.0, P.OUTLINE)
         pen.disk(p[i], r, P.follower(i))
-    hd = None if headings is None else np.asarray(headings, dtype=np.float64).reshape(n)
-    for i in range(n if hd is not None else 0):
-        pen.line(np.stack([p[i], p[i] + 1.8 * r * np.array([math.cos(hd[i]), -math.sin(hd[i])])]), P.HEADING, 2)
+    for i, th in enumerate([] if headings is None else np.asarray(headings, dtype=np.float64).reshape(n)):
+        pen.line(np.stack([p[i], p[i] + 1.8 * r * np.array([math.cos(th), -math.sin(th)])]), P.HEADING, 2)
     if lp is not None and leader_heading is not None and math.isfinite(float(leader_heading)):
         f = 1.15 * r * np.array([math.cos(float(leader_heading)), -math.sin(float(leader_heading))])
         nr = np.array([-f[1], f[0]])
@@ -231,6 +229,7 @@ class HumanWindow:
     def show(self, frame: np.ndarray) -> None:
         """Blit ``frame`` (uint8 ``(H, W, 3)``), opening or resizing the window as needed."""
         self.check()
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         pygame = _need("pygame")
         h, w = frame.shape[:2]
         if self.screen is None or self.screen.get_size() != (w, h):
