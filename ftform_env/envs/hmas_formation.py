@@ -73,6 +73,11 @@ class HMASFormationEnv(FormationParallelEnv):
     As the WMR env: ``reset(seed=None | int >= 0, options=None | dict)`` warns once about
     an unknown reset option and ignores it; ``reset(options={"initial_state": (N, m,
     dim)})`` and ``{"disturbance_seed": s}`` are checked; actions must be real numbers.
+
+    ## Rendering
+
+    As the WMR env, in the plane of the first two position axes (a one-dimensional team
+    is drawn on the x axis) and with the leader as a disk.
     """
 
     metadata = {"name": "hmas_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}

@@ -127,8 +127,15 @@ class WMRFormationEnv(FormationParallelEnv):
     ``reset(seed=None | int >= 0, options=None | dict)``: known options are checked;
     unknown ones warn once per env and are ignored (reset options are advisory).
     ``step`` takes one real-valued action per live agent; bool, complex or string
-    actions raise ``TypeError`` naming the agent.  With ``render_mode="human"`` and no
-    display, ``render()`` warns once and returns ``None``.
+    actions raise ``TypeError`` naming the agent.
+
+    ## Rendering
+
+    ``render_mode="rgb_array"``: ``render()`` returns a 480×480×3 uint8 frame (Pillow) of
+    the robots, their headings and slots, the leader, the graph and the trails, in the
+    colours of ``ftform_env.palette`` (those of the figures).  ``"human"`` shows it in a
+    pygame window; with no display ``render()`` warns once and returns ``None``.  Both need
+    the ``render`` extra (``pip install "ftform[render]"``).
     """
 
     metadata = {"name": "wmr_formation_v0", "render_modes": ["human", "rgb_array"], "render_fps": 30, "is_parallelizable": True}
