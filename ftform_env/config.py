@@ -16,6 +16,7 @@ from ._validation import build_dataclass, check_seed, positive, positive_int
 from .channels import GraphSchedule
 from .conditions import ActuatorConfig, LinkConfig, MismatchConfig, SensingConfig, SwitchingConfig, check_hmas_reference_feasible, check_reference_feasible, resolve_conditions
 from .disturbances import Disturbance, make_disturbance
+from .threads import check_num_threads
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
 
@@ -98,9 +99,11 @@ class _Common:
     actuators: Union[None, dict, ActuatorConfig] = None
     sensing: Union[None, dict, SensingConfig] = None
     mismatch: Union[None, dict, MismatchConfig] = None
+    num_threads: Optional[int] = None
 
     def _validate_common(self, dim: int, model: str, order: int = 1):
         self.graph_seed = check_seed("graph_seed", self.graph_seed, allow_none=False)
+        self.num_threads = check_num_threads(self.num_threads)
         self.topology = make_topology(self.topology, self.n_followers, self.graph_seed)
         self.n_followers = self.topology.n
         self.dt = positive("dt", self.dt, maximum=LIMITS["dt"])

@@ -31,7 +31,7 @@ from .kernels import (
     DIST_CONST, DIST_GENERIC, DIST_NONE, DIST_SMOOTH, FP_BETA, FP_DSCALE, FP_DT, FP_H, FP_H6, FP_HALF, FP_HH,
     FP_KNOT, FP_MB, FP_R2, FP_TWOHALF, FP_VMAX, FP_W0, FP_W1, FP_W2, IP_C, IP_DIM, IP_DIST, IP_DK, IP_DSCALE,
     IP_GAIN, IP_I, IP_K, IP_LAG, IP_LP, IP_M, IP_MAXC, IP_N, IP_OBS, IP_OFF_OFFS, IP_OFF_PIN, IP_OFF_REF, IP_OFF_SAT,
-    IP_OFF_SCALE, IP_OFF_SRC, IP_ORDER, IP_OWN, IP_REF, IP_S, IP_SAT, IP_SW, IP_TEAM, IP_WHEEL, MS_AMP, MS_C,
+    IP_CHUNK, IP_OFF_SCALE, IP_OFF_SRC, IP_ORDER, IP_OWN, IP_REF, IP_S, IP_SAT, IP_SW, IP_TEAM, IP_WHEEL, MS_AMP, MS_C,
     MS_FIELDS, MS_FREQ, MS_PHASE, MS_RC, MS_RS, MS_S, REF_CONST, REF_SINUSOID, REF_STATIC, REF_VARYING,
 )
 
@@ -214,16 +214,14 @@ def lanes_sincos(arg, s_out, c_out, n):
 
 
 # ------------------------------------------------------------------ work space
-# The kernels process the batch in chunks of whole teams (about CHUNK_LANES agents):
-# every agent of a chunk is one lane of structure-of-arrays scratch rows, so the RK4
-# stages, sin/cos and rotations run as loops over lanes.  The scratch lives in one
-# float64 work vector the caller allocates once (``work_size``).
-CHUNK_LANES = 256
-
-
+# The kernels process the batch in chunks of whole teams (about ``ip[IP_CHUNK]`` agents,
+# the caller's choice): every agent of a chunk is one lane of structure-of-arrays
+# scratch rows, so the RK4 stages, sin/cos and rotations run as loops over lanes.  The
+# scratch lives in one float64 work vector the caller allocates once (``work_size``);
+# concurrent calls on disjoint chunks (``*_step_teams``) each need their own.
 @njit(cache=True)
-def chunk_teams(N):
-    return max(1, CHUNK_LANES // N)
+def chunk_teams(N, lanes):
+    return max(1, lanes // N)
 
 
 #: below this many lanes a chunk takes the per-lane scalar RK4 and multi-sine (the
@@ -238,7 +236,7 @@ def _layout(ip, B):
     """(lanes Lc, teams nbc, lane rows, D rows, team rows, team-vector length) of the work
     vector of a batch of B teams."""
     N = ip[IP_N]
-    nbc = min(B, chunk_teams(N))
+    nbc = min(B, chunk_teams(N, ip[IP_CHUNK]))
     Lc = nbc * N
     nT = 2 * ip[IP_S] + 1
     P = 5 if ip[IP_ORDER] == 0 else ip[IP_ORDER] * ip[IP_DIM]
@@ -710,13 +708,32 @@ def _leader_slopes(Ysrc, KP, W0, V0, jt, SN, CS, nb):
         KP[2, tb] = W0[jt, tb]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wmr_step(a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
     """One control step of B WMR teams; returns 1 (and changes nothing) when an action
     is not finite, else 0."""
     if not check_finite(a.ravel()):
         return 1
+    _wmr_teams(0, x.shape[0], a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def wmr_step_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
+             fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+    """``wmr_step`` of teams lo … hi−1 only, without the check of the actions (the caller
+    checks the whole batch first).  ``lo`` is a multiple of the chunk size and ``hi`` one
+    or B, so the chunks are those of ``wmr_step``; calls on disjoint team ranges may run
+    concurrently (the GIL is released), each with its own ``work`` vector."""
+    _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
+             fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+    """The step of teams lo … hi−1 (chunk by chunk)."""
     B = x.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
@@ -761,8 +778,8 @@ def wmr_step(a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_
     AL = WT[r + 14:r + 17]
     TN = WT[r + 17]
     BAD = WT[r + 18]
-    for b0 in range(0, B, nbc):
-        nb = min(nbc, B - b0)
+    for b0 in range(lo, hi, nbc):
+        nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
         _chunk_actuate(a, b0, nb, N, I, M, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
@@ -998,12 +1015,28 @@ def _hmas_slopes(Ysrc, KP, U, D, jt, m, dim, L):
             KP[(m - 1) * dim + d, ln] = U[d, ln] + D[d, jt, ln]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def hmas_step(a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
               fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
     """One control step of B HMAS teams (``q`` (B, N, m, dim)); 1 on a non-finite action."""
     if not check_finite(a.ravel()):
         return 1
+    _hmas_teams(0, q.shape[0], a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def hmas_step_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
+              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+    """``hmas_step`` of teams lo … hi−1 only (see ``wmr_step_teams``)."""
+    _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
+              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+    """The step of teams lo … hi−1 (chunk by chunk)."""
     B = q.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
@@ -1044,8 +1077,8 @@ def hmas_step(a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, ow
     Q0 = WT[nT + 1:nT + 1 + nq]
     E = np.empty(max(P, 1))
     PS = np.empty(max(dim, 1))
-    for b0 in range(0, B, nbc):
-        nb = min(nbc, B - b0)
+    for b0 in range(lo, hi, nbc):
+        nb = min(nbc, hi - b0)
         L = nb * N
         _chunk_actuate(a, b0, nb, N, I, M, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)

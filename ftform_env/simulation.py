@@ -12,6 +12,7 @@ from typing import Dict, NamedTuple, Optional, Sequence
 import numpy as np
 
 from . import kernels as _kernels
+from . import threads as _threads
 from ._validation import check_seed, real_array
 from .channels import LinkChannel
 from .counter_rng import normal
@@ -77,6 +78,8 @@ class TeamBatch:
         self._kargs = None
         self._comm_stale = False  # the compiled step skipped communicate(): materialise on demand
         self._kobs_valid = False  # the compiled observation kernel reproduces the last step's obs
+        self._threads_req = _threads.requested(getattr(config, "num_threads", None))  # None: auto
+        self._kthreads = 1
         # subclasses call self._setup_conditions() once their sizes are known
 
     # ------------------------------------------------------------------ conditions
@@ -310,7 +313,7 @@ class TeamBatch:
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        for k in ("_kmod", "_kstep", "_kobserve", "_kargs", "_kcall"):
+        for k in ("_kmod", "_kstep", "_kstep_teams", "_kobserve", "_kargs", "_kargs_w", "_kcall"):
             d.pop(k, None)
         return d
 
@@ -373,6 +376,7 @@ class TeamBatch:
     def _bind_kernels(self) -> None:
         step, obs = self._kernel_names
         self._kstep = getattr(self._kmod, step)
+        self._kstep_teams = getattr(self._kmod, step + "_teams")
         self._kobserve = getattr(self._kmod, obs)
 
     def _prepare_backend(self) -> None:
@@ -396,6 +400,7 @@ class TeamBatch:
         self._klp = np.zeros((B, self.leader_packet_dim))
         self._kdummy = np.zeros((1, 1, 1))
         self._kwork = np.zeros(self._kmod.work_size(self._kip, B))
+        self._setup_threads()
         generic_ref = self._kip[_kernels.IP_REF] == _kernels.REF_GENERIC
         self._krpar = np.zeros((B, self._generic_reference_width()) if generic_ref else (1, 1))
         self._kdpar = None
@@ -407,6 +412,30 @@ class TeamBatch:
         self._kstate_attr = self._kernel_state_names[0]
         self._kt_pos = len(self._kernel_state_names)
         self._kcall = None
+
+    def _setup_threads(self) -> None:
+        """Thread count and per-thread scratch vectors of the compiled step."""
+        self._kargs = None
+        if self._kmod is None:
+            self._kthreads = 1
+            return
+        nbc = min(self.batch, max(1, self._chunk_lanes // self.n))  # teams per chunk, as the kernels' _layout
+        k = _threads.effective(self._threads_req, self.batch, self.n, nbc)
+        self._kthreads = k
+        self._kworks = [self._kwork] + [np.zeros_like(self._kwork) for _ in range(k - 1)]
+        self._kbounds = _threads.team_groups(self.batch, nbc, k)
+
+    @property
+    def num_threads(self) -> int:
+        """Threads the compiled step runs on (1 with the NumPy backend).  Set it to an
+        integer >= 1, or to None for the default (``FTFORM_NUM_THREADS``, else ``auto``;
+        see :mod:`ftform_env.threads`); the results do not depend on it."""
+        return self._kthreads
+
+    @num_threads.setter
+    def num_threads(self, value) -> None:
+        self._threads_req = _threads.requested(value)
+        self._setup_threads()
 
     def _kernel_params(self):
         K = _kernels
@@ -440,6 +469,7 @@ class TeamBatch:
         ip[K.IP_PACKET] = self.packet_dim
         ip[K.IP_LP] = self.leader_packet_dim
         ip[K.IP_OWN] = self._own_dim
+        ip[K.IP_CHUNK] = self._chunk_lanes
         ip[K.IP_C] = self._dist_channels
         ip[K.IP_OFF_SCALE] = len(fp)
         fp += [float(v) for v in self.input_scale()]
@@ -534,6 +564,8 @@ class TeamBatch:
             self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
             self._switch_at, self._switch_seq, self._kown, self._klp, self._kfp, self._kip, self._ksi, self._ksf,
             self._kdpar, self._krpar, self._kwork)
+        if self._kthreads > 1:  # the same arguments with each thread's own scratch vector
+            self._kargs_w = [self._kargs[:-1] + (w,) for w in self._kworks]
         return self._kargs
 
     def _step_compiled(self, a: np.ndarray):
@@ -558,13 +590,19 @@ class TeamBatch:
         app = empty(s_in)
         div = empty(s_bn)
         team = empty(s_bn)
-        call = self._kcall
-        if call is None or not a.flags.writeable:
-            call = self._kstep
-        if call(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
-            return None
-        if self._kcall is None:
-            self._bind_entry_point(a, args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team)
+        if self._kthreads > 1:
+            if not self._kmod.check_finite(a.reshape(-1)):
+                return None
+            _threads.run_groups(self._kstep_teams, self._kbounds, [(a,) + w for w in self._kargs_w],
+                                (obs, rew, term, trunc, te, fe, d, cmd, app, div, team))
+        else:
+            call = self._kcall
+            if call is None or not a.flags.writeable:
+                call = self._kstep
+            if call(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
+                return None
+            if self._kcall is None:
+                self._bind_entry_point(a, args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team)
         self.last_action = a
         if self._fast_obs:
             self._comm_stale = True
@@ -630,6 +668,7 @@ class TeamBatch:
     # compiled-path hooks
     _kernel_names = ("", "")  # (step kernel, observe kernel) in ftform_env.kernels_numba
     _own_dim = 0  # width of the own block
+    _chunk_lanes = _kernels.CHUNK_LANES  # agents per chunk of whole teams in the compiled step
     _dist_channels = 0
 
     _kernel_state_names = ()  # the model's state attributes, first arguments of the step kernel
