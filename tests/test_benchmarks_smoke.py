@@ -22,6 +22,8 @@ EXPECTED = {
                          ["MPE2 simple_spread_v3 (3 agents, parallel)"]),
     "bench_batched": (["ours: WMRBatch.step B=8", "ours: VectorEnv.step B=8", "ours: WMRBatch.step B=32", "ours: VectorEnv.step B=32"],
                       ["VMAS simple_spread B=8 (cpu, 1 thread)", "VMAS simple_spread B=32 (cpu, 1 thread)"]),
+    "bench_parallel": (["ours: WMRBatch.step B=300, 1 thread", "ours: WMRBatch.step B=300, 2 threads"],
+                       ["VMAS simple_spread B=300 (cpu, 1 torch thread)", "VMAS simple_spread B=300 (cpu, 2 torch threads)"]),
     "bench_baseline_policy": (["FixedTimeWMRPolicy.act B=8 (distributed)", "VectorEnv.step B=8 (message_dim=2)",
                                "baseline rollout B=8, 60 s simulated (extrapolated from 5 steps)"], []),
     "bench_large_team": (["core WMRBatch.step N=3 B=1", "core WMRBatch.step N=64 B=1", "core WMRBatch.step N=3 B=2",
@@ -70,7 +72,7 @@ def test_benchmark_smoke(name, capsys, tmp_path):
     assert out_json.exists() and '"ratios"' in out_json.read_text()
 
 
-@pytest.mark.parametrize("name", ["bench_single_env", "bench_batched"])
+@pytest.mark.parametrize("name", ["bench_single_env", "bench_batched", "bench_parallel"])
 def test_missing_peers_are_skipped_with_the_install_hint(name, capsys, monkeypatch):
     for m in PEER_MODULES:
         monkeypatch.setitem(sys.modules, m, None)  # import raises ImportError
