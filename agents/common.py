@@ -46,7 +46,7 @@ EVAL_SEED_BASE = 500_000
 HELDOUT_SEED_BASE = 1_000_000
 
 #: Env options a trained policy does not depend on (checked loosely at load time).
-POLICY_NEUTRAL_OPTIONS = ("max_cycles", "render_mode")
+POLICY_NEUTRAL_OPTIONS = ("max_cycles", "render_mode", "num_threads")
 
 
 @dataclasses.dataclass(frozen=True)

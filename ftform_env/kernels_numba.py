@@ -1,4 +1,4 @@
-"""Compiled batch kernels (numba, serial, ``cache=True``) of the WMR and HMAS steps.
+"""Compiled batch kernels (numba, ``cache=True``) of the WMR and HMAS steps.
 
 One call advances every team of a batch by one control period: actuation (clip, lag,
 gain error, saturation), the RK4 substeps of followers and leader with the disturbance
@@ -6,6 +6,8 @@ and the reference evaluated at every stage time, the wheel-speed projection, the
 divergence check, messages, time and graph schedule, reward, infos and — when links
 and sensing are ideal — the observation.  Loops over teams and agents run inside the
 kernel; the Python side (``TeamBatch._step_compiled``) only allocates the outputs.
+``wmr_step_teams`` / ``hmas_step_teams`` do the same for a range of whole chunks with the
+GIL released, so that threads can share a step (:mod:`ftform_env.threads`).
 
 Every formula follows the NumPy reference (:mod:`ftform_env.dynamics`,
 :mod:`ftform_env.wmr`, :mod:`ftform_env.hmas`) operation by operation, so the results

@@ -232,3 +232,10 @@ def test_groups_are_whole_chunks():
         assert g[0] == 0 and g[-1] == B and np.all(np.diff(g) > 0)
         assert np.all(g[:-1] % nbc == 0)
     assert TeamBatch._chunk_lanes == 256  # the default chunking the equality tests start from
+
+
+def test_thread_count_is_policy_neutral_for_checkpoints():
+    from agents.common import config_differences
+
+    assert config_differences(WMRConfig.from_options(num_threads=2), WMRConfig.from_options()) == []
+    assert config_differences(WMRConfig.from_options(num_threads=2, dt=0.02), WMRConfig.from_options()) == ["dt"]

@@ -65,8 +65,15 @@ class HMASFormationEnv(FormationParallelEnv):
     ``w_effort``, and the common ``topology``, ``n_followers``, ``graph_seed``,
     ``formation``, ``formation_scale``, ``dt``, ``substeps``, ``max_cycles``,
     ``message_dim``, ``message_bound``, ``team_reward``, ``divergence_radius``,
-    ``render_mode`` and the condition options above.  Unknown arguments raise ``TypeError``;
-    numeric arguments are bounded as in the WMR env (``ftform_env.config.LIMITS``).
+    ``render_mode``, ``num_threads`` and the condition options above.  Unknown arguments
+    raise ``TypeError``; numeric arguments are bounded as in the WMR env
+    (``ftform_env.config.LIMITS``).
+
+    ## Threads
+
+    ``num_threads`` (None | integer 1 … 256, default None): threads of the compiled
+    step, as in the WMR env (None: ``FTFORM_NUM_THREADS``, else ``auto`` = every CPU
+    from 2048 agents B·N on, serial below; results bit-identical for every count).
 
     ## Reset and step
 

@@ -40,6 +40,9 @@ class FormationVectorEnv(VectorEnv):
 
     ``FormationVectorEnv(num_envs, **config)``: ``config`` takes the same options as the
     single env (unknown ones are rejected).  ``render_mode`` must be None.
+    ``num_threads`` (None | int >= 1) sets the threads of the compiled step over the
+    ``num_envs`` teams (None: ``FTFORM_NUM_THREADS``, else every CPU from 2048 agents
+    on); results are bit-identical for every count (see :mod:`ftform_env.threads`).
 
     ``reset(seed=None | int | list, options=None)``:
 

@@ -118,9 +118,20 @@ class WMRFormationEnv(FormationParallelEnv):
     ``init_heading_spread``, ``w_position``, ``w_heading``, ``w_effort``,
     ``team_reward``, ``divergence_radius``, ``render_mode`` (None | "rgb_array" |
     "human"), ``scenario``, ``links``, ``leader_link``, ``switching``, ``actuators``,
-    ``sensing``, ``mismatch``.  Unknown arguments raise ``TypeError``; numeric arguments
-    must be real numbers (not strings or booleans) within the bounds of
+    ``sensing``, ``mismatch``, ``num_threads``.  Unknown arguments raise ``TypeError``;
+    numeric arguments must be real numbers (not strings or booleans) within the bounds of
     ``ftform_env.config.LIMITS`` (``docs/reliability.md``).
+
+    ## Threads
+
+    ``num_threads`` (None | integer 1 … 256, default None) sets how many threads the
+    compiled step runs on; None defers to the environment variable
+    ``FTFORM_NUM_THREADS`` (an integer or ``auto``), and ``auto`` uses every available
+    CPU once the batch has at least 2048 agents (B·N) and one thread below that.  The
+    teams are split into fixed chunks, so results are bit-identical for every count; a
+    count above the number of chunks (one for this B = 1 env) is capped; the NumPy
+    backend is serial.  It matters for the batch views (``vector_env(num_envs)``,
+    ``WMRBatch(config, batch)``).  Bad values raise ``TypeError``/``ValueError``.
 
     ## Reset and step
 
