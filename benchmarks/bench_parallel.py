@@ -3,7 +3,7 @@ observations, rewards and infos included) on 1 and T threads (``num_threads``), 
 VMAS ``simple_spread`` on the CPU with the same torch thread counts, agent-steps/s,
 interleaved (A B C … per round, so the other processes' load hits every case alike).
 
-    python benchmarks/bench_parallel.py [--repeats 7] [--sizes 1024 4096] [--threads 1 2] [--steps 40] [--json OUT]
+    python benchmarks/bench_parallel.py [--repeats 7] [--sizes 1024 4096] [--threads 1 2] [--steps 40] [--cpu] [--json OUT]
 
 Targets: at B = 4096, T threads ≥ 1.7× one thread (T = 2 on a 2-core machine); ours
 ≥ 3× VMAS at B = 1024 and 4096 at the same thread count.
@@ -48,6 +48,53 @@ def core_case(B, threads, steps):
     return Case(f"ours: WMRBatch.step B={B}, {threads} thread{'s' * (threads > 1)}", setup, "agent-steps/s")
 
 
+def core_cpu_case(B, threads, steps):
+    """A load-independent estimate: agent-steps per second of the step's critical path
+    in CPU time, i.e. per step the largest CPU time of one thread (the calling thread's
+    whole step, Python and allocations included, or a worker's groups).  On a machine
+    whose cores are busy with other processes, wall time mostly measures the scheduler;
+    this is what the step would take with a free core per thread (an upper bound on the
+    speedup: shared-cache and memory-bandwidth effects of the other threads remain in
+    the CPU times, waiting for a descheduled thread does not)."""
+    def setup():
+        import threading
+
+        from ftform_env.config import WMRConfig
+        from ftform_env.simulation import spawn_streams
+        from ftform_env.wmr import WMRBatch
+
+        core = WMRBatch(WMRConfig.from_options(num_threads=threads), batch=B)
+        core.reset(None, [spawn_streams(s) for s in range(B)])
+        a = np.zeros((B, core.n, core.action_dim))
+        worker_cpu = {}
+        main = threading.get_ident()
+        inner = core._kstep_teams
+
+        def timed(lo, hi, *args):
+            c0 = time.thread_time()
+            out = inner(lo, hi, *args)
+            me = threading.get_ident()
+            if me != main:
+                worker_cpu[me] = worker_cpu.get(me, 0.0) + time.thread_time() - c0
+            return out
+
+        core._kstep_teams = timed
+
+        def measure():
+            crit = 0.0
+            for _ in range(steps):
+                worker_cpu.clear()
+                c0 = time.thread_time()
+                core.step(a)
+                crit += max([time.thread_time() - c0] + list(worker_cpu.values()))
+            return steps * B * core.n / crit
+
+        return measure
+
+    return Case(f"ours: WMRBatch.step B={B}, {threads} thread{'s' * (threads > 1)}, CPU critical path (estimate)", setup,
+                "agent-steps/s")
+
+
 def vmas_case(B, threads, steps):
     def setup():
         torch = peer_import("torch")
@@ -70,6 +117,7 @@ def main(argv=None):
     p.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts (the first is the reference)")
     p.add_argument("--steps", type=int, default=40, help="steps per measured run")
+    p.add_argument("--cpu", action="store_true", help="also the CPU critical-path estimate of ours (see core_cpu_case)")
     args = p.parse_args(argv)
     sizes = [300] if args.smoke else args.sizes
     steps = 3 if args.smoke else args.steps
@@ -87,6 +135,11 @@ def main(argv=None):
             ratios.append(Ratio(f"ours / VMAS at B={B}, {k} thread(s)", ours[k].name, peer[k].name, 3.0))
         for k in args.threads[1:]:
             ratios.append(Ratio(f"VMAS {k} threads / {t0} at B={B}", peer[k].name, peer[t0].name))
+        if args.cpu:
+            cpu = {k: core_cpu_case(B, k, steps) for k in args.threads}
+            cases += list(cpu.values())
+            for k in args.threads[1:]:
+                ratios.append(Ratio(f"CPU estimate: ours {k} threads / {t0} at B={B}", cpu[k].name, cpu[t0].name))
     load_before = os.getloadavg()[0]
     res = run(cases, repeats, title=f"Threaded step, N={N}, {steps} steps per run, {repeats} interleaved runs", ratios=ratios)
     res.extra["1-min load average before / after"] = f"{load_before:.2f} / {os.getloadavg()[0]:.2f}"
