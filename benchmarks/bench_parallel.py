@@ -49,13 +49,15 @@ def core_case(B, threads, steps):
 
 
 def core_cpu_case(B, threads, steps):
-    """A load-independent estimate: agent-steps per second of the step's critical path
-    in CPU time, i.e. per step the largest CPU time of one thread (the calling thread's
-    whole step, Python and allocations included, or a worker's groups).  On a machine
-    whose cores are busy with other processes, wall time mostly measures the scheduler;
-    this is what the step would take with a free core per thread (an upper bound on the
-    speedup: shared-cache and memory-bandwidth effects of the other threads remain in
-    the CPU times, waiting for a descheduled thread does not)."""
+    """A load-independent estimate for machines whose cores are busy with other
+    processes (where wall time mostly measures the scheduler): agent-steps per second of
+    the step's critical path in CPU time, with each thread running its own share of the
+    chunk groups on a free core.  Per step: the CPU time of every group (whichever thread
+    ran it), summed per thread's share (``threads.run_groups`` hands thread w its share
+    first), the largest share, plus the calling thread's CPU time outside the groups
+    (Python, allocations, the finiteness check, handing out the work).  An estimate, not
+    a measurement: the other processes' cache and memory-bandwidth use stays in the CPU
+    times; the workers' wake-up latency is not in them."""
     def setup():
         import threading
 
@@ -66,16 +68,22 @@ def core_cpu_case(B, threads, steps):
         core = WMRBatch(WMRConfig.from_options(num_threads=threads), batch=B)
         core.reset(None, [spawn_streams(s) for s in range(B)])
         a = np.zeros((B, core.n, core.action_dim))
-        worker_cpu = {}
         main = threading.get_ident()
         inner = core._kstep_teams
+        groups = len(core._kbounds) - 1
+        share = np.zeros(groups, dtype=np.int64)
+        for w in range(threads):
+            share[(w * groups) // threads:((w + 1) * groups) // threads] = w
+        index = {int(lo): g for g, lo in enumerate(core._kbounds[:-1])}
+        cpu = np.zeros(groups)
+        on_main = np.zeros(groups, dtype=bool)
 
         def timed(lo, hi, *args):
             c0 = time.thread_time()
             out = inner(lo, hi, *args)
-            me = threading.get_ident()
-            if me != main:
-                worker_cpu[me] = worker_cpu.get(me, 0.0) + time.thread_time() - c0
+            g = index[lo]
+            cpu[g] = time.thread_time() - c0
+            on_main[g] = threading.get_ident() == main
             return out
 
         core._kstep_teams = timed
@@ -83,10 +91,13 @@ def core_cpu_case(B, threads, steps):
         def measure():
             crit = 0.0
             for _ in range(steps):
-                worker_cpu.clear()
                 c0 = time.thread_time()
                 core.step(a)
-                crit += max([time.thread_time() - c0] + list(worker_cpu.values()))
+                total = time.thread_time() - c0
+                if threads == 1:
+                    crit += total
+                else:
+                    crit += total - cpu[on_main].sum() + np.bincount(share, cpu, threads).max()
             return steps * B * core.n / crit
 
         return measure
