@@ -239,3 +239,30 @@ def test_thread_count_is_policy_neutral_for_checkpoints():
 
     assert config_differences(WMRConfig.from_options(num_threads=2), WMRConfig.from_options()) == []
     assert config_differences(WMRConfig.from_options(num_threads=2, dt=0.02), WMRConfig.from_options()) == ["dt"]
+
+
+def _step_in_child(core, out):
+    o, r, *_ = core.step(np.full((core.batch, core.n, core.action_dim), 0.3))
+    out.put(r.tobytes())
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs fork")
+def test_threads_work_in_a_forked_child():
+    """A forked child has none of the parent's worker threads: its first threaded step
+    starts its own (instead of waiting forever for the parent's)."""
+    import multiprocessing as mp
+
+    core, ref = _core("wmr", 300, 2), _core("wmr", 300, 1)
+    core.step(np.zeros((300, 3, 4)))  # the parent's workers exist now
+    ref.step(np.zeros((300, 3, 4)))
+    ctx = mp.get_context("fork")
+    out = ctx.Queue()
+    p = ctx.Process(target=_step_in_child, args=(core, out))
+    p.start()
+    p.join(120)
+    if p.is_alive():
+        p.kill()
+        pytest.fail("the threaded step hung in a forked child")
+    assert p.exitcode == 0
+    _, r, *_ = ref.step(np.full((300, 3, 4), 0.3))
+    assert out.get(timeout=10) == r.tobytes()
