@@ -328,6 +328,7 @@ class TeamBatch:
                     self._materialize_comm()
                 self._backend = "numpy"
             self._kobs_valid = False
+            self._kthreads = 1
         else:
             self._bind_kernels()
 
@@ -386,6 +387,7 @@ class TeamBatch:
         self._kmod = _kernels.load() if self._backend == "numba" else None
         if self._kmod is None:
             self._backend = "numpy"
+            self._kthreads = 1
             return
         self._bind_kernels()
         B, N = self.batch, self.n

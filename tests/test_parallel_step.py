@@ -224,6 +224,11 @@ def test_numpy_backend_is_serial():
     with kernels.use("numpy"):
         core = WMRBatch(WMRConfig.from_options(num_threads=2), batch=300)
     assert core.num_threads == 1
+    live = _core("wmr", 300, 2)
+    live.backend = "numpy"
+    assert live.num_threads == 1
+    live.backend = "numba"
+    assert live.num_threads == 2
 
 
 def test_groups_are_whole_chunks():
