@@ -253,8 +253,10 @@ def base_parser(doc: str, repeats: int):
 
 
 def single_thread() -> None:
-    """One BLAS/OpenMP thread (set before NumPy/torch load their pools where possible)."""
-    for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    """One BLAS/OpenMP thread (set before NumPy/torch load their pools where possible)
+    and one thread for our compiled step (``FTFORM_NUM_THREADS``, unless already set;
+    an explicit ``num_threads`` env option still wins)."""
+    for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "FTFORM_NUM_THREADS"):
         os.environ.setdefault(k, "1")
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
