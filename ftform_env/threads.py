@@ -25,7 +25,6 @@ import itertools
 import numbers
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -106,11 +105,13 @@ class _Pool:
 
     def __init__(self):
         self._lock = threading.Lock()
-        self._executor: Optional[ThreadPoolExecutor] = None
+        self._executor = None  # a concurrent.futures.ThreadPoolExecutor, made on first use
         self._size = 0
         self._pid = None
 
-    def get(self, workers: int) -> ThreadPoolExecutor:
+    def get(self, workers: int):
+        from concurrent.futures import ThreadPoolExecutor
+
         with self._lock:
             if self._executor is None or self._pid != os.getpid() or self._size < workers:
                 old = self._executor if self._pid == os.getpid() else None
