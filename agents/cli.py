@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, out_dir, positive_int, seed_int
+from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
 from baselines.io import RunDir, UsageError
 
 #: Results of ``ftform demo``.
@@ -141,6 +141,27 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_tune(args) -> int:
+    from .tune import tune
+
+    try:
+        import optuna  # noqa: F401
+    except ImportError:
+        raise UsageError("ftform tune needs Optuna: pip install 'ftform[tune]'") from None
+    laws = ["fixed-time", "linear"] if args.law == "both" else [args.law]
+    for law in laws:
+        out = args.out if len(laws) == 1 else args.out / law
+        doc = tune(law=law, scenario=args.scenario, trials=args.trials, seeds=args.seeds, seed_base=args.seed_base,
+                   eval_seeds=args.eval_seeds, eval_seed_base=args.eval_seed_base, out=out, storage=args.storage,
+                   sampler_seed=args.sampler_seed, preset_dir=args.preset_dir, overwrite=args.overwrite,
+                   progress=not args.no_progress, steps=args.steps)
+        from .tune import markdown
+
+        print(markdown(doc))
+        print(f"wrote {Path(out) / 'tune.json'}" + (f" and {doc['preset_file']}" if "preset_file" in doc else ""))
+    return 0
+
+
 def _cmd_convert(args) -> int:
     from .loading import convert_checkpoint, is_checkpoint
 
@@ -215,6 +236,34 @@ def _add_agent_commands(sub) -> None:
     s.add_argument("--no-plots", action="store_true", help="no figures or GIF")
     s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     s.set_defaults(func=_cmd_compare)
+    s = sub.add_parser("tune", formatter_class=HelpFormatter,
+                       help="tune a scripted WMR baseline (fixed-time or linear) per scenario with Optuna")
+    s.add_argument("--law", choices=["fixed-time", "linear", "both"], default="fixed-time",
+                   help="which scripted law (both: one study each, results in --out/<law>)")
+    s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
+    s.add_argument("--trials", type=positive_int, default=60, metavar="N",
+                   help="trials this worker runs (integer >= 1); a shared study sums every worker's")
+    s.add_argument("--seeds", type=positive_int, default=8, metavar="N",
+                   help="selection seeds per trial, one batch (integer >= 1)")
+    s.add_argument("--seed-base", type=seed_int, default=500_000, metavar="S",
+                   help="first selection seed (integer >= 0); must not overlap the evaluation seeds")
+    s.add_argument("--eval-seeds", type=nonnegative_int, default=20, metavar="N",
+                   help="evaluation episodes of the best and the default set after the search (integer >= 0; 0: none)")
+    s.add_argument("--eval-seed-base", type=seed_int, default=1_000_000, metavar="S",
+                   help="first evaluation seed (integer >= 0; the held-out seeds of ftform compare)")
+    add_out_flags(s, "out/tune", "tuning results (tune.json, tune.md; the default study.db)")
+    s.add_argument("--storage", type=str, default=None, metavar="URL",
+                   help="Optuna RDB URL shared by workers (sqlite:///path.db, postgresql://…); default %(default)s: "
+                        "sqlite:///<out>/study.db, replaced on --overwrite (a --storage study is always continued)")
+    s.add_argument("--sampler-seed", type=seed_int, default=0, metavar="S",
+                   help="seed of the TPE sampler (integer >= 0); give each worker of a shared study its own")
+    s.add_argument("--preset-dir", type=out_dir, default=None, metavar="DIR",
+                   help="merge the best set into DIR/<scenario>.json (baselines/presets: params='tuned'); an existing "
+                        "entry of the law is replaced only with --overwrite")
+    s.add_argument("--steps", type=positive_int, default=None, metavar="N",
+                   help="control steps per episode (integer >= 1); default %(default)s: the env's 20 s")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    s.set_defaults(func=_cmd_tune)
     s = sub.add_parser("convert-checkpoint", formatter_class=HelpFormatter,
                        help="convert a trusted SB3 zip checkpoint into a checkpoint directory (safetensors + JSON)")
     s.add_argument("src", type=existing_path, metavar="SRC", help="the SB3 zip checkpoint")

@@ -27,6 +27,15 @@ settling_time``), the horizon if still above at the end (``settled`` = 0 then);
 ``total_variation``: Σ_t |u(t) − u(t−1)| summed over components, mean over agents, per
 second; ``saturation_fraction``: fraction of steps with |a| ≥ 0.999 on any input of
 any agent (normalised command); ``diverged``: the team left the divergence radius.
+
+Which input.  J's energy and chattering are measured on the **commanded** input u (what
+the policy sends, after its own input filter if it has one, clipped to the command
+range), so a policy is charged for what it asks for.  ``cost_applied``,
+``energy_applied`` and ``chattering_applied`` are the same terms on the input the robot
+receives (the env's ``applied_input``: after actuator saturation, the first-order lag
+and the gain error of ``qbot_realistic``; equal to u in the ideal scenario), reported
+beside J.  The lag smooths the applied input, so there C_applied < C and a controller's
+high-frequency content is partly hidden from the applied-side cost.
 """
 from __future__ import annotations
 
@@ -43,6 +52,7 @@ __all__ = [
     "SETTLING_TOL",
     "SAT_LEVEL",
     "METRIC_KEYS",
+    "APPLIED_KEYS",
     "comparison_cost",
     "rollout",
     "episode_metrics",
@@ -61,6 +71,8 @@ RESIDUAL_FRACTION = 0.2
 
 METRIC_KEYS = ("cost", "iae", "energy", "chattering", "settling_time_s", "settled", "residual_error_m", "total_variation",
                "saturation_fraction", "diverged")
+#: The cost's energy and chattering terms on the applied input (``rollout``'s ``u_applied``).
+APPLIED_KEYS = ("cost_applied", "energy_applied", "chattering_applied")
 
 
 def comparison_cost(metrics: Mapping[str, float]) -> float:
@@ -104,6 +116,7 @@ def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any],
     pos = np.zeros((B, T + 1, N))
     u = np.zeros((B, T, N, I))
     a_rec = np.zeros((B, T, N, I))
+    u_app = np.zeros((B, T, N, I))
     alive = np.ones(B, dtype=bool)
     div_step = np.full(B, T, dtype=np.int64)
     traj = trajectory_team is not None and 0 <= int(trajectory_team) < B
@@ -127,6 +140,9 @@ def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any],
         a_rec[alive, k] = an[alive]
         u[alive, k] = (an * scale)[alive]
         obs, _, term, trunc, _ = core.step(act)
+        applied = getattr(core, "applied", None)
+        if applied is not None:
+            u_app[alive, k] = np.asarray(applied)[alive]
         e = perr()
         pos[alive, k + 1] = e[alive]
         pos[~alive, k + 1] = pos[~alive, k]
@@ -148,6 +164,7 @@ def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any],
         "pos_err": pos,
         "u": u,
         "a": a_rec,
+        "u_applied": u_app,
         "diverged": ~alive,
         "diverged_step": div_step,
         "dt": np.array(dt),
@@ -184,6 +201,12 @@ def episode_metrics(r: Mapping[str, np.ndarray]) -> List[Dict[str, float]]:
         m["saturation_fraction"] = float((np.abs(a[b]) >= SAT_LEVEL).any(axis=(1, 2)).mean())
         m["diverged"] = float(bool(r["diverged"][b]))
         m["cost"] = comparison_cost(m)
+        if "u_applied" in r:  # the same terms on the input the robot receives (after saturation, lag, gain error)
+            ua = r["u_applied"][b]
+            app = {"iae": m["iae"], "energy": float(np.einsum("tni,tni->tn", ua, ua).mean(axis=1).sum() * dt),
+                   "chattering": float(np.mean(chattering_index(ua, dt))) if T > 1 else 0.0}
+            m["energy_applied"], m["chattering_applied"] = app["energy"], app["chattering"]
+            m["cost_applied"] = comparison_cost(app)
         m["seed"] = int(r["seeds"][b]) if "seeds" in r else b
         out.append(m)
     return out

@@ -30,7 +30,7 @@ Three closures of that loop (docs/derivation.md, section D):
 """
 from __future__ import annotations
 
-from typing import Dict, Optional
+from typing import Dict, Optional, Union
 
 import numpy as np
 
@@ -88,7 +88,7 @@ class _DistributedPolicy:
     tracks_broadcast: bool = False
 
     def __init__(self, env, mode: str = "distributed", observer: bool = True, linear: bool = False,
-                 relaxation: float = 1.0):
+                 relaxation: float = 1.0, input_filter_tau: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if isinstance(relaxation, bool) or not isinstance(relaxation, (int, float, np.floating)):
@@ -124,6 +124,7 @@ class _DistributedPolicy:
             )
         self.last: Dict[str, np.ndarray] = {}
         self._state = None
+        self._set_input_filter(input_filter_tau)
 
     # ------------------------------------------------------------------ public API
     def required_message_dim(self, mode: str) -> int:
@@ -139,12 +140,51 @@ class _DistributedPolicy:
             self._fresh = None
         else:
             self._fresh[np.asarray(ids)] = True
+        if ids is None or self._filt is None:
+            self._filt = None
+        else:
+            self._filt[np.asarray(ids)] = 0.0  # those rows restart from rest
 
     def __call__(self, observations):
         return dispatch(self.act, self.agents, observations)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages)."""
+        out = self._act_unfiltered(obs)
+        if self.input_filter_tau > 0:
+            out = self._filter_input(out)
+        return out
+
+    def _set_input_filter(self, tau) -> None:
+        """First-order low-pass on the commanded input, time constant ``tau`` [s] (0: none)."""
+        if isinstance(tau, bool) or not isinstance(tau, (int, float, np.floating, np.integer)):
+            raise TypeError(f"input_filter_tau must be a number >= 0 [s], got {tau!r}")
+        tau = float(tau)
+        if not (tau >= 0.0 and np.isfinite(tau)):
+            raise ValueError(f"input_filter_tau = {tau!r} violates 0 <= input_filter_tau < inf [s]")
+        self.input_filter_tau = tau
+        #: a_k = a_{k-1} + beta (a_law - a_{k-1}): the exact discretisation of tau·ȧ = a_law − a
+        #: with a_law held over the control period
+        self._filter_beta = 1.0 - float(np.exp(-self.dt / tau)) if tau > 0 else 1.0
+        self._filt = None
+
+    def _filter_input(self, out: np.ndarray) -> np.ndarray:
+        """Low-pass the normalised inputs of ``out`` and tell the observer the filtered
+        (applied) input instead of the law's; a team starts from rest (input 0)."""
+        I = self.input_dim
+        a = out[..., :I]
+        prev = self._filt if self._filt is not None and self._filt.shape == a.shape else np.zeros_like(a)
+        af = prev + self._filter_beta * (a - prev)
+        self._filt = af.copy()
+        if self.use_observer and getattr(getattr(self, "_observer", None), "sigma", None) is not None:
+            # the observer integrated the law's input over the period: replace it by the filtered one
+            self._observer.sigma = self._observer.sigma + self.dt * (af - a) * self.input_scale[:I]
+        out[..., :I] = af
+        self.last.update(a=af, u_applied=af * self.input_scale[:I])
+        return out
+
+    def _act_unfiltered(self, obs: np.ndarray) -> np.ndarray:
+        """The law's actions, before the optional input filter."""
         if obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout["size"]):
             raise ValueError(f"observations must have shape (B, {self.n}, {self.layout['size']}), got {obs.shape}")
         if not np.all(np.isfinite(obs)):
@@ -289,11 +329,11 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
     """
 
     def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True, linear=False,
-                 relaxation: float = 1.0):
+                 relaxation: float = 1.0, input_filter_tau: float = 0.0):
         core = getattr(env, "core", None) or env.unwrapped.core
         self.input_dim = core.dim
         self.m, self.dim = core.m, core.dim
-        super().__init__(env, mode, observer, linear, relaxation)
+        super().__init__(env, mode, observer, linear, relaxation, input_filter_tau)
         self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(np.max(core.config.disturbance.bound(self.dim))), 1e-3))
         if self.params.m != self.m:
             raise ValueError(f"params are for order m = {self.params.m}, the env has order {self.m}")
@@ -390,11 +430,22 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     input_dim = 2
     tracks_broadcast = True
 
-    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True, linear=False,
-                 relaxation: float = 1.0):
+    def __init__(self, env, params: Union[WMRParams, str, None] = None, mode="distributed", observer=True, linear=False,
+                 relaxation: float = 1.0, input_filter_tau: Optional[float] = None):
         super().__init__(env, mode, observer, linear, relaxation)
         core = self.core
+        if isinstance(params, str):  # a named set: "default", "alternate", "aggressive", "tuned"
+            from .presets import resolve_wmr
+
+            params, preset_tau = resolve_wmr(params, scenario=core.config.scenario,
+                                             law="linear" if self.linear else "fixed-time")
+            if input_filter_tau is None:
+                input_filter_tau = preset_tau
+        if input_filter_tau is not None:
+            self._set_input_filter(input_filter_tau)
         self.params = params if params is not None else WMRParams.default()
+        if not isinstance(self.params, WMRParams):
+            raise TypeError(f"params must be a WMRParams or a preset name, got {type(self.params).__name__}")
         from ftform_env import kernels as _kb  # light: imports no numba
 
         self.backend = _kb.get_backend()
@@ -451,22 +502,22 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         fp[K.F_SCALE:K.F_SCALE + 2] = self.input_scale[:2]
         return ip, fp, np.empty((1, 1, 2))
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def _act_unfiltered(self, obs: np.ndarray) -> np.ndarray:
         if self.backend != "numba":
-            return super().act(obs)
+            return super()._act_unfiltered(obs)
         key = (self.params, self.mode, self.use_observer, self.linear, self.dt, self.message_dim, self.relaxation)
         cached = self.__dict__.get("_fast")
         if cached is None or cached[0] is not key[0] or cached[1:-1] != key[1:]:
             cached = self._fast = key + (self._fast_setup(),)
         fast = cached[-1]
         if fast is None or obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout["size"]):
-            return super().act(obs)  # the reference path (and its error messages)
+            return super()._act_unfiltered(obs)  # the reference path (and its error messages)
         ip, fp, dummy = fast
         K = _fast_kernels()
         obs = np.ascontiguousarray(obs, dtype=np.float64)
         B, n = obs.shape[0], self.n
         if B == 0:
-            return super().act(obs)
+            return super()._act_unfiltered(obs)
         if self.mode == "distributed":  # the law on H = I: pinned to the broadcast, no neighbour weights
             obs = obs.copy()
             obs[..., self.layout["pinned"]] = 1.0
@@ -500,7 +551,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         else:  # small batches: libm atan2 in the kernel
             TH0, have_th0 = Fw, False
         if K.wmr_geom(obs, fresh, sigma, I1, I2, ip, fp, X, E, T, Z, Fw, e12, e345, s, xs, TH0, have_th0):
-            return super().act(obs)  # raises the reference's error (nothing was changed)
+            return super()._act_unfiltered(obs)  # raises the reference's error (nothing was changed)
         if new_state:
             self._state, self._fresh = st, fresh
         if new_obs:
@@ -591,14 +642,16 @@ class LinearConsensusPolicy(FixedTimeHMASPolicy):
     (surface Σ 2k_j e_j, reaching (a1 + a2 + a3)·s, no sign term)."""
 
     def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True,
-                 relaxation: float = 1.0):
-        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation)
+                 relaxation: float = 1.0, input_filter_tau: float = 0.0):
+        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation,
+                         input_filter_tau=input_filter_tau)
 
 
 class LinearConsensusWMRPolicy(FixedTimeWMRPolicy):
     """WMR comparison: the same observers, transformation and structure with the
     linearised surface and reaching laws."""
 
-    def __init__(self, env, params: Optional[WMRParams] = None, mode="distributed", observer=True,
-                 relaxation: float = 1.0):
-        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation)
+    def __init__(self, env, params: Union[WMRParams, str, None] = None, mode="distributed", observer=True,
+                 relaxation: float = 1.0, input_filter_tau: Optional[float] = None):
+        super().__init__(env, params, mode, observer, linear=True, relaxation=relaxation,
+                         input_filter_tau=input_filter_tau)

@@ -1,0 +1,376 @@
+"""``ftform tune``: Optuna search over the public parameters of a scripted WMR baseline.
+
+One study per (law, scenario).  A trial samples the search space of :func:`search_space`
+(observer ε and l-gains and exponents, surface bandwidths and homogeneity degrees,
+reaching gains, exponents and sign gains ρ, and the optional first-order input filter
+``input_filter_tau``), builds the set with the params classes (which validate it) and
+runs the policy on ONE batch of the selection seeds (:func:`agents.metrics.rollout`, the
+same call as ``ftform compare``); the objective is the mean of the project's comparison
+cost :func:`agents.metrics.comparison_cost` over those seeds.
+
+* A sample the params classes (or the policy's observer-bound / rate checks) refuse is
+  *infeasible*: the trial is pruned with ``user_attrs["pruned"] = "infeasible"`` and the
+  reason, and counted.  A sample whose rollout raises (a non-finite state the policy
+  refuses) is pruned as ``"failed"``.
+* Selection seeds (default ``EVAL_SEED_BASE + i``, those the agents' training evaluates
+  on) are disjoint from the evaluation seeds (default ``HELDOUT_SEED_BASE + i``, those
+  of ``ftform compare``); an overlap is refused.  The best trial and the default set are
+  re-evaluated on the evaluation seeds after the search.
+* Storage is an Optuna RDB: ``sqlite:///<out>/study.db`` by default, or any SQLAlchemy
+  URL given as ``storage`` (e.g. ``postgresql://…``), so that workers on several machines
+  share one study (``load_if_exists``; each worker passes its own ``sampler_seed``).
+  Trial 0 of a new study is the default set; trial 1 a smoothed variant of it (ε = 1,
+  ρ = 0, τ = 0.04 s) — both documented warm starts, counted in the trials.
+* Results in ``out``: ``tune.json`` (strict JSON: space, counts, best, evaluation) and
+  ``tune.md``; with ``preset_dir`` the entry is merged into
+  ``<preset_dir>/<scenario>.json`` (loadable as ``params="tuned"``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from baselines.io import RunDir, UsageError, dumps_strict, write_json, write_text
+
+from .common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions
+from .metrics import episode_metrics, rollout, summarize
+
+__all__ = ["LAWS", "TUNE_RESULTS", "search_space", "params_from_sample", "default_sample", "evaluate", "tune",
+           "storage_url", "study_name"]
+
+LAWS = ("fixed-time", "linear")
+TUNE_RESULTS = ("tune.json", "tune.md")
+
+
+# --------------------------------------------------------------------------- search space
+def search_space(law: str) -> Dict[str, Dict[str, Any]]:
+    """{name: {"type": "float"|"categorical", "low", "high", "log" | "choices"}}.
+
+    Both observers share the exponent triple (γ1, γ2, γ3) and both reaching laws the
+    exponent triple (b1, b2, b3).  The linear law uses neither the surface exponents
+    nor the reaching exponents or ρ (its surface is Σ 2k_j e_j and its reaching term
+    (a1 + a2 + a3)·s), so its space omits them."""
+    if law not in LAWS:
+        raise ValueError(f"law must be one of {LAWS}, got {law!r}")
+    f = lambda lo, hi, log=False: {"type": "float", "low": lo, "high": hi, "log": log}  # noqa: E731
+    sp: Dict[str, Dict[str, Any]] = {
+        # observers (20)/(21), per channel: ε and l1 (> k̄ is checked), l2, l3
+        "eps_angular": f(0.01, 20.0, True), "eps_linear": f(0.01, 20.0, True),
+        "l1_angular": f(0.1, 3.0, True), "l2_angular": f(0.05, 3.0, True), "l3_angular": f(0.05, 3.0, True),
+        "l1_linear": f(0.1, 3.0, True), "l2_linear": f(0.05, 3.0, True), "l3_linear": f(0.05, 3.0, True),
+        "obs_gamma1": f(0.8, 1.5), "obs_gamma2": f(0.01, 0.6), "obs_gamma3": f(1.01, 2.0),
+        # surfaces: linearised poles all at −bandwidth
+        "bandwidth_attitude": f(0.3, 4.0, True), "bandwidth_position": f(0.2, 2.5, True),
+        # reaching (23) m1..m3 and (26) m4..m6 (the WMR names)
+        "m1": f(0.02, 5.0, True), "m2": f(0.02, 5.0, True), "m3": f(0.02, 5.0, True),
+        "m4": f(0.01, 3.0, True), "m5": f(0.01, 3.0, True), "m6": f(0.01, 3.0, True),
+        # first-order low-pass on the command (τ = 0: none)
+        "use_input_filter": {"type": "categorical", "choices": [False, True]},
+        "input_filter_tau": f(0.005, 0.2, True),
+    }
+    if law == "fixed-time":
+        sp.update({
+            "kappa_p": f(-0.3, -0.01), "kappa_q": f(0.01, 0.5),
+            "reach_b1": f(0.8, 1.5), "reach_b2": f(0.01, 0.6), "reach_b3": f(1.01, 2.0),
+            "rho1": f(0.0, 0.1), "rho2": f(0.0, 0.05),
+        })
+    return sp
+
+
+def default_sample(law: str) -> Dict[str, Any]:
+    """The sample that rebuilds ``WMRParams.default()`` (no filter)."""
+    s: Dict[str, Any] = {"eps_angular": 0.05, "eps_linear": 0.05, "l1_angular": 0.75, "l2_angular": 0.5,
+                         "l3_angular": 0.5, "l1_linear": 0.45, "l2_linear": 0.3, "l3_linear": 0.3,
+                         "obs_gamma1": 1.0, "obs_gamma2": 0.2, "obs_gamma3": 1.2, "bandwidth_attitude": 1.4,
+                         "bandwidth_position": 0.76, "m1": 0.5, "m2": 1.0, "m3": 0.5, "m4": 0.25, "m5": 0.5,
+                         "m6": 0.25, "use_input_filter": False, "input_filter_tau": 0.04}
+    if law == "fixed-time":
+        s.update({"kappa_p": -0.1, "kappa_q": 0.1, "reach_b1": 1.0, "reach_b2": 0.2, "reach_b3": 1.2,
+                  "rho1": 0.015, "rho2": 0.005})
+    return s
+
+
+def _smooth_sample(law: str) -> Dict[str, Any]:
+    s = default_sample(law)
+    s.update({"eps_angular": 1.0, "eps_linear": 1.0, "use_input_filter": True, "input_filter_tau": 0.04})
+    if law == "fixed-time":
+        s.update({"rho1": 0.0, "rho2": 0.0})
+    return s
+
+
+def params_from_sample(sample: Mapping[str, Any], law: str = "fixed-time"):
+    """``(WMRParams, input_filter_tau)`` of a sample; the params classes validate it
+    (``ValueError`` naming the violated constraint)."""
+    from baselines.params import ObserverParams, ReachingParams, SurfaceParams, WMRParams
+
+    s = dict(default_sample(law))
+    s.update(sample)
+    g = (s["obs_gamma1"], s["obs_gamma2"], s["obs_gamma3"])
+    b = (s["reach_b1"], s["reach_b2"], s["reach_b3"])
+    params = WMRParams(
+        ObserverParams(s["l1_angular"], s["l2_angular"], s["l3_angular"], s["eps_angular"], *g),
+        ObserverParams(s["l1_linear"], s["l2_linear"], s["l3_linear"], s["eps_linear"], *g),
+        SurfaceParams.homogeneous(2, bandwidth=s["bandwidth_attitude"], kappa_p=s["kappa_p"], kappa_q=s["kappa_q"]),
+        SurfaceParams.homogeneous(3, bandwidth=s["bandwidth_position"], kappa_p=s["kappa_p"], kappa_q=s["kappa_q"]),
+        ReachingParams.from_wmr_attitude(s["m1"], s["m2"], s["m3"], *b, s["rho1"]),
+        ReachingParams.from_wmr_position(s["m4"], s["m5"], s["m6"], *b, s["rho2"]),
+    )
+    tau = float(s["input_filter_tau"]) if s["use_input_filter"] else 0.0
+    return params, tau
+
+
+def _policy_factory(law: str, params, tau: float):
+    from baselines.policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
+
+    cls = FixedTimeWMRPolicy if law == "fixed-time" else LinearConsensusWMRPolicy
+    return lambda e: cls(e, params=params, input_filter_tau=tau)
+
+
+def evaluate(law: str, params, tau: float, env_kwargs: Mapping[str, Any], seeds: Sequence[int]) -> Dict[str, Any]:
+    """Mean comparison cost (and the other metrics) of one parameter set on one batch of seeds."""
+    r = rollout(_policy_factory(law, params, tau), env_kwargs, list(seeds), trajectory_team=None)
+    rows = episode_metrics(r)
+    return {"summary": summarize(rows), "costs": [float(x["cost"]) for x in rows]}
+
+
+# --------------------------------------------------------------------------- storage
+def study_name(law: str, scenario: str) -> str:
+    return f"wmr-{law}-{scenario}"
+
+
+def storage_url(storage: Optional[str], out: Path) -> str:
+    """``storage`` or the default ``sqlite:///<out>/study.db``."""
+    if storage:
+        return str(storage)
+    return "sqlite:///" + os.fspath(Path(out).absolute() / "study.db")
+
+
+def _storage(url: str):
+    import optuna
+
+    kw: Dict[str, Any] = {}
+    if url.startswith("sqlite"):
+        kw["engine_kwargs"] = {"connect_args": {"timeout": 60}}  # several workers on one file
+    return optuna.storages.RDBStorage(url, **kw)
+
+
+def _suggest(trial, space: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
+    out = {}
+    for name, d in space.items():
+        if name == "input_filter_tau" and not out.get("use_input_filter", True):
+            continue  # conditional: only sampled with the filter on
+        if d["type"] == "categorical":
+            out[name] = trial.suggest_categorical(name, list(d["choices"]))
+        else:
+            out[name] = trial.suggest_float(name, float(d["low"]), float(d["high"]), log=bool(d.get("log", False)))
+    return out
+
+
+# --------------------------------------------------------------------------- the command
+def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, seeds: int = 8,
+         seed_base: int = EVAL_SEED_BASE, eval_seeds: int = 20, eval_seed_base: int = HELDOUT_SEED_BASE,
+         out="out/tune", storage: Optional[str] = None, sampler_seed: int = 0, preset_dir=None,
+         overwrite: bool = False, progress: bool = True, steps: Optional[int] = None,
+         warm_start: bool = True) -> Dict[str, Any]:
+    """Run ``trials`` trials of this worker on the study of (law, scenario); returns the
+    document written to ``out/tune.json`` (over ALL trials of the study, every worker's).
+
+    ``steps`` shortens the episodes (tests); ``eval_seeds = 0`` skips the evaluation."""
+    import optuna
+
+    if law not in LAWS:
+        raise UsageError(f"--law must be one of {LAWS}, got {law!r}")
+    sel = [int(seed_base) + i for i in range(int(seeds))]
+    ev = [int(eval_seed_base) + i for i in range(int(eval_seeds))]
+    overlap = sorted(set(sel) & set(ev))
+    if overlap:
+        raise UsageError(f"--seed-base/--seeds and --eval-seed-base/--eval-seeds overlap ({len(overlap)} seeds, "
+                         f"first {overlap[0]}): the selection seeds must be disjoint from the evaluation seeds")
+    out = Path(out)
+    run = RunDir(out, TUNE_RESULTS, "tune", overwrite=overwrite)
+    run.check()
+    pdir = Path(preset_dir) if preset_dir is not None else None
+    if pdir is not None:
+        _check_preset_slot(pdir, scenario, law, overwrite)
+    env_kwargs = make_env_kwargs(scenario, "wmr")
+    if steps is not None:
+        env_kwargs["max_cycles"] = int(steps)
+    space = search_space(law)
+    out.mkdir(parents=True, exist_ok=True)
+    url = storage_url(storage, out)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sampler = optuna.samplers.TPESampler(seed=int(sampler_seed), constant_liar=True)
+    if overwrite and not storage:  # the default local study is replaced with the results; a shared one never
+        try:
+            optuna.delete_study(study_name=study_name(law, scenario), storage=_storage(url))
+        except KeyError:
+            pass
+    study = optuna.create_study(study_name=study_name(law, scenario), storage=_storage(url), direction="minimize",
+                                sampler=sampler, load_if_exists=True)
+    study.set_user_attr("search_space", space)
+    study.set_user_attr("selection_seeds", sel)
+    study.set_user_attr("env_kwargs", env_kwargs)
+    if warm_start and not study.trials:
+        study.enqueue_trial(default_sample(law), user_attrs={"warm_start": "default"})
+        study.enqueue_trial(_smooth_sample(law), user_attrs={"warm_start": "smoothed default"})
+
+    def objective(trial):
+        sample = _suggest(trial, space)
+        try:
+            params, tau = params_from_sample(sample, law)
+            factory = _policy_factory(law, params, tau)
+            from agents.common import core_env, make_core
+
+            factory(core_env(make_core(env_kwargs, 1)))  # constructor checks: observer bound, turning rate
+        except (ValueError, TypeError) as e:
+            trial.set_user_attr("pruned", "infeasible")
+            trial.set_user_attr("reason", str(e)[:300])
+            raise optuna.TrialPruned(str(e)) from None
+        try:
+            res = evaluate(law, params, tau, env_kwargs, sel)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as e:
+            trial.set_user_attr("pruned", "failed")
+            trial.set_user_attr("reason", str(e)[:300])
+            raise optuna.TrialPruned(str(e)) from None
+        s = res["summary"]
+        for k in ("iae", "energy", "chattering", "residual_error_m", "diverged", "cost_applied"):
+            if k in s:
+                trial.set_user_attr(k, s[k]["mean"])
+        J = s["cost"]["mean"]
+        if not math.isfinite(J):
+            trial.set_user_attr("pruned", "failed")
+            trial.set_user_attr("reason", "non-finite cost")
+            raise optuna.TrialPruned("non-finite cost")
+        return J
+
+    t0 = time.perf_counter()
+    study.optimize(objective, n_trials=int(trials), show_progress_bar=bool(progress), gc_after_trial=False,
+                   catch=())
+    wall = time.perf_counter() - t0
+    doc = _summarise(study, law, scenario, space, sel, env_kwargs, url, wall)
+    if doc["best"] is None:
+        raise RuntimeError(f"no trial of study {study.study_name} completed ({doc['trials']})")
+    best_params, best_tau = params_from_sample(doc["best"]["sample"], law)
+    if ev:
+        from baselines.params import WMRParams
+
+        ev_kwargs = make_env_kwargs(scenario, "wmr")
+        if steps is not None:
+            ev_kwargs["max_cycles"] = int(steps)
+        d = evaluate(law, WMRParams.default(), 0.0, ev_kwargs, ev)
+        b = evaluate(law, best_params, best_tau, ev_kwargs, ev)
+        diff = np.asarray(b["costs"]) - np.asarray(d["costs"])
+        from .metrics import t_interval
+
+        mean, hw = t_interval(diff)
+        doc["evaluation"] = {"seeds": [ev[0], ev[-1]], "n": len(ev), "default": _brief(d["summary"]),
+                             "tuned": _brief(b["summary"]), "paired_delta_cost": {"mean": mean, "ci95": hw}}
+    from baselines.presets import wmr_params_to_dict
+
+    doc["preset"] = {"params": wmr_params_to_dict(best_params), "input_filter_tau": best_tau}
+    with run as stage:
+        write_json(stage / "tune.json", doc)
+        write_text(stage / "tune.md", markdown(doc) + "\n")
+    if pdir is not None:
+        doc["preset_file"] = os.fspath(write_preset(pdir, doc, overwrite=overwrite))
+    return doc
+
+
+def _brief(s: Mapping[str, Mapping[str, float]]) -> Dict[str, Dict[str, float]]:
+    keys = ("cost", "iae", "energy", "chattering", "residual_error_m", "diverged", "cost_applied")
+    return {k: {"mean": s[k]["mean"], "ci95": s[k]["ci95"]} for k in keys if k in s}
+
+
+def _summarise(study, law, scenario, space, sel, env_kwargs, url, wall) -> Dict[str, Any]:
+    import optuna
+
+    TS = optuna.trial.TrialState
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == TS.COMPLETE]
+    pruned = [t for t in trials if t.state == TS.PRUNED]
+    counts = {"total": len(trials), "complete": len(complete),
+              "pruned_infeasible": sum(t.user_attrs.get("pruned") == "infeasible" for t in pruned),
+              "pruned_failed": sum(t.user_attrs.get("pruned") == "failed" for t in pruned),
+              "fail": sum(t.state == TS.FAIL for t in trials), "running": sum(t.state == TS.RUNNING for t in trials)}
+    reasons: Dict[str, int] = {}
+    for t in pruned:
+        r = str(t.user_attrs.get("reason", "")).split(";")[0].split(" (")[0][:120]
+        reasons[r] = reasons.get(r, 0) + 1
+    durations = [t.duration.total_seconds() for t in trials if t.duration is not None]
+    best = None
+    if complete:
+        bt = min(complete, key=lambda t: t.value)
+        default_t = next((t for t in complete if t.user_attrs.get("warm_start") == "default"), None)
+        best = {"number": bt.number, "value": bt.value, "sample": dict(bt.params),
+                "metrics": {k: v for k, v in bt.user_attrs.items() if k not in ("warm_start",)},
+                "default_value": default_t.value if default_t is not None else None}
+    return {
+        "law": law, "scenario": scenario, "study_name": study.study_name,
+        "storage": url if url.startswith("sqlite") else url.split("@")[-1],  # no credentials in results
+        "objective": "mean comparison cost J (agents.metrics.comparison_cost) over the selection seeds, one batch",
+        "search_space": space, "selection_seeds": [sel[0], sel[-1]], "n_selection_seeds": len(sel),
+        "env_kwargs": env_kwargs, "trials": counts, "pruned_reasons": reasons,
+        "wall_time_s_this_worker": wall, "trial_time_s_sum": float(sum(durations)),
+        "best": best, "versions": versions(),
+    }
+
+
+def _check_preset_slot(pdir: Path, scenario: str, law: str, overwrite: bool) -> None:
+    from baselines.presets import preset_path
+
+    p = preset_path(scenario, pdir)
+    if p.exists():
+        try:
+            doc = json.loads(p.read_text())
+        except ValueError as e:
+            raise UsageError(f"--preset-dir: {p} is not valid JSON ({e}); not replacing it") from None
+        if law in doc.get("laws", {}) and not overwrite:
+            raise UsageError(f"--preset-dir: {p} already holds a {law!r} preset; pass --overwrite to replace it")
+
+
+def write_preset(pdir, doc: Mapping[str, Any], overwrite: bool = False) -> Path:
+    """Merge the tuned entry of ``doc`` (a :func:`tune` document) into ``<pdir>/<scenario>.json``."""
+    from baselines.presets import preset_path
+
+    pdir = Path(pdir)
+    pdir.mkdir(parents=True, exist_ok=True)
+    _check_preset_slot(pdir, doc["scenario"], doc["law"], overwrite)
+    p = preset_path(doc["scenario"], pdir)
+    base = json.loads(p.read_text()) if p.exists() else {"scenario": doc["scenario"], "laws": {}}
+    entry = {k: doc[k] for k in ("study_name", "objective", "search_space", "selection_seeds", "n_selection_seeds",
+                                 "trials", "pruned_reasons", "wall_time_s_this_worker", "trial_time_s_sum", "env_kwargs")}
+    entry.update(doc["preset"])
+    entry["best"] = {k: doc["best"][k] for k in ("number", "value", "default_value", "sample")}
+    if "evaluation" in doc:
+        entry["evaluation"] = doc["evaluation"]
+    entry["versions"] = doc["versions"]
+    base["laws"][doc["law"]] = entry
+    write_text(p, dumps_strict(base, indent=1) + "\n")
+    return p
+
+
+def markdown(doc: Mapping[str, Any]) -> str:
+    c = doc["trials"]
+    b = doc["best"]
+    lines = [f"Tuning of the {doc['law']} WMR baseline, scenario `{doc['scenario']}` (study `{doc['study_name']}`).", "",
+             f"- trials: {c['total']} ({c['complete']} complete, {c['pruned_infeasible']} pruned infeasible, "
+             f"{c['pruned_failed']} pruned failed); wall time of this worker {doc['wall_time_s_this_worker']:.0f} s",
+             f"- selection seeds {doc['selection_seeds'][0]} … {doc['selection_seeds'][1]} "
+             f"({doc['n_selection_seeds']}); objective: {doc['objective']}",
+             f"- best trial #{b['number']}: J = {b['value']:.4g} on the selection seeds"
+             + (f" (default set: {b['default_value']:.4g})" if b.get("default_value") is not None else ""),
+             f"- input filter τ = {doc['preset']['input_filter_tau']:.4g} s"]
+    if "evaluation" in doc:
+        e = doc["evaluation"]
+        d, t, dj = e["default"]["cost"], e["tuned"]["cost"], e["paired_delta_cost"]
+        lines.append(f"- evaluation seeds {e['seeds'][0]} … {e['seeds'][1]} ({e['n']}): default J = {d['mean']:.4g} ± "
+                     f"{d['ci95']:.2g}, tuned J = {t['mean']:.4g} ± {t['ci95']:.2g}, paired ΔJ = {dj['mean']:+.4g} ± "
+                     f"{dj['ci95']:.2g} (95 % t-interval)")
+    lines += ["", "Best sample: `" + json.dumps(b["sample"], sort_keys=True) + "`"]
+    return "\n".join(lines)
