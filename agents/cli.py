@@ -114,7 +114,8 @@ def _cmd_train(args) -> int:
                     pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
                     hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
                     reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
-                    command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite)
+                    command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
+                    divergence_penalty=args.divergence_penalty)
     except UsageError:
         raise
     except ValueError as e:
@@ -135,7 +136,8 @@ def _cmd_compare(args) -> int:
 
     doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
                   cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
-                  trust=args.trust_checkpoint, overwrite=args.overwrite)
+                  trust=args.trust_checkpoint, overwrite=args.overwrite, seed_base=args.seed_base,
+                  tuned=not args.no_tuned)
     print((Path(args.out) / "compare.md").read_text())
     print(f"wrote {Path(args.out) / 'compare.json'} and the figures to {args.out} ({doc['wall_time_s']:.1f} s)")
     return 0
@@ -159,6 +161,19 @@ def _cmd_tune(args) -> int:
 
         print(markdown(doc))
         print(f"wrote {Path(out) / 'tune.json'}" + (f" and {doc['preset_file']}" if "preset_file" in doc else ""))
+    return 0
+
+
+def _cmd_aggregate(args) -> int:
+    from .aggregate import aggregate_compare, markdown
+
+    try:
+        import rliable  # noqa: F401
+    except ImportError:
+        raise UsageError("ftform aggregate needs rliable: pip install 'ftform[tune]'") from None
+    doc = aggregate_compare(args.compare_json, out=args.out, reps=args.reps, seed=args.seed, overwrite=args.overwrite)
+    print(markdown(doc))
+    print(f"wrote {Path(args.out) / 'aggregate.json'}")
     return 0
 
 
@@ -210,6 +225,9 @@ def _add_agent_commands(sub) -> None:
     s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
                         "finite >= 0")
+    s.add_argument("--divergence-penalty", choices=["bound", "none"], default="bound",
+                   help="reward on a team's early termination (divergence, refused message): bound = minus the per-step "
+                        "cost bound times the steps left (ending early never pays); none = no penalty")
     s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
@@ -229,6 +247,11 @@ def _add_agent_commands(sub) -> None:
     s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default=None,
                    help="env conditions; default %(default)s: the checkpoints' env (ideal without checkpoints)")
     s.add_argument("--seeds", type=positive_int, default=20, metavar="N", help="held-out episodes per policy (integer >= 1)")
+    s.add_argument("--seed-base", type=seed_int, default=1_000_000, metavar="S",
+                   help="first evaluation seed (integer >= 0): the seeds are S … S+N-1; the default range is the "
+                        "project's held-out seeds, any other range checks a result on seeds never used")
+    s.add_argument("--no-tuned", action="store_true",
+                   help="leave out the tuned scripted rows (baselines/presets); they are the default reference")
     s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
                    help="JSON object of env options over the scenario's")
     s.add_argument("--cross-env", action="store_true", help="allow checkpoints trained in another env (sizes must match)")
@@ -264,6 +287,15 @@ def _add_agent_commands(sub) -> None:
                    help="control steps per episode (integer >= 1); default %(default)s: the env's 20 s")
     s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     s.set_defaults(func=_cmd_tune)
+    s = sub.add_parser("aggregate", formatter_class=HelpFormatter,
+                       help="statistics over training seeds (rliable IQM, stratified bootstrap, probability of "
+                            "improvement) from compare.json files")
+    s.add_argument("compare_json", nargs="+", type=existing_path, metavar="COMPARE_JSON",
+                   help="compare.json files of ftform compare; checkpoints .../<config>_seed<k>/best are grouped by <config>")
+    add_out_flags(s, "out/aggregate", "aggregate.json and aggregate.md")
+    s.add_argument("--reps", type=positive_int, default=2000, metavar="N", help="bootstrap resamples (integer >= 1)")
+    s.add_argument("--seed", type=seed_int, default=0, help="seed of the bootstrap (integer >= 0)")
+    s.set_defaults(func=_cmd_aggregate)
     s = sub.add_parser("convert-checkpoint", formatter_class=HelpFormatter,
                        help="convert a trusted SB3 zip checkpoint into a checkpoint directory (safetensors + JSON)")
     s.add_argument("src", type=existing_path, metavar="SRC", help="the SB3 zip checkpoint")

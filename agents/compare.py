@@ -3,8 +3,17 @@ checkpoint on the same held-out seeds, with the metrics and the comparison cost 
 :mod:`agents.metrics`.
 
 All policies run on one batch core per policy with ``spawn_streams(seed)`` for the
-seeds ``HELDOUT_SEED_BASE + i`` (identical initial states, disturbances, delays, losses
-and noise).  Output in ``--out``: ``compare.md`` (table, mean ± 95 % t-interval, and
+seeds ``seed_base + i`` (default ``HELDOUT_SEED_BASE``; identical initial states,
+disturbances, delays, losses and noise).
+
+Scripted rows: the default fixed-time and linear laws (``fixed-time``, ``linear``) and,
+where ``baselines/presets/<scenario>.json`` holds them, their tuned presets
+(``fixed-time (tuned)``, ``linear (tuned)``, ``params="tuned"`` with the preset's input
+filter).  The *best scripted* row is the one of lowest mean J.  For every checkpoint
+the paired per-seed difference ΔJ_s = J_agent,s − J_ref,s is reported against the tuned
+fixed-time row (the targets' reference; the default fixed-time row without a preset) and
+against the best scripted row, as mean ± 95 % t-interval.  The verdict names the best
+scripted baseline.  Output in ``--out``: ``compare.md`` (table, mean ± 95 % t-interval, and
 the verdict), ``compare.json`` (everything, per episode), ``error_curves.png`` (mean
 formation error ± 95 % band), ``trajectories.png`` (paths of the first seed, every
 policy overlaid) and ``cost.png`` (mean cost per policy), and with a learned agent
@@ -37,9 +46,13 @@ __all__ = ["compare", "verdict", "TARGETS", "COMPARE_RESULTS"]
 COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectories.png", "cost.png",
                    "formation_fixed_time_vs_best.gif")
 
-#: Targets of the issue: relative change of the best learned agent's mean cost vs the
-#: fixed-time baseline (negative = better), and whether its divergence rate may exceed.
-TARGETS = {"ideal": 0.05, "qbot_realistic": -0.25}
+#: Targets: relative change of the best learned agent's mean cost vs the tuned fixed-time
+#: baseline (negative = better).  qbot_realistic also needs IAE no worse than the
+#: reference's and a paired ΔJ interval below 0; no row may diverge more often.
+TARGETS = {"ideal": 0.05, "qbot_realistic": -0.20}
+
+FT, LIN, FT_TUNED, LIN_TUNED = "fixed-time", "linear", "fixed-time (tuned)", "linear (tuned)"
+SCRIPTED = (FT, LIN, FT_TUNED, LIN_TUNED)
 
 _COLUMNS = (("cost", "cost J", "{:.4g}"), ("iae", "IAE [m·s]", "{:.4g}"), ("energy", "energy", "{:.4g}"),
             ("chattering", "chattering", "{:.3g}"), ("settling_time_s", "settling [s]", "{:.3g}"),
@@ -66,11 +79,13 @@ def _label(meta: Mapping[str, Any], path: str, taken: set) -> str:
 
 def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Optional[str] = None, seeds: int = 20,
             env_overrides: Optional[Mapping[str, Any]] = None, env: str = "wmr", cross_env: bool = False,
-            plots: bool = True, progress: bool = True, trust: bool = False, overwrite: bool = False) -> Dict[str, Any]:
+            plots: bool = True, progress: bool = True, trust: bool = False, overwrite: bool = False,
+            seed_base: int = HELDOUT_SEED_BASE, tuned: bool = True) -> Dict[str, Any]:
     """Run the comparison; returns the document written to ``out/compare.json``.
 
     ``trust`` allows SB3 zip checkpoints (their loading unpickles and can run code from
-    the file); ``overwrite`` replaces an earlier comparison in ``out``."""
+    the file); ``overwrite`` replaces an earlier comparison in ``out``; ``seed_base``
+    is the first evaluation seed; ``tuned=False`` leaves the tuned scripted rows out."""
     from .loading import CheckpointError, load_agent, read_metadata
 
     t_start = time.perf_counter()
@@ -102,9 +117,23 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
             if diff and not cross_env:
                 raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
                                       f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
-        seed_list = [HELDOUT_SEED_BASE + i for i in range(int(seeds))]
-        policies: List[tuple] = [("fixed-time", None, lambda e: fam.fixed_time_cls(e)), ("linear", None, lambda e: fam.linear_cls(e))]
-        taken = {"fixed-time", "linear"}
+        seed_list = [int(seed_base) + i for i in range(int(seeds))]
+        policies: List[tuple] = [(FT, None, lambda e: fam.fixed_time_cls(e)), (LIN, None, lambda e: fam.linear_cls(e))]
+        scen0 = scenario if scenario is not None else _scenario_of(env_kwargs)
+        tuned_note = None
+        if tuned and env == "wmr":
+            from baselines.presets import UnknownPresetError, load_preset
+
+            for label, law, cls in ((FT_TUNED, "fixed-time", fam.fixed_time_cls), (LIN_TUNED, "linear", fam.linear_cls)):
+                try:
+                    load_preset(scen0, law)
+                except UnknownPresetError as e:
+                    tuned_note = f"no tuned rows: {e}"
+                    continue
+                policies.append((label, None, lambda e, cls=cls: cls(e, params="tuned")))
+        elif tuned:
+            tuned_note = f"no tuned presets for the {env} env"
+        taken = set(SCRIPTED)
         for p, m in zip(checkpoints, metas):
             label = _label(m, p, taken)
             policies.append((label, p, lambda e, p=p: load_agent(p, e, check_env=not cross_env, trust=trust)))
@@ -132,7 +161,10 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
             t_axis = r["t"]
             if "xy" in r:
                 trajs[label] = (r["xy"], r["slots"])
-        scen = scenario if scenario is not None else _scenario_of(env_kwargs)
+        scen = scen0
+        paired = paired_differences(results)
+        for label, d in paired.items():
+            results[label]["paired"] = d
         v = verdict(results, scen)
         doc = {
             "scenario": scen,
@@ -142,6 +174,8 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
             "cost": {"definition": "J = IAE + lambda*energy + mu*chattering", "lambda": LAMBDA_ENERGY, "mu": MU_CHATTER},
             "policies": results,
             "verdict": v,
+            "best_scripted": best_scripted(results),
+            "tuned_rows": tuned_note or "from baselines/presets",
             "versions": versions(),
             "wall_time_s": time.perf_counter() - t_start,
         }
@@ -152,7 +186,9 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
             learned = [(lab, f) for lab, path, f in policies if path is not None]
             if learned:
                 best = min(learned, key=lambda lf: results[lf[0]]["summary"]["cost"]["mean"])
-                figs.append(animate(env_kwargs, [("fixed-time", policies[0][2]), best], seed_list[0],
+                ref = reference_row(results)
+                ref_factory = next(f for lab, _, f in policies if lab == ref)
+                figs.append(animate(env_kwargs, [(ref, ref_factory), best], seed_list[0],
                                     stage / "formation_fixed_time_vs_best.gif", env=env))
             doc["figures"] = [os.fspath(out / Path(f).name) for f in figs]
     return doc
@@ -183,30 +219,80 @@ def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int,
     return save_gif(np.concatenate([f[:n] for f in strips], axis=2), path, fps=fps)
 
 
+def best_scripted(results: Mapping[str, Any]) -> str:
+    """Label of the scripted row of lowest mean J."""
+    rows = [k for k in results if not results[k].get("checkpoint")]
+    return min(rows, key=lambda k: results[k]["summary"]["cost"]["mean"])
+
+
+def reference_row(results: Mapping[str, Any]) -> str:
+    """The targets' reference: the tuned fixed-time row, else the default one."""
+    return FT_TUNED if FT_TUNED in results else FT
+
+
+def _paired(a: Sequence[Mapping[str, float]], b: Sequence[Mapping[str, float]], key: str = "cost") -> Dict[str, float]:
+    from .metrics import t_interval
+
+    sa, sb = [int(x["seed"]) for x in a], [int(x["seed"]) for x in b]
+    if sa != sb:
+        raise ValueError("paired differences need the same seeds in the same order")
+    d = np.asarray([float(x[key]) for x in a]) - np.asarray([float(x[key]) for x in b])
+    mean, hw = t_interval(d)
+    ref = float(np.mean([float(x[key]) for x in b]))
+    return {"mean": mean, "ci95": hw, "n": int(d.size), "relative": mean / ref if ref else float("nan")}
+
+
+def paired_differences(results: Mapping[str, Any]) -> Dict[str, Dict[str, Any]]:
+    """{checkpoint label: {"vs_reference": …, "vs_best_scripted": …}}: per-seed ΔJ (and ΔIAE)
+    of each checkpoint against the tuned fixed-time row and the best scripted row."""
+    ref, best = reference_row(results), best_scripted(results)
+    out = {}
+    for label, r in results.items():
+        if not r.get("checkpoint"):
+            continue
+        out[label] = {}
+        for key, other in (("vs_reference", ref), ("vs_best_scripted", best)):
+            d = _paired(r["episodes"], results[other]["episodes"])
+            d["against"] = other
+            d["iae"] = _paired(r["episodes"], results[other]["episodes"], "iae")
+            out[label][key] = d
+    return out
+
+
 def verdict(results: Mapping[str, Any], scenario: str) -> str:
-    """One line: the best learned agent vs the fixed-time baseline, against the target."""
-    ft = results["fixed-time"]["summary"]
+    """One line: the best scripted baseline, and the best learned agent against the
+    tuned fixed-time baseline (the target's reference) and the best scripted one."""
+    best_s = best_scripted(results)
+    bs = results[best_s]["summary"]
+    ref = reference_row(results)
+    rs = results[ref]["summary"]
+    head = (f"{scenario}: best scripted baseline '{best_s}' J {bs['cost']['mean']:.4g} ± {bs['cost']['ci95']:.2g}"
+            + ("" if best_s == ref else f" ('{ref}' {rs['cost']['mean']:.4g} ± {rs['cost']['ci95']:.2g})"))
     learned = [k for k, r in results.items() if r.get("checkpoint")]
     if not learned:
-        lin = results["linear"]["summary"]["cost"]["mean"]
-        return (f"{scenario}: no learned agent given; linear baseline cost {lin:.4g} vs fixed-time "
-                f"{ft['cost']['mean']:.4g} ({_pct(lin, ft['cost']['mean'])}).")
+        return head + "; no learned agent given."
     best = min(learned, key=lambda k: results[k]["summary"]["cost"]["mean"])
     b = results[best]["summary"]
-    rel = b["cost"]["mean"] / ft["cost"]["mean"] - 1.0
-    div_ok = b["diverged"]["mean"] <= ft["diverged"]["mean"]
+    pr = results[best].get("paired") or paired_differences(results)[best]
+    dref, dbest = pr["vs_reference"], pr["vs_best_scripted"]
+    rel = b["cost"]["mean"] / rs["cost"]["mean"] - 1.0
+    div_ok = b["diverged"]["mean"] <= rs["diverged"]["mean"]
     target = TARGETS.get(scenario)
     if target is None:
         tgt = "no target for this scenario"
     elif target >= 0:
         met = rel <= target and div_ok
-        tgt = f"target: not worse than +{100 * target:.0f} % → {'met' if met else 'NOT met'}"
+        tgt = f"target vs '{ref}': not worse than +{100 * target:.0f} % → {'met' if met else 'NOT met'}"
     else:
-        met = rel <= target and div_ok
-        tgt = f"target: ≤ {100 * target:.0f} % with no more divergence → {'met' if met else 'NOT met'}"
-    return (f"{scenario}: best learned agent '{best}' cost {b['cost']['mean']:.4g} ± {b['cost']['ci95']:.2g} vs fixed-time "
-            f"{ft['cost']['mean']:.4g} ± {ft['cost']['ci95']:.2g} ({100 * rel:+.1f} %), divergence "
-            f"{b['diverged']['mean']:.2f} vs {ft['diverged']['mean']:.2f}; {tgt}.")
+        iae_ok = b["iae"]["mean"] <= rs["iae"]["mean"]
+        ci_ok = dref["mean"] + dref["ci95"] < 0
+        met = rel <= target and div_ok and iae_ok and ci_ok
+        tgt = (f"target vs '{ref}': ≤ {100 * target:.0f} % in J, IAE no worse, ΔJ interval below 0, no more divergence "
+               f"→ {'met' if met else 'NOT met'} (one checkpoint; the target is stated over ≥ 3 training seeds)")
+    return (head + f"; best learned agent '{best}' J {b['cost']['mean']:.4g} ± {b['cost']['ci95']:.2g}, paired ΔJ vs "
+            f"'{ref}' {dref['mean']:+.4g} ± {dref['ci95']:.2g} ({100 * rel:+.1f} %), vs '{dbest['against']}' "
+            f"{dbest['mean']:+.4g} ± {dbest['ci95']:.2g}; divergence {b['diverged']['mean']:.2f} vs "
+            f"{rs['diverged']['mean']:.2f}; {tgt}.")
 
 
 def _pct(a, b):
@@ -215,15 +301,27 @@ def _pct(a, b):
 
 def markdown(doc: Mapping[str, Any]) -> str:
     res = doc["policies"]
-    ft = res["fixed-time"]["summary"]["cost"]["mean"]
-    head = "| policy | " + " | ".join(c[1] for c in _COLUMNS) + " | ΔJ vs fixed-time |"
-    lines = [f"Scenario `{doc['scenario']}`, {len(doc['seeds'])} held-out seeds ({doc['seeds'][0]} …), "
-             f"J = IAE + {LAMBDA_ENERGY:g}·energy + {MU_CHATTER:g}·chattering; mean ± 95 % t-interval.", "",
-             head, "|---" * (len(_COLUMNS) + 2) + "|"]
+    ref = reference_row(res)
+    rj = res[ref]["summary"]["cost"]["mean"]
+    cols = list(_COLUMNS) + ([("cost_applied", "J (applied u)", "{:.4g}")]
+                             if all("cost_applied" in r["summary"] for r in res.values()) else [])
+    head = "| policy | " + " | ".join(c[1] for c in cols) + f" | J vs {ref} |"
+    lines = [f"Scenario `{doc['scenario']}`, {len(doc['seeds'])} seeds ({doc['seeds'][0]} … {doc['seeds'][-1]}), "
+             f"J = IAE + {LAMBDA_ENERGY:g}·energy + {MU_CHATTER:g}·chattering on the commanded input; "
+             "mean ± 95 % t-interval.", "", head, "|---" * (len(cols) + 2) + "|"]
     for label, r in res.items():
         s = r["summary"]
-        cells = [f"{fmt.format(s[k]['mean'])} ± {fmt.format(s[k]['ci95'])}" for k, _, fmt in _COLUMNS]
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {_pct(s['cost']['mean'], ft)} |")
+        cells = [f"{fmt.format(s[k]['mean'])} ± {fmt.format(s[k]['ci95'])}" for k, _, fmt in cols]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {_pct(s['cost']['mean'], rj)} |")
+    paired = [(k, r["paired"]) for k, r in res.items() if r.get("paired")]
+    if paired:
+        lines += ["", "Paired per-seed differences of each checkpoint (agent − scripted; mean ± 95 % t-interval):", "",
+                  "| checkpoint | against | ΔJ | ΔJ relative | ΔIAE |", "|---|---|---|---|---|"]
+        for k, p in paired:
+            for key in ("vs_reference", "vs_best_scripted"):
+                d = p[key]
+                lines.append(f"| {k} | {d['against']} | {d['mean']:+.4g} ± {d['ci95']:.2g} | {100 * d['relative']:+.1f} % | "
+                             f"{d['iae']['mean']:+.4g} ± {d['iae']['ci95']:.2g} |")
     lines += ["", f"**Verdict.** {doc['verdict']}"]
     return "\n".join(lines)
 

@@ -276,7 +276,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
-          overwrite: bool = False) -> Dict[str, Any]:
+          overwrite: bool = False, divergence_penalty: str = "bound") -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
@@ -299,7 +299,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
-                           tracking_weight=tracking_weight)
+                           tracking_weight=tracking_weight, divergence_penalty=divergence_penalty)
     out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
     RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
     torch.set_num_threads(1)
@@ -332,6 +332,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "reward": reward,
         "reward_scale": reward_scale,
         "tracking_weight": tracking_weight,
+        "divergence_penalty": divergence_penalty,
+        "divergence_penalty_per_step_left": venv._penalty_per_step,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",
         "timesteps_requested": requested,

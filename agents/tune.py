@@ -85,8 +85,8 @@ def search_space(law: str) -> Dict[str, Dict[str, Any]]:
 
 def default_sample(law: str) -> Dict[str, Any]:
     """The sample that rebuilds ``WMRParams.default()`` (no filter)."""
-    s: Dict[str, Any] = {"eps_angular": 0.05, "eps_linear": 0.05, "l1_angular": 0.75, "l2_angular": 0.5,
-                         "l3_angular": 0.5, "l1_linear": 0.45, "l2_linear": 0.3, "l3_linear": 0.3,
+    s: Dict[str, Any] = {"eps_angular": 0.05, "eps_linear": 0.05, "l1_angular": 1.5 * 0.5, "l2_angular": 0.5,
+                         "l3_angular": 0.5, "l1_linear": 1.5 * 0.3, "l2_linear": 0.3, "l3_linear": 0.3,
                          "obs_gamma1": 1.0, "obs_gamma2": 0.2, "obs_gamma3": 1.2, "bandwidth_attitude": 1.4,
                          "bandwidth_position": 0.76, "m1": 0.5, "m2": 1.0, "m3": 0.5, "m4": 0.25, "m5": 0.5,
                          "m6": 0.25, "use_input_filter": False, "input_filter_tau": 0.04}
@@ -109,7 +109,7 @@ def params_from_sample(sample: Mapping[str, Any], law: str = "fixed-time"):
     (``ValueError`` naming the violated constraint)."""
     from baselines.params import ObserverParams, ReachingParams, SurfaceParams, WMRParams
 
-    s = dict(default_sample(law))
+    s = dict(default_sample("fixed-time"))  # the linear law ignores the exponents and ρ: they stay at the defaults
     s.update(sample)
     g = (s["obs_gamma1"], s["obs_gamma2"], s["obs_gamma3"])
     b = (s["reach_b1"], s["reach_b2"], s["reach_b3"])

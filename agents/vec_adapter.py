@@ -19,6 +19,14 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
       truncation (never for a divergence), ``infos[row]["terminal_observation"]`` is
       the residual observation of the final state, and the team is reset at once
       (baseline rows too, ``policy.reset(ids=...)``), the others untouched.
+    * divergence does not pay: with ``divergence_penalty="bound"`` (the default) a team
+      that terminates early (diverges, or its baseline refuses a message) gets, on its
+      terminal step and on each of its N rows, the reward ``−reward_scale · c̄ · n_left``:
+      ``n_left`` = max_cycles − steps done, ``c̄`` = :meth:`FormationVecEnv.step_cost_bound`
+      the largest per-step, per-row cost any policy can incur while the team has not
+      diverged.  Every continuation of the episode returns at least that much (also
+      discounted, γ ≤ 1), so ending it early is never better than staying.  ``"none"``:
+      no penalty (a truncation never gets one).
     * seeds: ``seed(s)`` makes team k's next episode use ``spawn_streams(s + k)`` —
       the PettingZoo env's ``reset(seed=s + k)`` — and its e-th automatic reset after
       that ``spawn_streams(SeedSequence([s + k, e]))``; SB3 calls ``seed`` with the
@@ -46,9 +54,10 @@ from .common import DEFAULT_ENV, check_json_kwargs, core_env, episode_streams, m
 from .metrics import CostReward, position_error
 from .residual import DEFAULT_ALPHA, ResidualController
 
-__all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS"]
+__all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
 
 REWARDS = ("env", "cost")
+DIVERGENCE_PENALTIES = ("bound", "none")
 
 
 _STATE_MODULES = ("agents.", "baselines.")
@@ -107,9 +116,14 @@ class FormationVecEnv(VecEnv):
 
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
-                 reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0):
+                 reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
+                 divergence_penalty: str = "bound"):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        if divergence_penalty not in DIVERGENCE_PENALTIES:
+            raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES}, got {divergence_penalty!r}")
+        self.divergence_penalty = divergence_penalty
+        self.tracking_weight = float(tracking_weight)
         self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
         check_json_kwargs(self.env_kwargs)
         self.env_family = env
@@ -138,7 +152,31 @@ class FormationVecEnv(VecEnv):
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
         self.protocol_overflows = 0  # team episodes ended because the baseline refused a message
+        self._penalty_per_step = self.step_cost_bound() if divergence_penalty == "bound" else 0.0
         self._reset_obs: Optional[np.ndarray] = None
+
+    # ------------------------------------------------------------------ divergence
+    def step_cost_bound(self) -> float:
+        """c̄: the largest per-step, per-row cost (−reward / reward_scale) of a team that has
+        not diverged, for any policy.  With ‖P_i‖ ≤ R (the divergence radius) and the
+        normalised command in [−1, 1] (physical |u_c| ≤ s_c, the input scale):
+
+        * ``reward="cost"``: w·R + λ Σ_c s_c² + κ · mean_c (2 s_c)²  (|u − ū| ≤ 2 s, the
+          moving average ū staying in the same box; w the tracking weight, κ of
+          :class:`agents.metrics.CostReward`);
+        * ``reward="env"`` (WMR): w_position·R + w_heading·π + w_effort·I (|θ̃| ≤ π wrapped).
+        """
+        cfg = self.core.config
+        R = float(cfg.divergence_radius)
+        s = np.asarray(self.controller.input_scale, dtype=np.float64).reshape(-1)[: self.core.input_dim]
+        if self.reward_mode == "cost":
+            from .metrics import LAMBDA_ENERGY
+
+            return float(self._cost.tracking_weight * R + LAMBDA_ENERGY * np.sum(s**2) + self._cost.kappa * np.mean((2 * s) ** 2))
+        if self.env_family == "wmr":
+            return float(cfg.w_position * R + cfg.w_heading * np.pi + cfg.w_effort * self.core.input_dim)
+        raise ValueError(f"no per-step cost bound of the {self.env_family} env reward; use reward='cost' or "
+                         "divergence_penalty='none'")
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: Optional[int] = None) -> List[Optional[int]]:
@@ -196,6 +234,7 @@ class FormationVecEnv(VecEnv):
         a_base = last["a_base"].reshape(K * N, I)
         a_r = last["a_res"].reshape(K * N, I)
         obs, rew, term, trunc, cinfo = self.core.step(act)
+        steps_done = np.asarray(self.core.steps, dtype=np.int64).copy()
         if self._cost is not None:
             pos = position_error(np.asarray(cinfo["formation_error"]))
             u = np.clip(act[..., :I], -1.0, 1.0) * self.controller.input_scale
@@ -216,6 +255,10 @@ class FormationVecEnv(VecEnv):
             term |= overflow
             trunc &= ~overflow
             done |= overflow
+        rew = np.array(rew, dtype=np.float64)
+        if self.divergence_penalty == "bound" and term.any():
+            n_left = np.maximum(int(self.core.config.max_cycles) - steps_done, 0)
+            rew[term] -= (self._penalty_per_step * n_left[term])[:, None]
         if not done.any():
             r = r_all
         else:

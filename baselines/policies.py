@@ -172,7 +172,7 @@ class _DistributedPolicy:
         """Low-pass the normalised inputs of ``out`` and tell the observer the filtered
         (applied) input instead of the law's; a team starts from rest (input 0)."""
         I = self.input_dim
-        a = out[..., :I]
+        a = out[..., :I].copy()
         prev = self._filt if self._filt is not None and self._filt.shape == a.shape else np.zeros_like(a)
         af = prev + self._filter_beta * (a - prev)
         self._filt = af.copy()
@@ -180,7 +180,7 @@ class _DistributedPolicy:
             # the observer integrated the law's input over the period: replace it by the filtered one
             self._observer.sigma = self._observer.sigma + self.dt * (af - a) * self.input_scale[:I]
         out[..., :I] = af
-        self.last.update(a=af, u_applied=af * self.input_scale[:I])
+        self.last.update(a=af, u_applied=af * self.input_scale[:I], a_law=a)
         return out
 
     def _act_unfiltered(self, obs: np.ndarray) -> np.ndarray:
