@@ -27,6 +27,12 @@ Three closures of that loop (docs/derivation.md, section D):
   property at large errors; kept for comparison.
 * ``mode="centralized"``: u + d̂ = H⁻¹ r exactly with everybody's r (what the paper's
   experiment ran on the host; a reference, not a distributed controller).
+
+Options of every policy: ``input_filter_tau`` τ [s] low-passes the command (first order,
+from rest; the observer is told the filtered input; docs/derivation.md, section D), 0 =
+none.  The WMR policies also take ``params`` as a name (``"default"``, ``"alternate"``,
+``"aggressive"``, ``"tuned"``: the preset of the env's scenario and the law, with its τ
+unless ``input_filter_tau`` is given; :mod:`baselines.presets`).
 """
 from __future__ import annotations
 
