@@ -17,3 +17,9 @@ for scenario in ideal qbot_realistic; do
       --preset-dir baselines/presets --overwrite --no-progress
   done
 done
+# the default and tuned rows of both laws on the held-out seeds, and on seeds never used before
+for scenario in ideal qbot_realistic; do
+  $FTFORM compare --scenario "$scenario" --seeds 20 --no-plots --no-progress --overwrite --out "$OUT/compare_${scenario}"
+  $FTFORM compare --scenario "$scenario" --seeds 20 --seed-base 3000000 --no-plots --no-progress --overwrite \
+    --out "$OUT/compare_${scenario}_fresh_seeds"
+done
