@@ -227,8 +227,11 @@ def t_interval(x: Sequence[float], level: float = 0.95):
     return mean, hw
 
 
-def summarize(rows: Sequence[Mapping[str, float]], keys: Sequence[str] = METRIC_KEYS) -> Dict[str, Dict[str, float]]:
-    """{metric: {mean, ci95, n}} over episodes (divergence: the rate, with its t-interval)."""
+def summarize(rows: Sequence[Mapping[str, float]], keys: Optional[Sequence[str]] = None) -> Dict[str, Dict[str, float]]:
+    """{metric: {mean, ci95, n}} over episodes (divergence: the rate, with its t-interval);
+    ``keys`` default: METRIC_KEYS and the APPLIED_KEYS every row has."""
+    if keys is None:
+        keys = METRIC_KEYS + tuple(k for k in APPLIED_KEYS if rows and all(k in r for r in rows))
     out = {}
     for k in keys:
         vals = [float(r[k]) for r in rows]

@@ -159,6 +159,7 @@ def test_tune_smoke_writes_results_and_a_preset(tmp_path, capsys):
     assert e.value.code == 2 and "disjoint" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_two_workers_share_one_sqlite_study(tmp_path):
     url = "sqlite:///" + str(tmp_path / "shared.db")
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", FTFORM_BACKEND="numpy")
