@@ -202,16 +202,21 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
     if steps is not None:
         env_kwargs["max_cycles"] = int(steps)
     space = search_space(law)
-    out.mkdir(parents=True, exist_ok=True)
+    if not storage:
+        out.mkdir(parents=True, exist_ok=True)  # the default SQLite file lives there
     url = storage_url(storage, out)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=int(sampler_seed), constant_liar=True)
+    try:
+        rdb = _storage(url)
+    except Exception as e:  # an unusable URL, a missing database driver, an unreachable server
+        raise UsageError(f"--storage {url}: cannot open the Optuna storage ({type(e).__name__}: {e})") from None
     if overwrite and not storage:  # the default local study is replaced with the results; a shared one never
         try:
-            optuna.delete_study(study_name=study_name(law, scenario), storage=_storage(url))
+            optuna.delete_study(study_name=study_name(law, scenario), storage=rdb)
         except KeyError:
             pass
-    study = optuna.create_study(study_name=study_name(law, scenario), storage=_storage(url), direction="minimize",
+    study = optuna.create_study(study_name=study_name(law, scenario), storage=rdb, direction="minimize",
                                 sampler=sampler, load_if_exists=True)
     study.set_user_attr("search_space", space)
     study.set_user_attr("selection_seeds", sel)

@@ -153,6 +153,10 @@ def test_tune_smoke_writes_results_and_a_preset(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main([*argv[:-5], "--out", str(tmp_path / "other"), "--preset-dir", str(pdir), "--no-progress"])
     assert e.value.code == 2 and "already holds a 'fixed-time' preset" in capsys.readouterr().err
+    # an unusable storage is a user error, and nothing is left behind
+    with pytest.raises(SystemExit) as e:
+        main(["tune", "--storage", "nosuchdialect://x", "--trials", "1", "--out", str(tmp_path / "bad")])
+    assert e.value.code == 2 and "--storage" in capsys.readouterr().err and not (tmp_path / "bad").exists()
     # overlapping selection and evaluation seeds are a user error
     with pytest.raises(SystemExit) as e:
         main(["tune", "--seed-base", str(HELDOUT_SEED_BASE), "--trials", "1", "--out", str(tmp_path / "x")])
