@@ -289,10 +289,11 @@ def verdict(results: Mapping[str, Any], scenario: str) -> str:
         met = rel <= target and div_ok and iae_ok and ci_ok
         tgt = (f"target vs '{ref}': ≤ {100 * target:.0f} % in J, IAE no worse, ΔJ interval below 0, no more divergence "
                f"→ {'met' if met else 'NOT met'} (one checkpoint; the target is stated over ≥ 3 training seeds)")
+    vs_best = ("" if dbest["against"] == ref else
+               f", vs '{dbest['against']}' {dbest['mean']:+.4g} ± {dbest['ci95']:.2g}")
     return (head + f"; best learned agent '{best}' J {b['cost']['mean']:.4g} ± {b['cost']['ci95']:.2g}, paired ΔJ vs "
-            f"'{ref}' {dref['mean']:+.4g} ± {dref['ci95']:.2g} ({100 * rel:+.1f} %), vs '{dbest['against']}' "
-            f"{dbest['mean']:+.4g} ± {dbest['ci95']:.2g}; divergence {b['diverged']['mean']:.2f} vs "
-            f"{rs['diverged']['mean']:.2f}; {tgt}.")
+            f"'{ref}' {dref['mean']:+.4g} ± {dref['ci95']:.2g} ({100 * rel:+.1f} %){vs_best}; divergence "
+            f"{b['diverged']['mean']:.2f} vs {rs['diverged']['mean']:.2f}; {tgt}.")
 
 
 def _pct(a, b):
@@ -320,6 +321,8 @@ def markdown(doc: Mapping[str, Any]) -> str:
         for k, p in paired:
             for key in ("vs_reference", "vs_best_scripted"):
                 d = p[key]
+                if key == "vs_best_scripted" and d["against"] == p["vs_reference"]["against"]:
+                    continue  # the reference is the best scripted row
                 lines.append(f"| {k} | {d['against']} | {d['mean']:+.4g} ± {d['ci95']:.2g} | {100 * d['relative']:+.1f} % | "
                              f"{d['iae']['mean']:+.4g} ± {d['iae']['ci95']:.2g} |")
     lines += ["", f"**Verdict.** {doc['verdict']}"]
