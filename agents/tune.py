@@ -151,13 +151,21 @@ def storage_url(storage: Optional[str], out: Path) -> str:
     return "sqlite:///" + os.fspath(Path(out).absolute() / "study.db")
 
 
-def _storage(url: str):
+def _storage(url: str, attempts: int = 6):
+    """The RDB storage; workers starting together on a new database race to create its
+    schema (the loser sees an integrity error), so opening is retried with a back-off."""
     import optuna
 
     kw: Dict[str, Any] = {}
     if url.startswith("sqlite"):
         kw["engine_kwargs"] = {"connect_args": {"timeout": 60}}  # several workers on one file
-    return optuna.storages.RDBStorage(url, **kw)
+    for k in range(attempts):
+        try:
+            return optuna.storages.RDBStorage(url, **kw)
+        except Exception as e:  # sqlalchemy's IntegrityError / OperationalError of the schema race
+            if k == attempts - 1 or type(e).__name__ not in ("IntegrityError", "OperationalError"):
+                raise
+            time.sleep(0.2 * (k + 1) + 0.1 * np.random.default_rng().random())
 
 
 def _suggest(trial, space: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
