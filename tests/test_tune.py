@@ -108,12 +108,15 @@ def test_observer_is_told_the_filtered_input(backend):
     """The filtered policy equals the unfiltered law with the same low-pass applied outside
     and the observer corrected to the filtered input (observe_applied)."""
     tau = 0.04
-    ca, cb = _core("qbot_realistic"), _core("qbot_realistic")
+    ca, cb, cc = _core("qbot_realistic"), _core("qbot_realistic"), _core("qbot_realistic")
     pa = FixedTimeWMRPolicy(core_env(ca), input_filter_tau=tau)
     pb = FixedTimeWMRPolicy(core_env(cb))
-    pa.backend = pb.backend = backend
+    pc = FixedTimeWMRPolicy(core_env(cc))  # filtered outside, observer NOT corrected
+    pa.backend = pb.backend = pc.backend = backend
     beta = 1.0 - np.exp(-ca.config.dt / tau)
-    oa, ob, prev = ca.observe(), cb.observe(), np.zeros((2, ca.n, 2))
+    oa, ob, oc = ca.observe(), cb.observe(), cc.observe()
+    prev, prev_c = np.zeros((2, ca.n, 2)), np.zeros((2, ca.n, 2))
+    gap = 0.0
     for k in range(60):
         a = pa.act(oa)
         b = pb.act(ob)
@@ -122,11 +125,13 @@ def test_observer_is_told_the_filtered_input(backend):
         b[..., :2] = bf
         prev = bf.copy()
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        c = pc.act(oc)
+        c[..., :2] = prev_c = prev_c + beta * (c[..., :2] - prev_c)
+        gap = max(gap, float(np.abs(c - a).max()))
         oa, *_ = ca.step(a)
         ob, *_ = cb.step(b)
-    # without the observer correction the law differs: the correction matters
-    pc = FixedTimeWMRPolicy(core_env(_core("qbot_realistic")))
-    assert pc.input_filter_tau == 0.0
+        oc, *_ = cc.step(c)
+    assert gap > 1e-3  # without telling the observer, the law acts differently
 
 
 # --------------------------------------------------------------------------- the command
