@@ -27,6 +27,8 @@ COMMANDS = {
     "robustness": "baselines.cli",
     "train": "agents.commands",
     "compare": "agents.commands",
+    "tune": "agents.commands",
+    "aggregate": "agents.commands",
     "convert-checkpoint": "agents.commands",
 }
 
