@@ -74,27 +74,16 @@ def family(name: str = "wmr") -> Family:
     raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
 
 
-def _config_fields(config_cls) -> set:
-    return {f.name for f in dataclasses.fields(config_cls) if f.init}
-
-
 def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
     """Env options of a named scenario — the ONE place the mapping lives.
 
     ``"ideal"``: the paper's assumptions, no extra option (the env default).
     ``"qbot_realistic"``: the non-ideal conditions (delayed/lossy links, switching
-    graphs, saturation, noise, mismatch) as ``scenario="qbot_realistic"``; it needs an
-    ftform_env whose config has a ``scenario`` option and fails with a clear message
-    otherwise.
+    graphs, saturation, noise, mismatch) as ``scenario="qbot_realistic"``.
     """
     if name == "ideal":
         return {}
     if name == "qbot_realistic":
-        if "scenario" not in _config_fields(family(env).config_cls):
-            raise ValueError(
-                "scenario 'qbot_realistic' needs the non-ideal conditions of the env (the 'scenario' option of "
-                "issue 4), which this ftform_env does not have yet; use --scenario ideal"
-            )
         return {"scenario": "qbot_realistic"}
     raise ValueError(f"scenario must be 'ideal' or 'qbot_realistic', got {name!r}")
 

@@ -1,4 +1,4 @@
-"""Interleaved benchmark runner shared by the issue-6 scripts.
+"""Interleaved benchmark runner shared by the speed benchmark scripts.
 
 ``run(cases, repeats)`` calls the cases A B C A B C … ``repeats`` times (after one
 untimed warm-up round), so machine noise (the other core's load, frequency changes)

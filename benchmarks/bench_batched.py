@@ -1,4 +1,4 @@
-"""Issue 6, target 2: the batched core ``WMRBatch`` (N = 3, default config, zero
+"""Speed target 2: the batched core ``WMRBatch`` (N = 3, default config, zero
 actions; observations, rewards and disturbances included, i.e. just ``core.step``) and
 the native ``VectorEnv`` vs VMAS ``simple_spread`` on CPU with 1 torch thread, agent-
 steps/s at the same number of envs, interleaved.

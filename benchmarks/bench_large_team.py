@@ -1,4 +1,4 @@
-"""Issue 6, target 4: per-agent step cost at N = 3 (the paper graph) vs N = 1024 (a
+"""Speed target 4: per-agent step cost at N = 3 (the paper graph) vs N = 1024 (a
 sparse random digraph, mean in-degree 3, spanning tree rooted at the leader:
 ``Topology.random(1024, seed=0, mean_in_degree=3)``), for the batched core at B = 1 and
 B = 16 and for the PettingZoo env (B = 1 of the core plus the dict conversion), with the

@@ -1,4 +1,4 @@
-"""Issue 6, targets 5 and 6, each in a fresh subprocess: resident memory (peak RSS,
+"""Speed targets 5 and 6, each in a fresh subprocess: resident memory (peak RSS,
 ``resource.getrusage(RUSAGE_SELF).ru_maxrss``) of a B = 65536, N = 3 ``WMRBatch`` after
 reset + 10 steps (and of the ``VectorEnv`` of the same size); ``import ftform_env`` wall
 time (with ``import gymnasium, pettingzoo``, its dependencies, as the in-run reference);

@@ -1,4 +1,4 @@
-"""Issue 6, target 1: one PettingZoo WMR env (N = 3, default config) vs Gymnasium's
+"""Speed target 1: one PettingZoo WMR env (N = 3, default config) vs Gymnasium's
 ``Pendulum-v1`` raw (``.unwrapped``) and MPE2 ``simple_spread_v3`` (3 agents, parallel
 API), env-steps/s, interleaved.
 

@@ -1,4 +1,4 @@
-"""Issue 6: cost of the batched core step vs batch size B (N = 3, paper graph) and vs team
+"""Cost of the batched core step vs batch size B (N = 3, paper graph) and vs team
 size N (B = 1; ``Topology.random(N, seed=0, mean_in_degree=3)`` for N > 3), for the
 compiled kernels (numba) and the NumPy reference, with VMAS ``simple_spread`` (CPU, 1
 torch thread) vs B as the peer when it is installed.  Interleaved runs, medians; saves a

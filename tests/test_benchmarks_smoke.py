@@ -1,4 +1,4 @@
-"""Smoke runs of the issue-6 benchmark scripts (``--smoke``: tiny sizes).
+"""Smoke runs of the speed benchmark scripts (``--smoke``: tiny sizes).
 
 Benchmarks are scripts, not timed tests: this only checks that each one runs, reports
 every expected row with positive finite numbers, and skips a peer's rows with the

@@ -194,7 +194,7 @@ def test_hmas_linear_settling_grows_with_scale():
 
 def test_message_beyond_message_bound_is_an_error_not_a_silent_clip():
     # The env clips messages to ±message_bound; the policy must refuse to run a protocol
-    # whose u + d̂ would be clipped (it used to degrade silently: 18 s instead of 10 s).
+    # whose u + d̂ would be clipped (a clipped message closes the loop with wrong values).
     with pytest.raises(ValueError, match=r"\|u \+ d̂\| = .* exceeds the env's message_bound"):
         _hmas_scaled_settling(FixedTimeHMASPolicy, (1e4,), message_bound=100.0, mode="jacobi")
     # the distributed mode sends leader estimates: bounded by the leader, not by the errors
