@@ -193,7 +193,7 @@ def test_seeds_reproduce_and_match_the_pettingzoo_env():
     np.testing.assert_array_equal(venv.core.observe(), first)
 
 
-def test_cost_reward_and_reward_scale():
+def test_cost_reward_is_negative_and_bad_reward_names_are_rejected():
     venv = adapter(teams=2, reward="cost", reward_scale=0.5)
     venv.seed(0)
     venv.reset()
@@ -246,3 +246,53 @@ def test_cost_reward_tracking_weight_scales_only_the_position_term():
     np.testing.assert_allclose(r1, -(pos + LAMBDA_ENERGY * (u**2).sum(-1)))  # first step: no deviation from the average
     with pytest.raises(ValueError, match="tracking_weight"):
         CostReward(1, 3, 2, 0.01, 20.0, tracking_weight=0.0)
+
+
+@pytest.mark.parametrize("reward", ["env", "cost"])
+def test_reward_scale_multiplies_every_reward(reward):
+    runs = []
+    for scale in (1.0, 0.37):
+        venv = adapter(teams=2, reward=reward, reward_scale=scale)
+        venv.seed(5)
+        venv.reset()
+        rng = np.random.default_rng(0)
+        runs.append([venv.step(rng.uniform(-1, 1, (6, 2)).astype(np.float32))[1].astype(np.float64) for _ in range(8)])
+    one, scaled = np.asarray(runs[0]), np.asarray(runs[1])
+    assert np.abs(one).min() > 1e-3
+    np.testing.assert_allclose(scaled, 0.37 * one, rtol=1e-6)
+
+
+def test_cost_reward_rows_are_the_cost_density_of_the_step():
+    """First step after a reset (the moving average starts at u): r = −s·(‖P_i‖ + λ‖u_i‖²)."""
+    venv = adapter(teams=2, reward="cost", reward_scale=0.5)
+    venv.seed(2)
+    venv.reset()
+    a_res = np.random.default_rng(1).uniform(-1, 1, (6, 2)).astype(np.float32)
+    _, rew, _, infos = venv.step(a_res)
+    act = venv.controller.last["action"]
+    u = np.clip(act[..., :2], -1, 1) * np.array([10.0, 5.0])
+    fe = venv.core.formation_error()
+    pos = np.hypot(fe[..., 0], fe[..., 1])
+    want = -0.5 * (pos + 0.13 * (u**2).sum(-1))
+    np.testing.assert_allclose(rew, want.reshape(-1), rtol=1e-6)
+    np.testing.assert_allclose(np.stack([i["a_res"] for i in infos]), a_res, rtol=0, atol=0)
+
+
+def test_hmas_adapter_rewards_are_the_env_rewards_of_the_final_action():
+    kw = dict(order=2, dim=2, message_dim=2, max_cycles=20)
+    venv = FormationVecEnv(kw, teams=2, env="hmas", reward="env", reward_scale=2.0)
+    venv.seed(0)
+    venv.reset()
+    c = venv.core.config
+    rng = np.random.default_rng(3)
+    for k in range(10):
+        a_res = rng.uniform(-1, 1, (6, 2)).astype(np.float32)
+        _, rew, done, infos = venv.step(a_res)
+        act = venv.controller.last["action"]
+        base = np.stack([i["a_base"] for i in infos]).reshape(2, 3, 2)
+        np.testing.assert_array_equal(act[..., :2], np.clip(base + 0.3 * np.clip(a_res.astype(np.float64).reshape(2, 3, 2), -1, 1), -1, 1))
+        e = venv.core.formation_error()  # (B, N, m, dim), against the analytic leader
+        want = -(c.w_position * np.linalg.norm(e[:, :, 0], axis=-1) + c.w_derivatives * np.linalg.norm(e[:, :, 1], axis=-1)
+                 + c.w_effort * (np.clip(act[..., :2], -1, 1) ** 2).sum(-1))
+        np.testing.assert_allclose(rew, 2.0 * want.reshape(-1), rtol=1e-6)
+        assert not done.any()

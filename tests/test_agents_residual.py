@@ -207,3 +207,59 @@ def test_importing_agents_and_ftform_env_stays_light():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+class _StubBaseline:
+    """A baseline with a prescribed action (inputs and messages) and a record of what
+    its observer is told."""
+
+    def __init__(self, base):
+        self.base = np.asarray(base, dtype=np.float64)
+        self.last = {"s": np.zeros(self.base.shape[:2] + (2,)), "d_hat": np.zeros(self.base.shape[:2] + (2,))}
+        self.applied = []
+
+    def reset(self, ids=None):
+        pass
+
+    def act(self, obs):
+        return self.base.copy()
+
+    def observe_applied(self, a_final):
+        self.applied.append(np.array(a_final, copy=True))
+
+
+def test_combine_clips_scales_by_alpha_exactly_and_leaves_messages_alone():
+    core = make_core(DEFAULT_ENV, 2)
+    core.reset(None, [spawn_streams(s) for s in (0, 1)])
+    I = core.input_dim
+    base = np.zeros((2, core.n, core.action_dim))
+    base[..., 0] = [[0.95, -0.2, 0.1], [-0.9, 0.0, 0.6]]
+    base[..., 1] = [[0.1, 0.8, -0.97], [0.3, -0.5, 0.0]]
+    base[..., I:] = np.arange(2 * core.n * (core.action_dim - I)).reshape(2, core.n, -1) * 1.5 - 4.0  # messages, beyond ±1
+    stub = _StubBaseline(base)
+    alpha = np.array([0.2, 0.7])
+    c = ResidualController(core_env(core), alpha=alpha, baseline=stub)
+    c.observe(core.observe())
+    a_res = np.zeros((2, core.n, I))
+    a_res[..., 0] = [[0.5, -1.0, 3.0], [-0.5, 0.25, 1.0]]  # 3.0: outside [−1, 1], taken as 1
+    a_res[..., 1] = [[1.0, 0.5, -0.5], [-2.0, 0.75, -0.125]]
+    act = c.combine(a_res)
+    res = np.clip(a_res, -1.0, 1.0)
+    want = np.clip(base[..., :I] + alpha * res, -1.0, 1.0)
+    np.testing.assert_array_equal(act[..., :I], want)
+    assert act[0, 0, 0] == 1.0 and act[0, 2, 1] == -1.0 and act[1, 0, 0] == -1.0  # clipped: 0.95 + 0.1, −0.97 − 0.35, −0.9 − 0.1
+    assert act[0, 2, 0] == base[0, 2, 0] + 0.2  # the out-of-range residual counts as 1
+    np.testing.assert_array_equal(act[..., I:], base[..., I:])  # messages untouched (not clipped, not scaled)
+    np.testing.assert_array_equal(c.last["a_res"], res)
+    np.testing.assert_array_equal(c.last["a_base"], base[..., :I])
+    np.testing.assert_array_equal(stub.applied[-1], want)  # the observer hears the final input
+    # exact α scaling where nothing clips: the step from the base is α·a_res
+    unclipped = np.abs(base[..., :I] + alpha * res) < 1
+    np.testing.assert_allclose((act[..., :I] - base[..., :I])[unclipped], (alpha * res)[unclipped], rtol=1e-12, atol=1e-15)
+    # the previous final input is fed back in the next residual observation
+    r = c.observe(core.observe())
+    np.testing.assert_array_equal(r[..., -I:], want.astype(np.float32))
+    # α = 0: the baseline's action, bit for bit, whatever the residual
+    c0 = ResidualController(core_env(core), alpha=0.0, baseline=_StubBaseline(base))
+    c0.observe(core.observe())
+    np.testing.assert_array_equal(c0.combine(np.full((2, core.n, I), 5.0)), base)

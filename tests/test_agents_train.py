@@ -14,7 +14,7 @@ from ftform_env import wmr_formation_v0
 from agents.cli import main
 from agents.common import DEFAULT_ENV
 from agents.loading import CheckpointError, load_agent, predictor, read_metadata, save_agent
-from agents.metrics import LAMBDA_ENERGY, MU_CHATTER, comparison_cost
+from agents.metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 from agents.residual import ResidualAgent
 
 torch.set_num_threads(1)
@@ -57,7 +57,17 @@ def test_train_smoke_writes_best_last_config(algo, tmp_path, ppo_run):
     assert hist[0]["timesteps"] == 0 and len(hist) >= 3
     # the untrained residual is the baseline: its evaluation is the baseline's, bit for bit
     assert hist[0]["cost"] == cfg["baseline_eval_cost"]
-    assert cfg["best_eval"]["cost"] <= cfg["baseline_eval_cost"]
+    # best.zip is the checkpoint of the lowest evaluation, and evaluating it again on the
+    # eval seeds gives that cost; every recorded cost is J of its own mean metrics
+    best = min(hist, key=lambda h: h["cost"])
+    assert cfg["best_eval"]["timesteps"] == best["timesteps"] and cfg["best_eval"]["cost"] == best["cost"]
+    for h in hist:
+        m = h["metrics"]
+        assert h["cost"] == pytest.approx(m["iae"] + 0.13 * m["energy"] + 3.8 * m["chattering"], rel=1e-12)
+    again = summarize(episode_metrics(rollout(lambda e: load_agent(out / "best.zip", e), cfg["env_kwargs"], cfg["eval_seeds"],
+                                              trajectory_team=None)))
+    assert again["cost"]["mean"] == pytest.approx(cfg["best_eval"]["cost"], rel=1e-9)
+    assert read_metadata(out / "best.zip")["eval_cost"] == cfg["best_eval"]["cost"]
     meta = read_metadata(out / "best.zip")
     assert meta["algo"] == algo and meta["n_agents"] == 3 and meta["env_kwargs"] == cfg["env_kwargs"]
 
@@ -175,7 +185,8 @@ def test_compare_smoke(tmp_path, ppo_run):
     assert doc["cost"]["lambda"] == LAMBDA_ENERGY and doc["cost"]["mu"] == MU_CHATTER
     for pol in doc["policies"].values():
         for ep in pol["episodes"]:
-            assert ep["cost"] == pytest.approx(comparison_cost(ep))
+            assert ep["cost"] == pytest.approx(ep["iae"] + 0.13 * ep["energy"] + 3.8 * ep["chattering"], rel=1e-12)
+            assert ep["iae"] > 0 and ep["energy"] > 0 and ep["chattering"] > 0
             assert ep["diverged"] == 0.0
     md = (out / "compare.md").read_text()
     assert "| fixed-time |" in md and "**Verdict.** ideal:" in md
