@@ -413,3 +413,71 @@ def test_a_single_follower_without_edges_works(mod, scenario):
         obs, *_ = env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})
     row = obs["follower_0"]
     assert np.all(np.isfinite(row)) and not np.any(row[lay["neighbors"]])  # the empty slot stays zero
+
+
+# ---------------------------------------------------------------- each field alone
+from ftform_env.conditions import ActuatorConfig, MismatchConfig, SensingConfig  # noqa: E402
+
+
+@pytest.mark.parametrize("cls,field,value", [
+    (LinkConfig, "delay", 1), (LinkConfig, "max_delay", 1), (LinkConfig, "loss", 0.1), (LinkConfig, "burst_enter", 0.1),
+    (ActuatorConfig, "lag", 0.05), (ActuatorConfig, "saturation", 3.0), (ActuatorConfig, "max_wheel_speed", 0.7),
+    (SensingConfig, "noise_std", 1e-3), (SensingConfig, "bias_std", 1e-3),
+    (SensingConfig, "noise_std", (0, 0, 0, 0, 1e-3)), (SensingConfig, "bias_std", (0, 0, 1e-3, 0, 0)),
+    (MismatchConfig, "gain_error", 0.1), (MismatchConfig, "disturbance_scale", 1.5), (MismatchConfig, "disturbance_scale", 0.0),
+])
+def test_each_field_alone_makes_the_condition_non_ideal(cls, field, value):
+    assert cls().ideal
+    assert not cls(**{field: value}).ideal
+
+
+@pytest.mark.parametrize("cls,field,value", [
+    (LinkConfig, "burst_exit", 0.5), (LinkConfig, "burst_loss", 0.5),  # inert without burst_enter
+    (ActuatorConfig, "wheel_base", 0.3),  # only matters with a wheel-speed limit
+])
+def test_inert_fields_alone_keep_the_condition_ideal(cls, field, value):
+    assert cls(**{field: value}).ideal
+
+
+@pytest.mark.parametrize("name,opts", [
+    ("links", dict(links=dict(delay=1))),
+    ("links", dict(links=dict(max_delay=2))),
+    ("links", dict(links=dict(loss=0.3))),
+    ("links", dict(links=dict(burst_enter=0.2, burst_exit=0.3))),  # burst-only loss: loss = 0 in the good state
+    ("leader_link", dict(leader_link=dict(burst_enter=0.2, burst_exit=0.3))),
+    ("actuators", dict(actuators=dict(lag=0.05))),
+    ("actuators", dict(actuators=dict(saturation=1.0))),
+    ("actuators", dict(actuators=dict(max_wheel_speed=0.05))),
+    ("sensing", dict(sensing=dict(noise_std=1e-3))),
+    ("sensing", dict(sensing=dict(bias_std=1e-2))),
+    ("mismatch", dict(mismatch=dict(gain_error=0.2))),
+    ("mismatch", dict(mismatch=dict(disturbance_scale=2.0))),
+])
+@pytest.mark.filterwarnings("ignore:actuators")
+def test_each_field_alone_changes_the_rollout(name, opts):
+    ideal, _ = _rollout(wmr_formation_v0.parallel_env(message_dim=2, max_cycles=80), 60)
+    other, infos = _rollout(wmr_formation_v0.parallel_env(message_dim=2, max_cycles=80, **opts), 60)
+    assert not np.array_equal(ideal, other), name
+    if name in ("links", "leader_link"):
+        env = wmr_formation_v0.parallel_env(message_dim=2, **opts)
+        chan = env.core.links if name == "links" else env.core.leader_channel
+        assert not chan.ideal
+
+
+@pytest.mark.parametrize("leader", [False, True])
+def test_burst_only_loss_loses_messages_in_bursts(leader):
+    key = "leader_link" if leader else "links"
+    env = wmr_formation_v0.parallel_env(message_dim=2, max_cycles=400, **{key: dict(burst_enter=0.05, burst_exit=0.2)})
+    env.reset(seed=0)
+    chan = env.core.leader_channel if leader else env.core.links
+    assert not chan.ideal
+    ages = []
+    for _ in range(300):
+        env.step({a: np.zeros(4) for a in env.agents})
+        ages.append(chan.age[0].copy())
+    ages = np.asarray(ages)
+    assert ages.max() >= 3  # a burst of lost messages (all messages of the bad state lost)
+    assert (ages == 0).mean() > 0.5  # and most of the time in the good state, no loss
+    # ages grow by one per step while a burst lasts, and fall back to 0 on delivery
+    step = np.diff(ages, axis=0)
+    assert np.all((step == 1) | (ages[1:] == 0))
