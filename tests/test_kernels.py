@@ -123,6 +123,26 @@ def test_hmas_compiled_equals_reference(options, B):
     _rollout_compare(HMASBatch, options, B)
 
 
+@pytest.mark.parametrize("options", [
+    dict(reference="varying", disturbance="multisine", substeps=2, message_dim=2),
+    dict(reference="varying", disturbance="smooth_random", substeps=3, message_dim=1),
+    dict(reference="circle", disturbance="constant", message_dim=2),
+    dict(reference="varying", scenario="qbot_realistic", message_dim=2),
+], ids=["varying-multisine", "varying-smooth-sub3", "circle-constant", "varying-qbot"])
+def test_wmr_lane_path_compiled_equals_reference(options):
+    """B = 16 teams × 3 followers = 48 lanes ≥ SMALL_LANES: the structure-of-arrays kernels
+    (B = 1 and 5 above take the per-lane scalar forms)."""
+    from ftform_env.kernels_numba import SMALL_LANES
+
+    assert 16 * 3 >= SMALL_LANES > 5 * 3
+    _rollout_compare(WMRBatch, options, 16, steps=120)
+
+
+@pytest.mark.parametrize("options", [dict(message_dim=2), dict(order=2, dim=3, disturbance="smooth_random", message_dim=1)])
+def test_hmas_lane_path_compiled_equals_reference(options):
+    _rollout_compare(HMASBatch, options, 16, steps=120)
+
+
 def test_divergence_and_truncation_agree():
     # a tight divergence radius and a short episode exercise terminated/truncated
     opts = dict(divergence_radius=0.3, max_cycles=120, message_dim=2)

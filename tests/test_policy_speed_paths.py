@@ -17,6 +17,7 @@ from baselines.policies import (
     LinearConsensusWMRPolicy,
 )
 from ftform_env import hmas_formation_v0, kernels, wmr_formation_v0
+from ftform_env.simulation import spawn_streams
 
 pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba not importable")
 
@@ -69,6 +70,12 @@ WMR_CASES = [
     pytest.param(LinearConsensusWMRPolicy, dict(observer=False, mode="centralized"), dict(message_dim=2), id="linear-centralized"),
     pytest.param(FixedTimeWMRPolicy, dict(), dict(scenario="qbot_realistic", message_dim=2), id="qbot-switching"),
     pytest.param(FixedTimeWMRPolicy, dict(), dict(message_dim=4), id="message_dim-4"),
+    # a time-varying leader (ω̇0, v̇0 ≠ 0): the terms of the transformation that vanish on a circle
+    pytest.param(FixedTimeWMRPolicy, dict(), dict(reference="varying", message_dim=2), id="varying-distributed"),
+    pytest.param(FixedTimeWMRPolicy, dict(mode="centralized"), dict(reference="varying", message_dim=2), id="varying-centralized"),
+    pytest.param(FixedTimeWMRPolicy, dict(), dict(reference="varying", scenario="qbot_realistic", message_dim=2),
+                 id="varying-qbot"),
+    pytest.param(LinearConsensusWMRPolicy, dict(), dict(reference="varying", message_dim=2), id="varying-linear"),
 ]
 
 
@@ -78,6 +85,75 @@ def test_wmr_fast_path_matches_reference(cls, pkw, ekw, B):
     worst = _pair(lambda b: wmr_formation_v0.vector_env(b, max_cycles=150, **ekw),
                   lambda env: cls(env, **pkw), B, STEPS, WMR_KEYS)
     assert worst < 1e-12
+
+
+@pytest.mark.parametrize("pkw,ekw", [
+    (dict(), dict(reference="varying", message_dim=2)),
+    (dict(mode="centralized"), dict(reference="varying", message_dim=2)),
+    (dict(), dict(message_dim=2)),
+], ids=["varying-distributed", "varying-centralized", "circle-distributed"])
+def test_wmr_fast_path_matches_reference_on_16_teams(pkw, ekw):
+    """16 teams × 3 followers = 48 agents: the batch kernels' lane (SoA) path."""
+    worst = _pair(lambda b: wmr_formation_v0.vector_env(b, max_cycles=150, **ekw),
+                  lambda env: FixedTimeWMRPolicy(env, **pkw), 16, 120, WMR_KEYS)
+    assert worst < 1e-12
+
+
+def _kanayama_transform(obs):
+    """x1..x5 of the corrected transformation (19), written from the definitions:
+    Kanayama errors [x_e, y_e] = R(θ_i)ᵀ(p0 + δ_i − p_i), θ_e = θ0 − θ_i, and
+    x1 = θ_e, x2 = ω0 − ω_i, x3 = y_e, x4 = −ω0 x_e,
+    x5 = −ω0² x3 + ω0 (v_i − v0) + (ω̇0/ω0) x4."""
+    P, dth, w, v = obs[..., 0:2], obs[..., 2], obs[..., 3], obs[..., 4]
+    c0, s0, w0, dw0, v0 = obs[..., 5], obs[..., 6], obs[..., 7], obs[..., 8], obs[..., 10]
+    th0 = np.arctan2(s0, c0)
+    th = th0 + dth
+    xe = -(np.cos(th) * P[..., 0] + np.sin(th) * P[..., 1])
+    ye = -(-np.sin(th) * P[..., 0] + np.cos(th) * P[..., 1])
+    x1, x2, x3, x4 = -dth, w0 - w, ye, -w0 * xe
+    x5 = -w0**2 * x3 + w0 * (v - v0) + (dw0 / w0) * x4
+    return np.stack([x1, x2, x3, x4, x5], axis=-1)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("mode", ["distributed", "centralized"])
+def test_wmr_transformed_state_is_the_corrected_transformation(backend, mode):
+    env = wmr_formation_v0.vector_env(3, reference="varying", message_dim=2, max_cycles=300)
+    policy = FixedTimeWMRPolicy(env, mode=mode)
+    policy.backend = backend
+    obs, _ = env.reset(seed=1)
+    policy.reset(seed=0)
+    shape = (3, env.core.n, env.core.obs_dim)
+    obs = obs.reshape(shape).astype(np.float64)
+    seen_dw0 = 0.0
+    for _ in range(200):
+        act = policy.act(obs)
+        np.testing.assert_allclose(policy.last["xs"], _kanayama_transform(obs), rtol=1e-9, atol=1e-9)
+        seen_dw0 = max(seen_dw0, float(np.abs(obs[..., 8]).max()))
+        o, *_ = env.step(act.reshape(3, -1))
+        obs = o.reshape(shape).astype(np.float64)
+    assert seen_dw0 > 0.03  # ω̇0 really is non-zero
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("reference", ["circle", "varying"])
+def test_wmr_closed_loop_error_is_tight_on_both_backends(backend, reference):
+    """Max |x_e|, |y_e|, |θ_e| over 10–12 s of the distributed fixed-time baseline."""
+    env = wmr_formation_v0.vector_env(3, reference=reference, message_dim=2, max_cycles=1200)
+    policy = FixedTimeWMRPolicy(env)
+    policy.backend = backend
+    core = env.core
+    core.reset(None, [spawn_streams(s) for s in (0, 1, 2)])
+    policy.reset()
+    obs = core.observe()
+    late = 0.0
+    for k in range(1200):
+        obs, _, term, _, info = core.step(policy.act(obs.astype(np.float64)))
+        assert not term.any()
+        if k >= 1000:
+            late = max(late, float(np.abs(info["tracking_error"]).max()))
+    # measured (both backends): 4.1e-4 varying, 3.8e-4 circle
+    assert late < 2e-3, late
 
 
 def test_qbot_schedule_switches():
