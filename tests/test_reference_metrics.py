@@ -30,6 +30,8 @@ def _synthetic():
     pos = np.zeros((2, T + 1, N))
     # episode 0: agent 0 error 0.5 until step 10, then 0.004; agent 1 0.002 throughout
     pos[0, :, 0] = np.where(np.arange(T + 1) <= 10, 0.5, 0.004)
+    pos[0, 24:, 0] = 0.001 * np.arange(1, 8)  # the residual window (last 7 samples), each value distinct
+    pos[0, 23, 0] = 0.009  # just before the window
     pos[0, :, 1] = 0.002
     # episode 1: agent 1 stays at 0.02 (never settles); agent 0 zero
     pos[1, :, 1] = 0.02
@@ -45,6 +47,7 @@ def _synthetic():
     a[0, :5, 1, 0] = 1.0  # saturated for 5 steps (one input of one agent)
     a[0, 5:8, 0, 1] = -0.9995  # 3 more steps, |a| ≥ 0.999
     a[0, 8:10, 0, 0] = 0.998  # below the level
+    a[0, 10, 1, 1] = 0.999  # exactly the level: saturated
     a[1, ::3, 0, 1] = -1.0  # 10 of 30 steps
     return dict(t=t, pos_err=pos, u=u, a=a, diverged=np.array([False, True]), dt=np.array(DT), seeds=np.array([11, 12])), amps
 
@@ -53,8 +56,9 @@ def test_every_metric_by_hand():
     r, amps = _synthetic()
     m0, m1 = episode_metrics(r)
     horizon = T * DT
-    # IAE: steps 1..10 at (0.5 + 0.002)/2, steps 11..30 at (0.004 + 0.002)/2
-    assert m0["iae"] == pytest.approx((10 * 0.251 + 20 * 0.003) * DT, rel=1e-12)
+    # IAE: steps 1..10 at (0.5 + 0.002)/2, steps 11..23 at (0.004 + 0.002)/2 (23: 0.009), 24..30 at (k/1000 + 0.002)/2
+    late = 0.001 * np.arange(1, 8)
+    assert m0["iae"] == pytest.approx((10 * 0.251 + 12 * 0.003 + 0.0055 + np.sum((late + 0.002) / 2)) * DT, rel=1e-12)
     assert m1["iae"] == pytest.approx(30 * 0.01 * DT, rel=1e-12)
     # energy: episode 1 is constant: mean_i ‖u_i‖² = (5 + 9) / 2 = 7 per step
     assert m1["energy"] == pytest.approx(7.0 * T * DT, rel=1e-12)
@@ -64,11 +68,11 @@ def test_every_metric_by_hand():
     # chattering: ramp + A(−1)^k minus its 3-sample centred mean is (4A/3)(−1)^k: RMS 4A/3
     assert m0["chattering"] == pytest.approx(np.mean(4 * amps / 3), rel=1e-9)
     assert m1["chattering"] == pytest.approx(0.0, abs=1e-12)
-    # settling: last sample above 0.01 m is index 10, so t[11]; episode 1 never settles
+    # settling: last sample above 0.01 m is index 10 (index 23 is 0.009), so t[11]; episode 1 never settles
     assert m0["settling_time_s"] == pytest.approx(11 * DT, rel=1e-12) and m0["settled"] == 1.0
     assert m1["settling_time_s"] == pytest.approx(horizon, rel=1e-12) and m1["settled"] == 0.0
     # residual: the window is 20 % of 2 s = 0.4 s = the last 7 samples (t ≥ t_end − 0.4)
-    assert m0["residual_error_m"] == pytest.approx(math.sqrt((0.004**2 + 0.002**2) / 2), rel=1e-12)
+    assert m0["residual_error_m"] == pytest.approx(math.sqrt((np.sum(late**2) + 7 * 0.002**2) / 14), rel=1e-12)
     assert m1["residual_error_m"] == pytest.approx(math.sqrt(0.02**2 / 2), rel=1e-12)
     # total variation: each step changes u_ic by 0.05 ± 2A; summed over components, mean over agents, per s
     tv = 0.0
@@ -77,8 +81,8 @@ def test_every_metric_by_hand():
             tv += np.abs(np.diff(1.0 + 0.05 * k + amps[i, c] * (-1.0) ** k)).sum()
     assert m0["total_variation"] == pytest.approx(tv / N / horizon, rel=1e-12)
     assert m1["total_variation"] == 0.0
-    # saturation: 5 + 3 of 30 steps; 10 of 30
-    assert m0["saturation_fraction"] == pytest.approx(8 / 30, rel=1e-12)
+    # saturation: 5 + 3 + 1 of 30 steps; 10 of 30
+    assert m0["saturation_fraction"] == pytest.approx(9 / 30, rel=1e-12)
     assert m1["saturation_fraction"] == pytest.approx(10 / 30, rel=1e-12)
     assert m0["diverged"] == 0.0 and m1["diverged"] == 1.0
     assert (m0["seed"], m1["seed"]) == (11, 12)
@@ -183,3 +187,110 @@ def test_rollout_records_errors_and_inputs_and_holds_a_diverged_team():
     m = episode_metrics(r)[0]
     assert m["diverged"] == 1.0 and m["saturation_fraction"] == pytest.approx(stop / 80)
     np.testing.assert_allclose(r["t"], np.arange(81) * 0.01)
+
+
+def test_one_and_two_step_episodes():
+    """T = 1: no chattering and no variation; T = 2: one input change (window 1 sample)."""
+    one = dict(t=np.array([0.0, 0.5]), pos_err=np.full((1, 2, 1), 0.2), u=np.array([[[[1.0, 2.0]]]]),
+               a=np.zeros((1, 1, 1, 2)), diverged=np.array([False]), dt=np.array(0.5))
+    (m,) = episode_metrics(one)
+    assert m["chattering"] == 0.0 and m["total_variation"] == 0.0
+    assert m["energy"] == pytest.approx(5.0 * 0.5) and m["iae"] == pytest.approx(0.1)
+    two = dict(t=np.array([0.0, 0.5, 1.0]), pos_err=np.zeros((1, 3, 1)), u=np.array([[[[1.0, 2.0]]], [[[4.0, 0.0]]]])[None, :, 0],
+               a=np.zeros((1, 2, 1, 2)), diverged=np.array([False]), dt=np.array(0.5))
+    (m,) = episode_metrics(two)
+    assert m["total_variation"] == pytest.approx((3.0 + 2.0) / 1.0)  # |Δu| summed over components, per second
+    assert m["chattering"] == 0.0  # a 1-sample average is the signal itself
+
+
+def test_cost_reward_per_agent_deviation_and_partial_reset():
+    dt, horizon, tau = 0.01, 20.0, 0.1
+    beta = 1 - math.exp(-dt / tau)
+    kappa = 3.8 / (2 * 0.110 * horizon)
+    rew = CostReward(2, 2, 2, dt, horizon, tau=tau)
+    u0 = np.array([[[1.0, 0.0], [0.0, 2.0]], [[-1.0, 1.0], [3.0, 3.0]]])
+    u1 = np.array([[[2.0, 0.0], [0.0, -2.0]], [[-1.0, 1.0], [0.0, 3.0]]])
+    zero = np.zeros((2, 2))
+    rew(zero, u0)
+    ema = u0 + beta * (u1 - u0)
+    want = -(0.13 * (u1**2).sum(-1) + kappa * ((u1 - ema) ** 2).mean(-1))  # per agent, per team
+    np.testing.assert_allclose(rew(zero, u1), want, rtol=1e-12)
+    rew.reset(ids=[1])  # team 1 restarts its average from its next input; team 0 goes on
+    ema0 = ema[0] + beta * (u0[0] - ema[0])
+    got = rew(zero, u0)
+    np.testing.assert_allclose(got[0], -(0.13 * (u0[0] ** 2).sum(-1) + kappa * ((u0[0] - ema0) ** 2).mean(-1)), rtol=1e-12)
+    np.testing.assert_allclose(got[1], -0.13 * (u0[1] ** 2).sum(-1), rtol=1e-12)
+
+
+class _Counter:
+    """Team 0 drives straight out at full linear acceleration (it diverges); the other
+    teams follow a stateful open-loop schedule that restarts on reset(ids)."""
+
+    def __init__(self, env):
+        self.core = env.core
+        self.k = np.zeros(self.core.batch, dtype=np.int64)
+
+    def reset(self, ids=None):
+        if ids is None:
+            self.k[:] = 0
+        else:
+            self.k[np.asarray(ids)] = 0
+
+    def act(self, obs):
+        a = np.zeros(obs.shape[:2] + (self.core.action_dim,))
+        a[..., 0] = -1.7  # clipped to −1
+        a[..., 1] = 0.05 * np.sin(0.3 * self.k)[:, None]
+        a[0, :, 1] = 1.0
+        self.k += 1
+        return a
+
+
+def test_rollout_trajectories_steps_and_a_divergence_that_leaves_the_others_alone():
+    kw = dict(divergence_radius=0.6, max_cycles=120)
+    r = rollout(_Counter, kw, [5, 6], steps=90)
+    assert r["pos_err"].shape == (2, 91, 3) and r["u"].shape == (2, 90, 3, 2)
+    np.testing.assert_array_equal(r["seeds"], [5, 6])
+    assert r["diverged"].tolist() == [True, False] and r["diverged_step"][1] == 90
+    np.testing.assert_array_equal(r["a"][1, :, :, 0], -1.0)  # clipped below at −1
+    # team 1 is the same as when it runs alone (team 0's divergence and reset did not touch it)
+    alone = rollout(lambda e: _Shifted(e), kw, [6], steps=90)
+    np.testing.assert_array_equal(r["pos_err"][1], alone["pos_err"][0])
+    np.testing.assert_array_equal(r["u"][1], alone["u"][0])
+    # trajectories of team 0 (the default): positions and slots p0 + δ_i, until its divergence
+    from ftform_env.config import WMRConfig
+    from ftform_env.simulation import spawn_streams
+    from ftform_env.wmr import WMRBatch
+
+    core = WMRBatch(WMRConfig.from_options(**kw), batch=1)
+    core.reset(None, [spawn_streams(5)])
+    assert r["xy"].shape == (91, 3, 2) and r["slots"].shape == (91, 3, 2)
+    pol = _Counter(type("E", (), {"core": core})())
+    for k in range(int(r["diverged_step"][0])):
+        np.testing.assert_allclose(r["xy"][k], core.x[0, :, :2], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r["slots"][k], core.leader[0, :2] + core.offsets, rtol=0, atol=1e-12)
+        core.step(pol.act(core.observe().astype(np.float64)))
+    # another team's trajectory, and none
+    r1 = rollout(_Counter, kw, [5, 6], steps=20, trajectory_team=1)
+    rr = rollout(_Counter, kw, [6], steps=20)
+    assert not np.array_equal(r1["xy"], rollout(_Counter, kw, [5, 6], steps=20)["xy"])
+    assert r1["xy"].shape == (21, 3, 2)
+    for team in (None, 2, -1):
+        assert "xy" not in rollout(_Counter, kw, [5, 6], steps=5, trajectory_team=team)
+    assert rr["pos_err"].shape == (1, 21, 3)
+    hm = rollout(lambda e: _Const(e, 0.0), dict(max_cycles=10), [0], env="hmas", steps=5)
+    assert "xy" not in hm and "slots" not in hm
+    for bad in (0, 121):
+        with pytest.raises(ValueError, match="steps must be in 1"):
+            rollout(_Counter, kw, [5], steps=bad)
+    assert rollout(_Counter, kw, [5], steps=1)["u"].shape == (1, 1, 3, 2)
+
+
+class _Shifted(_Counter):
+    """_Counter as team 1 sees it, on a batch of one."""
+
+    def act(self, obs):
+        a = np.zeros(obs.shape[:2] + (self.core.action_dim,))
+        a[..., 0] = -1.7
+        a[..., 1] = 0.05 * np.sin(0.3 * self.k)[:, None]
+        self.k += 1
+        return a
