@@ -1,11 +1,8 @@
 """Determinism, locality, integration accuracy and bad input of the formation envs."""
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from ftform_env import Topology, hmas_formation_v0, wmr_formation_v0
-from ftform_env.dynamics import hmas_rhs, leader_rhs, wmr_rhs
-from ftform_env.references import VaryingReference
 
 
 def _rollout(env, seed, steps, action_seed=123):
@@ -106,44 +103,7 @@ def test_unpinned_hmas_follower_does_not_see_leader():
     assert np.all(obs["follower_2"][lay["leader"]] == 0) and np.all(obs["follower_2"][lay["leader_input"]] == 0)
 
 
-# ----------------------------------------------------------------------------- accuracy
-def test_wmr_integration_matches_solve_ivp():
-    env = wmr_formation_v0.parallel_env(reference=VaryingReference(), max_cycles=1000)
-    env.reset(seed=4)
-    core = env.core
-    a = np.array([[0.05, 0.02], [-0.03, 0.01], [0.02, -0.01]])
-    u = a * core.input_scale()
-    y0 = np.concatenate([core.x[0].ravel(), core.leader[0]])
-
-    def f(t, y):
-        x, lead = y[:15].reshape(1, 3, 5), y[15:].reshape(1, 3)
-        r = core.reference.rates(np.array([t]))
-        d = core.disturbance.evaluate(core._dist, np.array([t]))
-        return np.concatenate([wmr_rhs(x, u[None], d).ravel(), leader_rhs(lead, r["omega0"], r["v0"]).ravel()])
-
-    sol = solve_ivp(f, (0, 10.0), y0, rtol=1e-10, atol=1e-12, method="DOP853")
-    for _ in range(1000):
-        env.step({ag: a[i] for i, ag in enumerate(env.possible_agents)})
-    got = np.concatenate([core.x[0].ravel(), core.leader[0]])
-    assert np.max(np.abs(got - sol.y[:, -1])) < 1e-6
-
-
-def test_hmas_integration_matches_solve_ivp():
-    env = hmas_formation_v0.parallel_env(order=3, dim=2, max_cycles=1000)
-    env.reset(seed=2)
-    core = env.core
-    a = np.array([[0.01, -0.02], [0.02, 0.0], [-0.01, 0.01]])
-    u = a * core.input_scale()
-    y0 = core.q[0].ravel().copy()
-
-    def f(t, y):
-        d = core.disturbance.evaluate(core._dist, np.array([t]))
-        return hmas_rhs(y.reshape(1, 3, 3, 2), u[None], d).ravel()
-
-    sol = solve_ivp(f, (0, 10.0), y0, rtol=1e-10, atol=1e-12, method="DOP853")
-    for _ in range(1000):
-        env.step({ag: a[i] for i, ag in enumerate(env.possible_agents)})
-    assert np.max(np.abs(core.q[0].ravel() - sol.y[:, -1])) < 1e-6
+# Integration accuracy against independent references: tests/test_reference_dynamics.py.
 
 
 # ----------------------------------------------------------------------------- bad input
