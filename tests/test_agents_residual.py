@@ -263,3 +263,197 @@ def test_combine_clips_scales_by_alpha_exactly_and_leaves_messages_alone():
     c0 = ResidualController(core_env(core), alpha=0.0, baseline=_StubBaseline(base))
     c0.observe(core.observe())
     np.testing.assert_array_equal(c0.combine(np.full((2, core.n, I), 5.0)), base)
+
+
+def _expected_scale(core, wmr):
+    """observation_scale written out from its documented rule, slice by slice."""
+    L, m = core.layout, core.message_dim
+    scale_in = np.asarray(core.input_scale(), dtype=np.float64)
+    own = np.array([0.25, 0.25, 0.6, 1.0, 0.5]) if wmr else np.ones(L["own"].stop - L["own"].start)
+    parts = [own]
+    if wmr:
+        parts += [np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0]), [1.0], [AGE]]  # reference, pinned, leader_age
+    else:
+        n_lead = L["leader"].stop - L["leader"].start
+        parts += [np.ones(n_lead), np.ones(L["leader_input"].stop - L["leader_input"].start), [1.0], [AGE]]
+    msg = np.array([scale_in[k % scale_in.size] for k in range(m)])
+    slot = np.concatenate([own, msg, [1.0, AGE]])
+    parts += [slot] * core.K
+    return np.concatenate([np.asarray(p, dtype=np.float64) for p in parts])
+
+
+AGE = 10.0
+
+
+@pytest.mark.parametrize("kind,kw", [
+    ("wmr", dict(DEFAULT_ENV)),
+    ("wmr", dict(DEFAULT_ENV, message_dim=3)),
+    ("wmr", dict(topology="ring", n_followers=4, message_dim=2)),
+    ("hmas", dict(order=2, dim=2, message_dim=2)),
+    ("hmas", dict(order=3, dim=1, message_dim=3)),
+])
+def test_observation_scale_is_the_documented_rule_for_every_slice(kind, kw):
+    core = make_core(kw, 1, kind)
+    want = _expected_scale(core, kind == "wmr")
+    got = observation_scale(core)
+    assert got.shape == (core.obs_dim,) == want.shape
+    np.testing.assert_array_equal(got, want)
+
+
+def test_controller_features_are_scaled_and_clipped_blocks():
+    core = make_core(DEFAULT_ENV, 2)
+    core.reset(None, [spawn_streams(s) for s in (0, 1)])
+    I, O = core.input_dim, core.obs_dim
+    base = np.zeros((2, core.n, core.action_dim))
+    base[..., :I] = 0.25
+    stub = _StubBaseline(base)
+    c = ResidualController(core_env(core), baseline=stub)
+    assert c.mode == "residual" and c.env_family == "wmr" and c.baseline is stub
+    kb = np.asarray(core.config.disturbance.bound(I))
+    np.testing.assert_array_equal(c.dhat_scale, kb)  # the declared bound k̄ (all > 0 here)
+    obs = core.observe().astype(np.float64)
+    obs[0, 0, 0] = 100.0  # 400 after scaling: clipped to +10
+    obs[0, 1, 1] = -100.0  # clipped to −10
+    s = np.zeros((2, core.n, 2))
+    s[0, 0] = [0.05, -3.0]  # 0.5 and −30 → −10
+    s[1, 2] = [2.0, 0.01]
+    d = np.zeros((2, core.n, 2))
+    d[0, 1] = [0.15, -0.15]
+    d[1, 0] = [9.0, -9.0]
+    stub.last = {"s": s, "d_hat": d}
+    r = c.observe(obs).astype(np.float64)
+    np.testing.assert_allclose(r[..., :O], np.clip(obs / _expected_scale(core, True), -10, 10), rtol=1e-6, atol=1e-6)
+    assert r[0, 0, 0] == 10.0 and r[0, 1, 1] == -10.0
+    np.testing.assert_array_equal(r[..., O:O + I], np.float32(0.25))
+    np.testing.assert_allclose(r[..., O + I:O + 2 * I], np.clip(s / 0.1, -10, 10), rtol=1e-6)
+    np.testing.assert_allclose(r[..., O + 2 * I:O + 3 * I], np.clip(d / kb, -10, 10), rtol=1e-6)
+    assert r[1, 0, O + 2 * I] == 10.0 and r[1, 0, O + 2 * I + 1] == -10.0
+    # a zero bound (no disturbance declared) divides by 1
+    quiet = make_core(dict(DEFAULT_ENV, disturbance="none"), 1)
+    np.testing.assert_array_equal(ResidualController(core_env(quiet), baseline=_StubBaseline(base[:1])).dhat_scale, [1.0, 1.0])
+    # bad shapes are named
+    for bad in (obs[0], obs[:, :2], obs[..., :-1]):
+        with pytest.raises(ValueError, match="observations must have shape"):
+            c.observe(bad)
+    with pytest.raises(RuntimeError, match="combine\\(\\) before observe\\(\\)"):
+        ResidualController(core_env(core), baseline=stub).combine(np.zeros((2, core.n, I)))
+
+
+def test_controller_reset_of_some_rows_and_shadow_copies():
+    core = make_core(DEFAULT_ENV, 3)
+    core.reset(None, [spawn_streams(s) for s in range(3)])
+    I = core.input_dim
+    c = ResidualController(core_env(core), alpha=0.5)
+    c.observe(core.observe())
+    act = c.combine(np.full((3, core.n, I), 0.4))
+    c.reset(ids=[1])
+    r = c.observe(core.observe())
+    np.testing.assert_array_equal(r[[0, 2], :, -I:], act[[0, 2], :, :I].astype(np.float32))  # kept
+    np.testing.assert_array_equal(r[1, :, -I:], 0.0)  # forgotten
+    c.combine(np.zeros((3, core.n, I)))
+    twin = c.shadow()
+    assert twin.core is c.core and twin.baseline is not c.baseline
+    o = core.observe()
+    np.testing.assert_array_equal(twin.observe(o), c.observe(o))  # the same state ...
+    before = c._prev.copy()
+    twin.combine(np.ones((3, core.n, I)))  # ... then evolving on its own
+    np.testing.assert_array_equal(c._prev, before)
+    assert not np.array_equal(twin._prev, before)
+    c.combine(np.zeros((3, core.n, I)))
+    c.reset()
+    np.testing.assert_array_equal(c.observe(o)[..., -I:], 0.0)
+
+
+def test_hmas_controller_builds_the_hmas_baseline():
+    from baselines.policies import FixedTimeHMASPolicy
+
+    core = make_core(dict(order=2, dim=2, message_dim=2), 2, "hmas")
+    core.reset(None, [spawn_streams(s) for s in (0, 1)])
+    c = ResidualController(core_env(core))
+    assert c.env_family == "hmas" and isinstance(c.baseline, FixedTimeHMASPolicy)
+    np.testing.assert_array_equal(c.input_scale, np.full(2, core.config.max_input))
+    r = c.observe(core.observe())
+    assert r.shape == (2, core.n, core.obs_dim + 8)
+    assert ResidualController(core_env(core), mode="pure").mode == "pure"
+
+
+def test_agent_act_calls_the_network_on_rows_and_records_everything():
+    env = pz_env(max_cycles=20)
+    seen = []
+
+    def net(rows):
+        seen.append(rows.copy())
+        return np.tile([[0.5, -0.25]], (rows.shape[0], 1))
+
+    agent = ResidualAgent(env, residual_fn=net, alpha=[0.2, 0.4], metadata={"k": 1})
+    assert agent.metadata == {"k": 1} and agent.agents == ["follower_0", "follower_1", "follower_2"]
+    assert agent.mode == "residual" and agent.n == 3 and agent.baseline is agent.controller.baseline
+    np.testing.assert_array_equal(agent.alpha, [0.2, 0.4])
+    obs, _ = env.reset(seed=0)
+    arr = np.stack([obs[k] for k in env.possible_agents])[None].repeat(2, axis=0)
+    act = agent.act(arr)
+    (rows,) = seen
+    assert rows.shape == (6, agent.controller.obs_dim) and rows.dtype == np.float32
+    base = agent.last["a_base"]
+    np.testing.assert_array_equal(act[..., :2], np.clip(base + np.array([0.2, 0.4]) * np.array([0.5, -0.25]), -1, 1))
+    np.testing.assert_array_equal(agent.last["a_res"], np.tile([0.5, -0.25], (2, 3, 1)))
+    np.testing.assert_array_equal(agent.last["u_applied"], act[..., :2] * np.array([10.0, 5.0]))
+    np.testing.assert_array_equal(agent.last["action"], act)
+    for k in ("d_hat", "s"):
+        np.testing.assert_array_equal(agent.last[k], agent.baseline.last[k])
+    pure = ResidualAgent(env, residual_fn=lambda r: np.full((r.shape[0], 2), 0.3), mode="pure")
+    a = pure.act(arr)
+    np.testing.assert_array_equal(a[..., :2], 0.3)
+    np.testing.assert_array_equal(pure.last["d_hat"], 0.0)
+    np.testing.assert_array_equal(pure.last["s"], 0.0)
+    assert pure.baseline is None and pure.last["u_applied"].shape == (2, 3, 2)
+    # reset(ids) forgets the previous input of those rows only
+    agent.reset(ids=[0])
+    r = agent.controller.observe(arr)
+    np.testing.assert_array_equal(r[0, :, -2:], 0.0)
+    np.testing.assert_array_equal(r[1, :, -2:], act[1, :, :2].astype(np.float32))
+
+
+def test_zero_init_head_on_ppo_and_sac_and_unknown_policies():
+    from stable_baselines3 import PPO, SAC
+
+    from agents.vec_adapter import FormationVecEnv
+
+    venv = FormationVecEnv(dict(DEFAULT_ENV, max_cycles=20), teams=1)
+    ppo = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, policy_kwargs=dict(net_arch=[8]), seed=0, device="cpu")
+    before = ppo.policy.log_std.detach().clone()
+    zero_init_residual_head(ppo)  # no log_std given: left alone
+    assert torch.all(ppo.policy.action_net.weight == 0) and torch.all(ppo.policy.action_net.bias == 0)
+    assert torch.equal(ppo.policy.log_std, before)
+    zero_init_residual_head(ppo, log_std_init=-1.5)
+    assert torch.all(ppo.policy.log_std == -1.5)
+    sac = SAC("MlpPolicy", venv, buffer_size=100, learning_starts=0, policy_kwargs=dict(net_arch=[8]), seed=0, device="cpu")
+    ls_before = [p.detach().clone() for p in sac.policy.actor.log_std.parameters()]
+    zero_init_residual_head(sac)
+    assert torch.all(sac.policy.actor.mu.weight == 0) and torch.all(sac.policy.actor.mu.bias == 0)
+    assert all(torch.equal(a, b) for a, b in zip(sac.policy.actor.log_std.parameters(), ls_before))
+    zero_init_residual_head(sac, log_std_init=-2.5)
+    assert torch.all(sac.policy.actor.log_std.weight == 0) and torch.all(sac.policy.actor.log_std.bias == -2.5)
+    from stable_baselines3 import TD3
+
+    td3 = TD3("MlpPolicy", venv, buffer_size=100, learning_starts=0, policy_kwargs=dict(net_arch=[8]), seed=0, device="cpu")
+    zero_init_residual_head(td3)
+    assert torch.all(td3.policy.actor.mu[0].weight == 0)
+    tgt = td3.policy.actor_target.state_dict()
+    for k, v in td3.policy.actor.state_dict().items():
+        assert torch.equal(tgt[k], v), k
+
+    class Odd:
+        policy = torch.nn.Linear(2, 2)
+
+    with pytest.raises(TypeError, match="residual head of Linear"):
+        zero_init_residual_head(Odd())
+
+
+def test_alpha_vector_is_float_per_component():
+    a = alpha_vector([1, 0], 2)
+    assert a.dtype == np.float64 and a.shape == (2,)
+    np.testing.assert_array_equal(alpha_vector(np.array([[0.5]]), 3), [0.5, 0.5, 0.5])
+    for bad in ([np.nan, 0.1], [np.inf, 0.1]):
+        with pytest.raises(ValueError, match="finite"):
+            alpha_vector(bad, 2)
