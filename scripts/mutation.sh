@@ -71,8 +71,11 @@ for spec in "${MODULES[@]}"; do
   names=()
   [ -n "$filter" ] && names=("$filter")
   # the copy's own modules only (an editable install elsewhere must not be imported)
-  (cd "$dir" && env -u PYTHONPATH OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 \
-      "$MUTMUT" run --max-children "$JOBS" "${names[@]}" > run.log 2>&1) || echo "mutmut run for $key exited with $? (see $dir/run.log)"
+  if ! (cd "$dir" && env -u PYTHONPATH OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 \
+      "$MUTMUT" run --max-children "$JOBS" "${names[@]}" > run.log 2>&1); then
+    echo "$key: mutmut run failed (see $dir/run.log)" | tee -a "$WORK/summary.txt"
+    continue
+  fi
   (cd "$dir" && env -u PYTHONPATH "$MUTMUT" results --all true > results.all.txt 2>/dev/null) || true
   # keep the module's mutants (the name filter for the reward functions)
   pat="${filter:-}"
@@ -96,7 +99,7 @@ tested = sum(v for k, v in count.items() if k not in ("skipped", "not checked"))
 with open(f"{d}/results.txt", "w", encoding="utf-8") as f:
     for n, s in rows:
         f.write(f"{s}\t{n}\n")
-surv = [n for n, s in rows if s not in ("killed", "timeout")]
+surv = [n for n, s in rows if s in ("survived", "no tests", "suspicious")]
 with open(f"{d}/survivors.diff", "w", encoding="utf-8") as f:
     for n in surv:
         out = subprocess.run([mutmut, "show", n], cwd=d, capture_output=True, text=True).stdout
