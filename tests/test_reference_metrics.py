@@ -191,11 +191,11 @@ def test_rollout_records_errors_and_inputs_and_holds_a_diverged_team():
 
 def test_one_and_two_step_episodes():
     """T = 1: no chattering and no variation; T = 2: one input change (window 1 sample)."""
-    one = dict(t=np.array([0.0, 0.5]), pos_err=np.full((1, 2, 1), 0.2), u=np.array([[[[1.0, 2.0]]]]),
-               a=np.zeros((1, 1, 1, 2)), diverged=np.array([False]), dt=np.array(0.5))
-    (m,) = episode_metrics(one)
+    one = dict(t=np.array([0.0, 0.01]), pos_err=np.full((1, 2, 1), 0.2), u=np.array([[[[1.0, 2.0]]]]),
+               a=np.zeros((1, 1, 1, 2)), diverged=np.array([False]), dt=np.array(0.01))
+    (m,) = episode_metrics(one)  # (a 0.2 s window is longer than the episode: no index at all)
     assert m["chattering"] == 0.0 and m["total_variation"] == 0.0
-    assert m["energy"] == pytest.approx(5.0 * 0.5) and m["iae"] == pytest.approx(0.1)
+    assert m["energy"] == pytest.approx(5.0 * 0.01) and m["iae"] == pytest.approx(0.002)
     two = dict(t=np.array([0.0, 0.5, 1.0]), pos_err=np.zeros((1, 3, 1)), u=np.array([[[[1.0, 2.0]]], [[[4.0, 0.0]]]])[None, :, 0],
                a=np.zeros((1, 2, 1, 2)), diverged=np.array([False]), dt=np.array(0.5))
     (m,) = episode_metrics(two)
@@ -207,6 +207,8 @@ def test_cost_reward_per_agent_deviation_and_partial_reset():
     dt, horizon, tau = 0.01, 20.0, 0.1
     beta = 1 - math.exp(-dt / tau)
     kappa = 3.8 / (2 * 0.110 * horizon)
+    assert CostReward(1, 1, 2, dt, horizon).beta == pytest.approx(beta, rel=1e-12)  # τ = 0.1 s by default
+    assert CostReward(1, 1, 2, dt, horizon).kappa == pytest.approx(kappa, rel=1e-12)
     rew = CostReward(2, 2, 2, dt, horizon, tau=tau)
     u0 = np.array([[[1.0, 0.0], [0.0, 2.0]], [[-1.0, 1.0], [3.0, 3.0]]])
     u1 = np.array([[[2.0, 0.0], [0.0, -2.0]], [[-1.0, 1.0], [0.0, 3.0]]])
