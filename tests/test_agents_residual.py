@@ -291,6 +291,7 @@ AGE = 10.0
     ("wmr", dict(topology="ring", n_followers=4, message_dim=2)),
     ("hmas", dict(order=2, dim=2, message_dim=2)),
     ("hmas", dict(order=3, dim=1, message_dim=3)),
+    ("hmas", dict(order=5, dim=1, message_dim=1)),  # an own block of 5 that is not the WMR's
 ])
 def test_observation_scale_is_the_documented_rule_for_every_slice(kind, kw):
     core = make_core(kw, 1, kind)
@@ -335,8 +336,12 @@ def test_controller_features_are_scaled_and_clipped_blocks():
     for bad in (obs[0], obs[:, :2], obs[..., :-1]):
         with pytest.raises(ValueError, match="observations must have shape"):
             c.observe(bad)
-    with pytest.raises(RuntimeError, match="combine\\(\\) before observe\\(\\)"):
+    with pytest.raises(RuntimeError, match="^combine\\(\\) before observe\\(\\)$"):
         ResidualController(core_env(core), baseline=stub).combine(np.zeros((2, core.n, I)))
+    c.observe(obs)
+    c.combine(np.zeros((2, core.n, I)))
+    with pytest.raises(RuntimeError, match="^combine\\(\\) before observe\\(\\)$"):  # one combine per observe
+        c.combine(np.zeros((2, core.n, I)))
 
 
 def test_controller_reset_of_some_rows_and_shadow_copies():
@@ -404,8 +409,14 @@ def test_agent_act_calls_the_network_on_rows_and_records_everything():
     pure = ResidualAgent(env, residual_fn=lambda r: np.full((r.shape[0], 2), 0.3), mode="pure")
     a = pure.act(arr)
     np.testing.assert_array_equal(a[..., :2], 0.3)
-    np.testing.assert_array_equal(pure.last["d_hat"], 0.0)
-    np.testing.assert_array_equal(pure.last["s"], 0.0)
+    for k in ("d_hat", "s"):
+        assert pure.last[k].shape == (2, 3, 2) and pure.last[k].dtype == np.float64
+        np.testing.assert_array_equal(pure.last[k], 0.0)
+    # defaults, and a baseline handed in is the one used
+    assert agent.controller.observer_sees_residual is True
+    stub = _StubBaseline(np.zeros((2, 3, 4)))
+    assert ResidualAgent(env, baseline=stub).baseline is stub
+    assert ResidualAgent(env, observer_sees_residual=False).controller.observer_sees_residual is False
     assert pure.baseline is None and pure.last["u_applied"].shape == (2, 3, 2)
     # reset(ids) forgets the previous input of those rows only
     agent.reset(ids=[0])
