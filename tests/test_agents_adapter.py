@@ -296,3 +296,180 @@ def test_hmas_adapter_rewards_are_the_env_rewards_of_the_final_action():
                  + c.w_effort * (np.clip(act[..., :2], -1, 1) ** 2).sum(-1))
         np.testing.assert_allclose(rew, 2.0 * want.reshape(-1), rtol=1e-6)
         assert not done.any()
+
+
+# ---------------------------------------------------------------- defaults, seeding, protocol overflow
+def test_protocol_overflow_is_recognised_by_its_message_only():
+    from agents.vec_adapter import _protocol_overflow
+
+    assert _protocol_overflow(ValueError("protocol message |u + d̂| = 3 exceeds the env's message_bound = 1"))
+    assert not _protocol_overflow(ValueError("observations must have shape"))
+    assert not _protocol_overflow(RuntimeError("message_bound"))
+
+
+def test_adapter_defaults_and_attributes():
+    from ftform_env.topology import Topology
+
+    venv = FormationVecEnv()
+    assert venv.teams == 8 and venv.num_envs == 24 and venv.env_kwargs == DEFAULT_ENV and venv.env_family == "wmr"
+    assert venv.reward_scale == 1.0 and venv.reward_mode == "env" and venv.mode == "residual"
+    assert venv.controller.observer_sees_residual is True and venv.protocol_overflows == 0
+    np.testing.assert_array_equal(venv.alpha, [0.3, 0.3])
+    assert venv.observation_space.dtype == np.float32 and np.all(venv.observation_space.low == -np.inf)
+    assert venv.action_space.dtype == np.float32
+    assert FormationVecEnv(dict(DEFAULT_ENV, max_cycles=5), teams=1, observer_sees_residual=False).controller.observer_sees_residual is False
+    assert FormationVecEnv(dict(DEFAULT_ENV, max_cycles=5), teams=1, reward="cost", tracking_weight=3.0)._cost.tracking_weight == 3.0
+    h = FormationVecEnv(dict(order=2, dim=2, message_dim=2, max_cycles=5), teams=1, env="hmas")
+    assert h.env_family == "hmas" and h.controller.env_family == "hmas"
+    with pytest.raises((TypeError, ValueError)):
+        FormationVecEnv(dict(DEFAULT_ENV, topology=Topology.paper()), teams=1)  # not JSON: cannot be saved with a checkpoint
+    with pytest.raises(RuntimeError, match=r"^step_wait\(\) without step_async\(\)$"):
+        venv.step_wait()
+    venv.seed(0)
+    venv.reset()
+    venv.step(zeros(venv))
+    with pytest.raises(RuntimeError, match=r"^step_wait\(\) without step_async\(\)$"):  # the actions are used once
+        venv.step_wait()
+    # SB3 attribute access with an int index, kwargs, images
+    assert venv.get_attr("n_agents", indices=2) == [3]
+    assert venv.env_is_wrapped(object, indices=[0, 5]) == [False, False]
+    assert venv.env_method("seed", seed=9, indices=[0, 1]) == [venv._seeds, venv._seeds] and venv._seeds[:4] == [9, 9, 9, 10]
+    assert venv.get_images() == [None] * 24
+    with pytest.raises(ValueError, match="^the rows share one batch core: set_attr applies to all rows only$"):
+        venv.set_attr("reward_scale", 1.0, indices=[0])
+
+
+def test_unseeded_resets_draw_large_base_seeds_and_start_at_episode_zero():
+    venv = adapter(teams=4, max_cycles=5)
+    venv.reset()
+    base = venv._base_seed.copy()
+    assert len(set(base.tolist())) == 4 and base.max() > 2**40
+    for k in range(4):
+        core = make_core(dict(DEFAULT_ENV, max_cycles=5), 1)
+        core.reset(None, [episode_streams(int(base[k]), 0)])
+        np.testing.assert_array_equal(venv.core.observe()[k], core.observe()[0])
+    seeds = venv.seed()  # drawn from fresh entropy: one base seed, + k per team
+    assert len(seeds) == 12 and all(isinstance(s, int) for s in seeds)
+    assert seeds[0] == seeds[2] and seeds[3] == seeds[0] + 1 and seeds[0] != venv.seed()[0]
+
+
+def test_large_seeds_and_the_episode_count_of_automatic_resets():
+    s = 2**60 + 1  # above 2**53: must be kept exactly
+    venv = adapter(teams=2, max_cycles=3)
+    venv.seed(s)
+    venv.reset()
+    env = wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=3))
+    obs, _ = env.reset(seed=s + 1)
+    np.testing.assert_array_equal(venv.core.observe()[1], np.stack([obs[x] for x in env.possible_agents]))
+    for episode in (1, 2, 3):  # each truncation starts team k's next episode SeedSequence([s + k, e])
+        for _ in range(3):
+            venv.step(zeros(venv))
+        for k in range(2):
+            core = make_core(dict(DEFAULT_ENV, max_cycles=3), 1)
+            core.reset(None, [episode_streams(s + k, episode)])
+            np.testing.assert_array_equal(venv.core.observe()[k], core.observe()[0], err_msg=f"episode {episode}")
+
+
+def _overflow_at(controller, calls):
+    """Make the baseline refuse its messages on the given act() calls (1-based)."""
+    act, count = controller.baseline.act, [0]
+
+    def refusing(obs):
+        count[0] += 1
+        if count[0] in calls:
+            raise ValueError("protocol message |u + d̂| = 9 exceeds the env's message_bound = 1")
+        return act(obs)
+
+    controller.baseline.act = refusing
+
+
+def test_protocol_overflow_ends_every_team_as_a_termination():
+    venv = adapter(teams=2, max_cycles=50)
+    venv.seed(1)
+    venv.reset()
+    _overflow_at(venv.controller, {2})  # counted from now
+    prev, *_ = venv.step(zeros(venv))  # call 1
+    obs, _, done, infos = venv.step(zeros(venv))  # call 2 refuses: every team ends
+    assert done.all() and venv.protocol_overflows == 1
+    for j, inf in enumerate(infos):
+        assert inf["diverged"] is True and inf["TimeLimit.truncated"] is False
+        np.testing.assert_array_equal(inf["terminal_observation"], prev[j])  # the last observation the baseline accepted
+    assert np.all(venv.core.steps == 0)
+    np.testing.assert_array_equal(obs[:, -2:], 0.0)  # a fresh episode
+    obs, _, done, _ = venv.step(zeros(venv))
+    assert not done.any() and venv.protocol_overflows == 1
+    # refused again right after the reset: an error, not a silent loop
+    _overflow_at(venv.controller, {1, 2})
+    with pytest.raises(RuntimeError, match="^the baseline refused the observation right after a reset$"):
+        venv.step(zeros(venv))
+
+
+def test_partial_termination_observation_and_cost_reward_of_the_other_team():
+    """Team 0 diverges while team 1 goes on: team 0's terminal observation is the one a
+    run of team 0 alone ends with, and team 1's cost reward is that of a run of team 1
+    alone (its moving average is not restarted)."""
+    kw = dict(env_kw=dict(divergence_radius=0.5), alpha=1.0, reward="cost")
+    pair = adapter(max_cycles=400, teams=2, **kw)
+    pair.seed(10)
+    pair.reset()
+    solo0 = adapter(max_cycles=400, teams=1, **kw)
+    solo0.seed(10)
+    solo0.reset()
+    solo1 = adapter(max_cycles=400, teams=1, **kw)
+    solo1.seed(11)
+    solo1.reset()
+    act = zeros(pair)
+    act[:3] = 1.0
+    for k in range(150):
+        _, rew, done, infos = pair.step(act)
+        _, rew0, done0, infos0 = solo0.step(act[:3])
+        _, rew1, _, _ = solo1.step(zeros(solo1))
+        np.testing.assert_array_equal(rew[3:], rew1, err_msg=f"step {k}")
+        assert done[:3].all() == done0.all()
+        if done0.all():
+            for i in range(3):
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], infos0[i]["terminal_observation"])
+            break
+    assert done0.all(), "team 0 never diverged"
+    for _ in range(3):  # and after team 0's reset
+        _, rew, _, _ = pair.step(act)
+        _, rew1, _, _ = solo1.step(zeros(solo1))
+        np.testing.assert_array_equal(rew[3:], rew1)
+
+
+def test_centralized_env_defaults_options_termination_and_overflow():
+    from agents.vec_adapter import CentralizedResidualEnv, make_centralized_vec_env
+
+    env = CentralizedResidualEnv(env_kwargs=dict(DEFAULT_ENV, max_cycles=30))
+    assert env.controller.observer_sees_residual is True and env.mode == "residual" and env.render_mode is None
+    assert env.observation_space.dtype == np.float32 and np.all(env.observation_space.low == -np.inf)
+    assert env.action_space.dtype == np.float32 and np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    assert CentralizedResidualEnv().env_kwargs == DEFAULT_ENV
+    assert CentralizedResidualEnv(mode="pure").controller.mode == "pure"
+    assert CentralizedResidualEnv(observer_sees_residual=False).controller.observer_sees_residual is False
+    h = CentralizedResidualEnv(dict(order=2, dim=2, message_dim=2), env_id="ftform/HMASFormation-v0")
+    assert h.controller.env_family == "hmas"
+    init = np.zeros((3, 5))
+    init[:, :2] = [[0.3, 0.1], [0.2, 0.5], [-0.1, 0.2]]
+    env.reset(seed=0, options={"initial_state": init})
+    np.testing.assert_array_equal(env.core.x[0], init)  # options reach the env
+    a = np.full(6, 0.5, dtype=np.float32)
+    _, _, term, trunc, info = env.step(a)
+    np.testing.assert_array_equal(info["a_res"], np.full((3, 2), 0.5))
+    assert term is False and trunc is False
+    # a divergence is a termination
+    far = CentralizedResidualEnv(dict(DEFAULT_ENV, divergence_radius=0.4, max_cycles=400), mode="pure")
+    far.reset(seed=0)
+    for _ in range(400):
+        _, _, term, trunc, _ = far.step(np.tile([0.0, 1.0], 3).astype(np.float32))
+        if term or trunc:
+            break
+    assert term is True and trunc is False
+    # a refused protocol message ends the episode as a termination, keeping the last observation
+    r0, _ = env.reset(seed=1)
+    _overflow_at(env.controller, {1})
+    r, rew, term, trunc, _ = env.step(np.zeros(6, np.float32))
+    assert term is True and trunc is False and np.isfinite(rew)
+    np.testing.assert_array_equal(r, r0)
+    venv = make_centralized_vec_env(env_kwargs=dict(DEFAULT_ENV, max_cycles=5), alpha=0.0)
+    assert venv.num_envs == 4 and all(e.controller.alpha.tolist() == [0.0, 0.0] for e in venv.envs)
