@@ -481,3 +481,92 @@ def test_burst_only_loss_loses_messages_in_bursts(leader):
     # ages grow by one per step while a burst lasts, and fall back to 0 on delivery
     step = np.diff(ages, axis=0)
     assert np.all((step == 1) | (ages[1:] == 0))
+
+
+# ---------------------------------------------------------------- messages name the field, edges of validity
+from ftform_env.conditions import _preset  # noqa: E402
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: LinkConfig(loss="often"), r"^links.loss must be a probability, got 'often'$"),
+    (lambda: LinkConfig(delay=-1), r"^links.delay must be >= 0"),
+    (lambda: LinkConfig(max_delay=-1), r"^links.max_delay must be >= 0"),
+    (lambda: LinkConfig(delay=3, max_delay=2), r"^links.max_delay = 2 must be >= links.delay = 3$"),
+    (lambda: LinkConfig(burst_enter=0.1, burst_exit=0.0), r"^links.burst_exit must be > 0 when links.burst_enter > 0 \(a burst would never end\)$"),
+    (lambda: SwitchingConfig(topologies=()), r"^switching.topologies must list at least one graph$"),
+    (lambda: SwitchingConfig(topologies=("paper",)), r"^switching needs exactly one of dwell \(time-triggered\) or dwell_range \(random dwell times\)$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell=-1.0), r"^switching.dwell must be finite"),
+    (lambda: SwitchingConfig(topologies=("paper", "ring"), dwell_range=(-1.0, 2.0)), r"^switching.dwell_range must be finite"),
+    (lambda: SwitchingConfig(topologies=("paper", "ring"), dwell_range=(3.0, 2.0)), r"^switching.dwell_range must be \(low, high\) with low <= high, got \(3.0, 2.0\)$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell_range=(1.0, 2.0)), r"^random switching \(dwell_range\) needs at least 2 graphs$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell=1.0, connectivity="some"), r"^switching.connectivity must be 'each' or 'joint', got 'some'$"),
+    (lambda: ActuatorConfig(lag=-1.0), r"^actuators.lag must be finite"),
+    (lambda: ActuatorConfig(saturation=[[1.0, 2.0]]), r"^actuators.saturation must be positive finite"),
+    (lambda: ActuatorConfig(saturation=(1.0, float("nan"))), r"^actuators.saturation must be positive finite"),
+    (lambda: ActuatorConfig(max_wheel_speed=-1.0), r"^actuators.max_wheel_speed must be finite"),
+    (lambda: ActuatorConfig(wheel_base=0.0), r"^actuators.wheel_base must be finite"),
+    (lambda: SensingConfig(noise_std=[[0.1]]), r"^sensing.noise_std must be finite and >= 0"),
+    (lambda: SensingConfig(bias_std=float("inf")), r"^sensing.bias_std must be finite and >= 0"),
+    (lambda: MismatchConfig(gain_error=-0.1), r"^mismatch.gain_error must be finite"),
+    (lambda: MismatchConfig(disturbance_scale=-1.0), r"^mismatch.disturbance_scale must be finite"),
+    (lambda: wmr_formation_v0.parallel_env(links=3), r"^links must be a LinkConfig, a dict of its fields or None, got int$"),
+    (lambda: hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0}), r"^actuators.max_wheel_speed applies to the WMR env only$"),
+])
+def test_condition_errors_name_the_field_exactly(make, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        make()
+
+
+def test_condition_values_at_the_edges_are_valid():
+    assert LinkConfig(max_delay=0).ideal  # a random delay in [0, 0]
+    assert LinkConfig(delay=2, max_delay=2).longest_delay == 2
+    assert LinkConfig(burst_exit=0.0).ideal  # no bursts: burst_exit does not matter
+    assert SwitchingConfig(topologies=("paper", "ring"), dwell_range=(2.0, 2.0)).dwell_range == (2.0, 2.0)
+    assert ActuatorConfig(saturation=2).saturation == (2.0,)
+    np.testing.assert_array_equal(ActuatorConfig(saturation=2).saturation_vector(3), [2.0, 2.0, 2.0])
+
+
+def test_the_realistic_preset_values():
+    topo = Topology.from_edges(3, [(0, 1), (1, 2), (2, 0)], pinned=[0])
+    p = _preset("qbot_realistic", "wmr", topo)
+    q = QBOT_2E
+    assert p["links"] == LinkConfig(delay=q["delay"], max_delay=q["max_delay"], loss=q["loss"], burst_enter=q["burst_enter"],
+                                    burst_exit=q["burst_exit"])
+    assert p["actuators"] == ActuatorConfig(lag=q["lag"], saturation=q["saturation"], max_wheel_speed=q["max_wheel_speed"],
+                                            wheel_base=q["wheel_base"])
+    assert p["sensing"] == SensingConfig(noise_std=q["noise_std"], bias_std=q["bias_std"]) and any(p["sensing"].bias_std)
+    assert p["mismatch"] == MismatchConfig(gain_error=q["gain_error"], disturbance_scale=q["disturbance_scale"])
+    assert p["switching"].dwell_range == q["dwell_range"] and len(p["switching"].topologies) == 2
+    symmetric = Topology.from_edges(3, [(0, 1), (1, 0), (1, 2), (2, 1)], pinned=[0])
+    assert _preset("qbot_realistic", "wmr", symmetric)["switching"] is None  # its own closure: nothing to switch to
+    env = hmas_formation_v0.parallel_env(scenario="qbot_realistic", order=3)
+    assert env.config.actuators.saturation == (20.0,) and env.config.actuators.lag == q["lag"]
+    np.testing.assert_allclose(env.config.sensing.noise_std, (2e-3, 1e-2, 5e-2), rtol=1e-12)
+    assert not any(env.config.sensing.bias_std)
+
+
+def test_feasibility_warnings_at_the_exact_limits():
+    from ftform_env.config import HMASConfig
+    from ftform_env.references import make_wmr_reference
+
+    ref = make_wmr_reference("varying")
+    t = np.linspace(0.0, 20.0, 2001)
+    need_w = float(np.abs(ref.rates(t)["domega0"]).max())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # exactly the need: no warning
+        wmr_formation_v0.parallel_env(reference="varying", actuators={"saturation": (need_w, 5.0)})
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_angular_accel = 0.001 rad/s² is below the reference's own peak angular acceleration"):
+        wmr_formation_v0.parallel_env(reference="varying", actuators={"saturation": (0.001, 5.0)})
+    circ = make_wmr_reference("circle").rates(t)
+    need_v = float(np.max(np.abs(circ["v0"]) + np.abs(circ["omega0"]) * 0.235 / 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wmr_formation_v0.parallel_env(actuators={"max_wheel_speed": need_v})
+    cfg = HMASConfig.from_options()
+    _, u0 = cfg.reference.evaluate(np.linspace(0.0, cfg.max_cycles * cfg.dt, 2001), cfg.order, cfg.dim)
+    need_u = float(np.abs(u0).max())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hmas_formation_v0.parallel_env(actuators={"saturation": need_u})
+    with pytest.warns(UserWarning, match=r"is below the leader's own peak input \|u0\| = .*: the formation cannot be tracked exactly$"):
+        hmas_formation_v0.parallel_env(actuators={"saturation": 0.9 * need_u})
