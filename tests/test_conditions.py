@@ -570,3 +570,78 @@ def test_feasibility_warnings_at_the_exact_limits():
         hmas_formation_v0.parallel_env(actuators={"saturation": need_u})
     with pytest.warns(UserWarning, match=r"is below the leader's own peak input \|u0\| = .*: the formation cannot be tracked exactly$"):
         hmas_formation_v0.parallel_env(actuators={"saturation": 0.9 * need_u})
+
+
+# ---------------------------------------------------------------- the graph schedule and the link channel, directly
+from ftform_env.channels import GraphSchedule, LinkChannel  # noqa: E402
+
+
+def test_graph_schedule_of_one_graph():
+    topo = Topology.from_edges(4, [(0, 1), (0, 2), (1, 2), (2, 3)], pinned=[0])
+    s = GraphSchedule.single(topo)
+    assert s.n == 4 and s.T == 1 and not s.switching and s.K == 2
+    # union edges j -> i ordered by receiver, then sender
+    assert s.dst.tolist() == [1, 2, 2, 3] and s.src.tolist() == [0, 0, 1, 2]
+    assert s.src.dtype == np.int64 and s.dst.dtype == np.int64
+    assert s.slot_edge[0].tolist() == [[-1, -1], [0, -1], [1, 2], [3, -1]]
+    assert s.slot_edge_safe[0].tolist() == [[0, 0], [0, 0], [1, 2], [3, 0]]
+    np.testing.assert_array_equal(s.slot_weight[0], [[0, 0], [1, 0], [1, 1], [1, 0]])
+    at, seq = s.draw(np.random.default_rng(0), 100)
+    assert at.shape == (0,) and at.dtype == np.int64 and seq.tolist() == [0] and seq.dtype == np.int64
+    assert s.max_switches(100) == 0
+    chain = GraphSchedule.single(Topology.chain(3))
+    assert chain.K == 1  # in-degree 1 everywhere
+    lone = GraphSchedule.single(Topology.chain(1))
+    assert lone.K == 1 and lone.src.size == 0  # at least one (empty) slot
+
+
+@pytest.mark.parametrize("max_cycles,want", [(9, [5]), (10, [5, 10]), (14, [5, 10])])
+def test_time_triggered_draw(max_cycles, want):
+    s = GraphSchedule([(Topology.paper().A, Topology.paper().b)] * 3, dwell_steps=5)
+    at, seq = s.draw(np.random.default_rng(0), max_cycles)
+    assert at.tolist() == want and at.dtype == np.int64
+    assert seq.tolist() == [k % 3 for k in range(len(want) + 1)] and seq.dtype == np.int64
+    assert s.max_switches(max_cycles) == max_cycles // 5 + 1
+
+
+def test_random_dwell_draw_with_equal_bounds_and_max_switches():
+    g = (Topology.paper().A, Topology.paper().b)
+    s = GraphSchedule([g, g, g], dwell_range_steps=(2, 2))
+    at, seq = s.draw(np.random.default_rng(1), 10)
+    assert s.max_switches(10) == 10 // 2 + 1 == at.size and seq.size == at.size + 1
+    assert at.tolist() == [2, 4, 6, 8, 10, 12] and at.dtype == np.int64 and seq.dtype == np.int64
+    assert np.all(np.diff(seq) % 3 != 0)  # always to another graph
+    wide = GraphSchedule([g, g], dwell_range_steps=(3, 7))
+    assert wide.max_switches(20) == 20 // 3 + 1
+
+
+def test_schedule_from_config_rounding_and_validation():
+    ring, paper = Topology.ring(3), Topology.paper()
+
+    def build(**kw):
+        return GraphSchedule.from_config(SwitchingConfig(**kw), 3, lambda spec: Topology.paper() if spec == "paper" else spec, 0.01)
+
+    assert build(topologies=(paper, ring), dwell=0.004).dwell_steps == 1  # under one step: every step
+    assert build(topologies=(paper, ring), dwell_range=(0.004, 0.004)).dwell_range_steps == (1, 1)
+    assert build(topologies=(paper, ring), dwell_range=(0.02, 0.05)).dwell_range_steps == (2, 5)
+    two = (np.zeros((2, 2)), np.ones(2))
+    with pytest.raises(ValueError, match=r"^switching.topologies\[1\] has 2 followers, the env has 3$"):
+        build(topologies=(paper, two), dwell=1.0, connectivity="joint")
+    with pytest.raises(ValueError, match=r"^switching.topologies\[1\] has 3 followers, the env has 3$"):
+        build(topologies=(paper, (np.zeros((3, 3)), np.ones(2))), dwell=1.0, connectivity="joint")  # b of the wrong size
+    bad = "must have finite non-negative weights and no self-loops$"
+    for A, b in [(-np.eye(3)[[1, 2, 0]], np.ones(3)), (np.eye(3), np.ones(3)), (np.zeros((3, 3)), np.array([1.0, np.nan, 0])),
+                 (np.zeros((3, 3)), np.array([1.0, -1.0, 0])), (np.where(np.eye(3, k=1) > 0, np.inf, 0.0), np.ones(3))]:
+        with pytest.raises(ValueError, match=r"^switching.topologies\[1\] " + bad):
+            build(topologies=(paper, (A, b)), dwell=1.0, connectivity="joint")
+    A0 = np.zeros((3, 3))
+    with pytest.raises(ValueError, match=r"^switching schedule is not jointly connected: in the union of its graphs the leader cannot reach follower_1, follower_2$"):
+        build(topologies=((A0, np.array([1.0, 0, 0])), (A0, np.array([1.0, 0, 0]))), dwell=1.0, connectivity="joint")
+
+
+def test_link_channel_is_ideal_unless_forced():
+    src = np.array([0, 1, 2])
+    assert LinkChannel(LinkConfig(), 2, src, 3).ideal is True
+    assert LinkChannel(LinkConfig(), 2, src, 3, force_general=True).ideal is False
+    ch = LinkChannel(LinkConfig(delay=1), 2, [0, 1], 3)
+    assert ch.src.dtype == np.int64 and ch.H == 2 and ch.E == 2
