@@ -645,3 +645,14 @@ def test_link_channel_is_ideal_unless_forced():
     assert LinkChannel(LinkConfig(), 2, src, 3, force_general=True).ideal is False
     ch = LinkChannel(LinkConfig(delay=1), 2, [0, 1], 3)
     assert ch.src.dtype == np.int64 and ch.H == 2 and ch.E == 2
+
+
+def test_link_channel_starts_in_the_good_state_with_exact_keys():
+    # bursts that (practically) never start: nothing is lost, whatever the bad state would do
+    env = wmr_formation_v0.parallel_env(message_dim=2, links=dict(burst_enter=1e-9, burst_exit=1e-9))
+    env.reset(seed=0)
+    ch = env.core.links
+    assert ch.key.dtype == np.uint64 and ch.key[0] == env.core._keys["links"][0] and int(ch.key[0]) > 2**53
+    for _ in range(20):
+        env.step({a: np.zeros(4) for a in env.agents})
+        assert not ch.bad.any() and np.all(ch.age == 0)
