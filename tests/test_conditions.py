@@ -656,3 +656,12 @@ def test_link_channel_starts_in_the_good_state_with_exact_keys():
     for _ in range(20):
         env.step({a: np.zeros(4) for a in env.agents})
         assert not ch.bad.any() and np.all(ch.age == 0)
+
+
+def test_feasibility_uses_each_axis_own_limit_and_merge_names_the_group():
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_angular_accel = 0.01 rad/s²"):
+        wmr_formation_v0.parallel_env(reference="varying", max_angular_accel=0.01)
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_linear_accel = 0.001 m/s²"):
+        wmr_formation_v0.parallel_env(reference="varying", max_linear_accel=0.001)
+    with pytest.raises(TypeError, match=r"^unknown links option\(s\): 'dely' \(did you mean 'delay'\?\)"):
+        wmr_formation_v0.parallel_env(links={"dely": 1})
