@@ -473,3 +473,27 @@ def test_centralized_env_defaults_options_termination_and_overflow():
     np.testing.assert_array_equal(r, r0)
     venv = make_centralized_vec_env(env_kwargs=dict(DEFAULT_ENV, max_cycles=5), alpha=0.0)
     assert venv.num_envs == 4 and all(e.controller.alpha.tolist() == [0.0, 0.0] for e in venv.envs)
+
+
+def test_protocol_overflow_right_after_a_reset_and_twice():
+    venv = adapter(teams=2, max_cycles=50)
+    venv.seed(3)
+    first = venv.reset()
+    _overflow_at(venv.controller, {1, 3})
+    obs, _, done, infos = venv.step(zeros(venv))  # refused at once: the terminal observation is the reset's
+    assert done.all() and venv.protocol_overflows == 1
+    np.testing.assert_array_equal(np.stack([i["terminal_observation"] for i in infos]), first)
+    obs, _, done, _ = venv.step(zeros(venv))  # call 3: refused again
+    assert done.all() and venv.protocol_overflows == 2
+
+
+def test_centralized_overflow_after_a_normal_step_keeps_that_step_observation():
+    from agents.vec_adapter import CentralizedResidualEnv
+
+    env = CentralizedResidualEnv(env_kwargs=dict(DEFAULT_ENV, max_cycles=30))
+    env.reset(seed=2)
+    _overflow_at(env.controller, {2})
+    r1, *_ = env.step(np.zeros(6, np.float32))
+    r2, _, term, trunc, _ = env.step(np.zeros(6, np.float32))
+    assert term is True and trunc is False
+    np.testing.assert_array_equal(r2, r1)
