@@ -419,3 +419,255 @@ def test_a_single_follower_without_edges_works(mod, scenario):
         obs, *_ = env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})
     row = obs["follower_0"]
     assert np.all(np.isfinite(row)) and not np.any(row[lay["neighbors"]])  # the empty slot stays zero
+
+
+# ---------------------------------------------------------------- each field alone
+from ftform_env.conditions import ActuatorConfig, MismatchConfig, SensingConfig  # noqa: E402
+
+
+@pytest.mark.parametrize("cls,field,value", [
+    (LinkConfig, "delay", 1), (LinkConfig, "max_delay", 1), (LinkConfig, "loss", 0.1), (LinkConfig, "burst_enter", 0.1),
+    (ActuatorConfig, "lag", 0.05), (ActuatorConfig, "saturation", 3.0), (ActuatorConfig, "max_wheel_speed", 0.7),
+    (SensingConfig, "noise_std", 1e-3), (SensingConfig, "bias_std", 1e-3),
+    (SensingConfig, "noise_std", (0, 0, 0, 0, 1e-3)), (SensingConfig, "bias_std", (0, 0, 1e-3, 0, 0)),
+    (MismatchConfig, "gain_error", 0.1), (MismatchConfig, "disturbance_scale", 1.5), (MismatchConfig, "disturbance_scale", 0.0),
+])
+def test_each_field_alone_makes_the_condition_non_ideal(cls, field, value):
+    assert cls().ideal
+    assert not cls(**{field: value}).ideal
+
+
+@pytest.mark.parametrize("cls,field,value", [
+    (LinkConfig, "burst_exit", 0.5), (LinkConfig, "burst_loss", 0.5),  # inert without burst_enter
+    (ActuatorConfig, "wheel_base", 0.3),  # only matters with a wheel-speed limit
+])
+def test_inert_fields_alone_keep_the_condition_ideal(cls, field, value):
+    assert cls(**{field: value}).ideal
+
+
+@pytest.mark.parametrize("name,opts", [
+    ("links", dict(links=dict(delay=1))),
+    ("links", dict(links=dict(max_delay=2))),
+    ("links", dict(links=dict(loss=0.3))),
+    ("links", dict(links=dict(burst_enter=0.2, burst_exit=0.3))),  # burst-only loss: loss = 0 in the good state
+    ("leader_link", dict(leader_link=dict(burst_enter=0.2, burst_exit=0.3))),
+    ("actuators", dict(actuators=dict(lag=0.05))),
+    ("actuators", dict(actuators=dict(saturation=1.0))),
+    ("actuators", dict(actuators=dict(max_wheel_speed=0.05))),
+    ("sensing", dict(sensing=dict(noise_std=1e-3))),
+    ("sensing", dict(sensing=dict(bias_std=1e-2))),
+    ("mismatch", dict(mismatch=dict(gain_error=0.2))),
+    ("mismatch", dict(mismatch=dict(disturbance_scale=2.0))),
+])
+@pytest.mark.filterwarnings("ignore:actuators")
+def test_each_field_alone_changes_the_rollout(name, opts):
+    ideal, _ = _rollout(wmr_formation_v0.parallel_env(message_dim=2, max_cycles=80), 60)
+    other, infos = _rollout(wmr_formation_v0.parallel_env(message_dim=2, max_cycles=80, **opts), 60)
+    assert not np.array_equal(ideal, other), name
+    if name in ("links", "leader_link"):
+        env = wmr_formation_v0.parallel_env(message_dim=2, **opts)
+        chan = env.core.links if name == "links" else env.core.leader_channel
+        assert not chan.ideal
+
+
+@pytest.mark.parametrize("leader", [False, True])
+def test_burst_only_loss_loses_messages_in_bursts(leader):
+    key = "leader_link" if leader else "links"
+    env = wmr_formation_v0.parallel_env(message_dim=2, max_cycles=400, **{key: dict(burst_enter=0.05, burst_exit=0.2)})
+    env.reset(seed=0)
+    chan = env.core.leader_channel if leader else env.core.links
+    assert not chan.ideal
+    ages = []
+    for _ in range(300):
+        env.step({a: np.zeros(4) for a in env.agents})
+        ages.append(chan.age[0].copy())
+    ages = np.asarray(ages)
+    assert ages.max() >= 3  # a burst of lost messages (all messages of the bad state lost)
+    assert (ages == 0).mean() > 0.5  # and most of the time in the good state, no loss
+    # ages grow by one per step while a burst lasts, and fall back to 0 on delivery
+    step = np.diff(ages, axis=0)
+    assert np.all((step == 1) | (ages[1:] == 0))
+
+
+# ---------------------------------------------------------------- messages name the field, edges of validity
+from ftform_env.conditions import _preset  # noqa: E402
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: LinkConfig(loss="often"), r"^links.loss must be a probability, got 'often'$"),
+    (lambda: LinkConfig(delay=-1), r"^links.delay must be >= 0"),
+    (lambda: LinkConfig(max_delay=-1), r"^links.max_delay must be >= 0"),
+    (lambda: LinkConfig(delay=3, max_delay=2), r"^links.max_delay = 2 must be >= links.delay = 3$"),
+    (lambda: LinkConfig(burst_enter=0.1, burst_exit=0.0), r"^links.burst_exit must be > 0 when links.burst_enter > 0 \(a burst would never end\)$"),
+    (lambda: SwitchingConfig(topologies=()), r"^switching.topologies must list at least one graph$"),
+    (lambda: SwitchingConfig(topologies=("paper",)), r"^switching needs exactly one of dwell \(time-triggered\) or dwell_range \(random dwell times\)$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell=-1.0), r"^switching.dwell must be finite"),
+    (lambda: SwitchingConfig(topologies=("paper", "ring"), dwell_range=(-1.0, 2.0)), r"^switching.dwell_range must be finite"),
+    (lambda: SwitchingConfig(topologies=("paper", "ring"), dwell_range=(3.0, 2.0)), r"^switching.dwell_range must be \(low, high\) with low <= high, got \(3.0, 2.0\)$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell_range=(1.0, 2.0)), r"^random switching \(dwell_range\) needs at least 2 graphs$"),
+    (lambda: SwitchingConfig(topologies=("paper",), dwell=1.0, connectivity="some"), r"^switching.connectivity must be 'each' or 'joint', got 'some'$"),
+    (lambda: ActuatorConfig(lag=-1.0), r"^actuators.lag must be finite"),
+    (lambda: ActuatorConfig(saturation=[[1.0, 2.0]]), r"^actuators.saturation must be positive finite"),
+    (lambda: ActuatorConfig(saturation=(1.0, float("nan"))), r"^actuators.saturation must be positive finite"),
+    (lambda: ActuatorConfig(max_wheel_speed=-1.0), r"^actuators.max_wheel_speed must be finite"),
+    (lambda: ActuatorConfig(wheel_base=0.0), r"^actuators.wheel_base must be finite"),
+    (lambda: SensingConfig(noise_std=[[0.1]]), r"^sensing.noise_std must be finite and >= 0"),
+    (lambda: SensingConfig(bias_std=float("inf")), r"^sensing.bias_std must be finite and >= 0"),
+    (lambda: MismatchConfig(gain_error=-0.1), r"^mismatch.gain_error must be finite"),
+    (lambda: MismatchConfig(disturbance_scale=-1.0), r"^mismatch.disturbance_scale must be finite"),
+    (lambda: wmr_formation_v0.parallel_env(links=3), r"^links must be a LinkConfig, a dict of its fields or None, got int$"),
+    (lambda: hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0}), r"^actuators.max_wheel_speed applies to the WMR env only$"),
+])
+def test_condition_errors_name_the_field_exactly(make, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        make()
+
+
+def test_condition_values_at_the_edges_are_valid():
+    assert LinkConfig(max_delay=0).ideal  # a random delay in [0, 0]
+    assert LinkConfig(delay=2, max_delay=2).longest_delay == 2
+    assert LinkConfig(burst_exit=0.0).ideal  # no bursts: burst_exit does not matter
+    assert SwitchingConfig(topologies=("paper", "ring"), dwell_range=(2.0, 2.0)).dwell_range == (2.0, 2.0)
+    assert ActuatorConfig(saturation=2).saturation == (2.0,)
+    np.testing.assert_array_equal(ActuatorConfig(saturation=2).saturation_vector(3), [2.0, 2.0, 2.0])
+
+
+def test_the_realistic_preset_values():
+    topo = Topology.from_edges(3, [(0, 1), (1, 2), (2, 0)], pinned=[0])
+    p = _preset("qbot_realistic", "wmr", topo)
+    q = QBOT_2E
+    assert p["links"] == LinkConfig(delay=q["delay"], max_delay=q["max_delay"], loss=q["loss"], burst_enter=q["burst_enter"],
+                                    burst_exit=q["burst_exit"])
+    assert p["actuators"] == ActuatorConfig(lag=q["lag"], saturation=q["saturation"], max_wheel_speed=q["max_wheel_speed"],
+                                            wheel_base=q["wheel_base"])
+    assert p["sensing"] == SensingConfig(noise_std=q["noise_std"], bias_std=q["bias_std"]) and any(p["sensing"].bias_std)
+    assert p["mismatch"] == MismatchConfig(gain_error=q["gain_error"], disturbance_scale=q["disturbance_scale"])
+    assert p["switching"].dwell_range == q["dwell_range"] and len(p["switching"].topologies) == 2
+    symmetric = Topology.from_edges(3, [(0, 1), (1, 0), (1, 2), (2, 1)], pinned=[0])
+    assert _preset("qbot_realistic", "wmr", symmetric)["switching"] is None  # its own closure: nothing to switch to
+    env = hmas_formation_v0.parallel_env(scenario="qbot_realistic", order=3)
+    assert env.config.actuators.saturation == (20.0,) and env.config.actuators.lag == q["lag"]
+    np.testing.assert_allclose(env.config.sensing.noise_std, (2e-3, 1e-2, 5e-2), rtol=1e-12)
+    assert not any(env.config.sensing.bias_std)
+
+
+def test_feasibility_warnings_at_the_exact_limits():
+    from ftform_env.config import HMASConfig
+    from ftform_env.references import make_wmr_reference
+
+    ref = make_wmr_reference("varying")
+    t = np.linspace(0.0, 20.0, 2001)
+    need_w = float(np.abs(ref.rates(t)["domega0"]).max())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # exactly the need: no warning
+        wmr_formation_v0.parallel_env(reference="varying", actuators={"saturation": (need_w, 5.0)})
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_angular_accel = 0.001 rad/s² is below the reference's own peak angular acceleration"):
+        wmr_formation_v0.parallel_env(reference="varying", actuators={"saturation": (0.001, 5.0)})
+    circ = make_wmr_reference("circle").rates(t)
+    need_v = float(np.max(np.abs(circ["v0"]) + np.abs(circ["omega0"]) * 0.235 / 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wmr_formation_v0.parallel_env(actuators={"max_wheel_speed": need_v})
+    cfg = HMASConfig.from_options()
+    _, u0 = cfg.reference.evaluate(np.linspace(0.0, cfg.max_cycles * cfg.dt, 2001), cfg.order, cfg.dim)
+    need_u = float(np.abs(u0).max())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hmas_formation_v0.parallel_env(actuators={"saturation": need_u})
+    with pytest.warns(UserWarning, match=r"is below the leader's own peak input \|u0\| = .*: the formation cannot be tracked exactly$"):
+        hmas_formation_v0.parallel_env(actuators={"saturation": 0.9 * need_u})
+
+
+# ---------------------------------------------------------------- the graph schedule and the link channel, directly
+from ftform_env.channels import GraphSchedule, LinkChannel  # noqa: E402
+
+
+def test_graph_schedule_of_one_graph():
+    topo = Topology.from_edges(4, [(0, 1), (0, 2), (1, 2), (2, 3)], pinned=[0])
+    s = GraphSchedule.single(topo)
+    assert s.n == 4 and s.T == 1 and not s.switching and s.K == 2
+    # union edges j -> i ordered by receiver, then sender
+    assert s.dst.tolist() == [1, 2, 2, 3] and s.src.tolist() == [0, 0, 1, 2]
+    assert s.src.dtype == np.int64 and s.dst.dtype == np.int64
+    assert s.slot_edge[0].tolist() == [[-1, -1], [0, -1], [1, 2], [3, -1]]
+    assert s.slot_edge_safe[0].tolist() == [[0, 0], [0, 0], [1, 2], [3, 0]]
+    np.testing.assert_array_equal(s.slot_weight[0], [[0, 0], [1, 0], [1, 1], [1, 0]])
+    at, seq = s.draw(np.random.default_rng(0), 100)
+    assert at.shape == (0,) and at.dtype == np.int64 and seq.tolist() == [0] and seq.dtype == np.int64
+    assert s.max_switches(100) == 0
+    chain = GraphSchedule.single(Topology.chain(3))
+    assert chain.K == 1  # in-degree 1 everywhere
+    lone = GraphSchedule.single(Topology.chain(1))
+    assert lone.K == 1 and lone.src.size == 0  # at least one (empty) slot
+
+
+@pytest.mark.parametrize("max_cycles,want", [(9, [5]), (10, [5, 10]), (14, [5, 10])])
+def test_time_triggered_draw(max_cycles, want):
+    s = GraphSchedule([(Topology.paper().A, Topology.paper().b)] * 3, dwell_steps=5)
+    at, seq = s.draw(np.random.default_rng(0), max_cycles)
+    assert at.tolist() == want and at.dtype == np.int64
+    assert seq.tolist() == [k % 3 for k in range(len(want) + 1)] and seq.dtype == np.int64
+    assert s.max_switches(max_cycles) == max_cycles // 5 + 1
+
+
+def test_random_dwell_draw_with_equal_bounds_and_max_switches():
+    g = (Topology.paper().A, Topology.paper().b)
+    s = GraphSchedule([g, g, g], dwell_range_steps=(2, 2))
+    at, seq = s.draw(np.random.default_rng(1), 10)
+    assert s.max_switches(10) == 10 // 2 + 1 == at.size and seq.size == at.size + 1
+    assert at.tolist() == [2, 4, 6, 8, 10, 12] and at.dtype == np.int64 and seq.dtype == np.int64
+    assert np.all(np.diff(seq) % 3 != 0)  # always to another graph
+    wide = GraphSchedule([g, g], dwell_range_steps=(3, 7))
+    assert wide.max_switches(20) == 20 // 3 + 1
+
+
+def test_schedule_from_config_rounding_and_validation():
+    ring, paper = Topology.ring(3), Topology.paper()
+
+    def build(**kw):
+        return GraphSchedule.from_config(SwitchingConfig(**kw), 3, lambda spec: Topology.paper() if spec == "paper" else spec, 0.01)
+
+    assert build(topologies=(paper, ring), dwell=0.004).dwell_steps == 1  # under one step: every step
+    assert build(topologies=(paper, ring), dwell_range=(0.004, 0.004)).dwell_range_steps == (1, 1)
+    assert build(topologies=(paper, ring), dwell_range=(0.02, 0.05)).dwell_range_steps == (2, 5)
+    two = (np.zeros((2, 2)), np.ones(2))
+    with pytest.raises(ValueError, match=r"^switching.topologies\[1\] has 2 followers, the env has 3$"):
+        build(topologies=(paper, two), dwell=1.0, connectivity="joint")
+    with pytest.raises(ValueError, match=r"^switching.topologies\[1\] has 3 followers, the env has 3$"):
+        build(topologies=(paper, (np.zeros((3, 3)), np.ones(2))), dwell=1.0, connectivity="joint")  # b of the wrong size
+    bad = "must have finite non-negative weights and no self-loops$"
+    for A, b in [(-np.eye(3)[[1, 2, 0]], np.ones(3)), (np.eye(3), np.ones(3)), (np.zeros((3, 3)), np.array([1.0, np.nan, 0])),
+                 (np.zeros((3, 3)), np.array([1.0, -1.0, 0])), (np.where(np.eye(3, k=1) > 0, np.inf, 0.0), np.ones(3))]:
+        with pytest.raises(ValueError, match=r"^switching.topologies\[1\] " + bad):
+            build(topologies=(paper, (A, b)), dwell=1.0, connectivity="joint")
+    A0 = np.zeros((3, 3))
+    with pytest.raises(ValueError, match=r"^switching schedule is not jointly connected: in the union of its graphs the leader cannot reach follower_1, follower_2$"):
+        build(topologies=((A0, np.array([1.0, 0, 0])), (A0, np.array([1.0, 0, 0]))), dwell=1.0, connectivity="joint")
+
+
+def test_link_channel_is_ideal_unless_forced():
+    src = np.array([0, 1, 2])
+    assert LinkChannel(LinkConfig(), 2, src, 3).ideal is True
+    assert LinkChannel(LinkConfig(), 2, src, 3, force_general=True).ideal is False
+    ch = LinkChannel(LinkConfig(delay=1), 2, [0, 1], 3)
+    assert ch.src.dtype == np.int64 and ch.H == 2 and ch.E == 2
+
+
+def test_link_channel_starts_in_the_good_state_with_exact_keys():
+    # bursts that (practically) never start: nothing is lost, whatever the bad state would do
+    env = wmr_formation_v0.parallel_env(message_dim=2, links=dict(burst_enter=1e-9, burst_exit=1e-9))
+    env.reset(seed=0)
+    ch = env.core.links
+    assert ch.key.dtype == np.uint64 and ch.key[0] == env.core._keys["links"][0] and int(ch.key[0]) > 2**53
+    for _ in range(20):
+        env.step({a: np.zeros(4) for a in env.agents})
+        assert not ch.bad.any() and np.all(ch.age == 0)
+
+
+def test_feasibility_uses_each_axis_own_limit_and_merge_names_the_group():
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_angular_accel = 0.01 rad/s²"):
+        wmr_formation_v0.parallel_env(reference="varying", max_angular_accel=0.01)
+    with pytest.warns(UserWarning, match=r"^actuators.saturation / max_linear_accel = 0.001 m/s²"):
+        wmr_formation_v0.parallel_env(reference="varying", max_linear_accel=0.001)
+    with pytest.raises(TypeError, match=r"^unknown links option\(s\): 'dely' \(did you mean 'delay'\?\)"):
+        wmr_formation_v0.parallel_env(links={"dely": 1})
