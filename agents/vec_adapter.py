@@ -19,7 +19,9 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
       truncation (never for a divergence), ``infos[row]["terminal_observation"]`` is
       the residual observation of the final state, and the team is reset at once
       (baseline rows too, ``policy.reset(ids=...)``), the others untouched.
-    * divergence does not pay: with ``divergence_penalty="bound"`` (the default) a team
+    * divergence does not pay: with ``divergence_penalty="bound"`` (the default wherever
+      the reward has a per-step bound: the cost reward, and the WMR env reward; the HMAS
+      env reward bounds no derivative error, so there the default is ``"none"``) a team
       that terminates early (diverges, or its baseline refuses a message) gets, on its
       terminal step and on each of its N rows, the reward ``−reward_scale · c̄ · n_left``:
       ``n_left`` = max_cycles − steps done, ``c̄`` = :meth:`FormationVecEnv.step_cost_bound`
@@ -117,11 +119,11 @@ class FormationVecEnv(VecEnv):
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
-                 divergence_penalty: str = "bound"):
+                 divergence_penalty: Optional[str] = None):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        if divergence_penalty not in DIVERGENCE_PENALTIES:
-            raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES}, got {divergence_penalty!r}")
+        if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
+            raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES} or None, got {divergence_penalty!r}")
         self.divergence_penalty = divergence_penalty
         self.tracking_weight = float(tracking_weight)
         self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
@@ -134,8 +136,6 @@ class FormationVecEnv(VecEnv):
                                              observer_sees_residual=observer_sees_residual)
         self.mode = mode
         self.alpha = self.controller.alpha
-        base = self.controller.baseline
-        self._may_refuse = base is not None and getattr(base, "mode", "distributed") == "distributed"
         self.reward_mode = reward
         self.reward_scale = float(reward_scale)
         self.render_mode = None
@@ -152,10 +152,15 @@ class FormationVecEnv(VecEnv):
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
         self.protocol_overflows = 0  # team episodes ended because the baseline refused a message
-        self._penalty_per_step = self.step_cost_bound() if divergence_penalty == "bound" else 0.0
+        if self.divergence_penalty is None:  # the bound where the reward has one (HMAS env reward: none)
+            self.divergence_penalty = "bound" if self._has_cost_bound() else "none"
+        self._penalty_per_step = self.step_cost_bound() if self.divergence_penalty == "bound" else 0.0
         self._reset_obs: Optional[np.ndarray] = None
 
     # ------------------------------------------------------------------ divergence
+    def _has_cost_bound(self) -> bool:
+        return self.reward_mode == "cost" or self.env_family == "wmr"
+
     def step_cost_bound(self) -> float:
         """c̄: the largest per-step, per-row cost (−reward / reward_scale) of a team that has
         not diverged, for any policy.  With ‖P_i‖ ≤ R (the divergence radius) and the
@@ -248,7 +253,7 @@ class FormationVecEnv(VecEnv):
         r_all = self._observe_or_none(self.controller, obs)
         overflow = np.zeros(K, dtype=bool)
         if r_all is None and pre is None:
-            raise RuntimeError("the baseline refused a protocol message but is not in distributed mode")
+            raise RuntimeError("the baseline refused a protocol message but declares that it sends none")
         if r_all is None:  # the baseline refused a message: find the teams that sent one
             overflow = self._overflowing_teams(pre, obs, done)
             self.protocol_overflows += int(overflow.sum())
@@ -300,6 +305,12 @@ class FormationVecEnv(VecEnv):
                     inf["diverged"] = bool(term[k])
                     inf["protocol_overflow"] = bool(overflow[k])
         return r.reshape(K * N, -1), rew_rows, done_rows, infos
+
+    @property
+    def _may_refuse(self) -> bool:
+        """Whether the baseline sends messages it may refuse (``message_bound``)."""
+        base = self.controller.baseline
+        return base is not None and bool(getattr(base, "sends_messages", True))
 
     def _overflowing_teams(self, pre: ResidualController, obs: np.ndarray, done: np.ndarray) -> np.ndarray:
         """Teams whose baseline refuses a protocol message on ``obs`` from state ``pre``.

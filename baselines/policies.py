@@ -133,6 +133,11 @@ class _DistributedPolicy:
         self._set_input_filter(input_filter_tau)
 
     # ------------------------------------------------------------------ public API
+    @property
+    def sends_messages(self) -> bool:
+        """Whether the policy sends protocol messages (which it refuses to send clipped)."""
+        return self.mode == "jacobi" or (self.mode == "distributed" and not self.tracks_broadcast)
+
     def required_message_dim(self, mode: str) -> int:
         """Message slots the policy needs in ``mode`` (0: it sends nothing)."""
         return self.input_dim if mode == "jacobi" else 0

@@ -289,7 +289,7 @@ AGE = 10.0
     ("wmr", dict(DEFAULT_ENV)),
     ("wmr", dict(DEFAULT_ENV, message_dim=3)),
     ("wmr", dict(topology="ring", n_followers=4, message_dim=2)),
-    ("hmas", dict(order=2, dim=2, message_dim=2)),
+    ("hmas", dict(order=2, dim=2, message_dim=7)),
     ("hmas", dict(order=3, dim=1, message_dim=3)),
     ("hmas", dict(order=5, dim=1, message_dim=1)),  # an own block of 5 that is not the WMR's
 ])
@@ -372,7 +372,7 @@ def test_controller_reset_of_some_rows_and_shadow_copies():
 def test_hmas_controller_builds_the_hmas_baseline():
     from baselines.policies import FixedTimeHMASPolicy
 
-    core = make_core(dict(order=2, dim=2, message_dim=2), 2, "hmas")
+    core = make_core(dict(order=2, dim=2, message_dim=7), 2, "hmas")
     core.reset(None, [spawn_streams(s) for s in (0, 1)])
     c = ResidualController(core_env(core))
     assert c.env_family == "hmas" and isinstance(c.baseline, FixedTimeHMASPolicy)

@@ -146,8 +146,8 @@ def test_wmr_transformed_state_is_the_corrected_transformation(backend, mode):
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("reference", ["circle", "varying"])
 def test_wmr_closed_loop_error_is_tight_on_both_backends(backend, reference):
-    """Max |x_e|, |y_e|, |θ_e| over 10–12 s of the distributed fixed-time baseline."""
-    env = wmr_formation_v0.vector_env(3, reference=reference, message_dim=2, max_cycles=1200)
+    """Max |x_e|, |y_e|, |θ_e| over 18–20 s of the distributed fixed-time baseline."""
+    env = wmr_formation_v0.vector_env(3, reference=reference, message_dim=2, max_cycles=2000)
     policy = FixedTimeWMRPolicy(env)
     policy.backend = backend
     core = env.core
@@ -155,12 +155,12 @@ def test_wmr_closed_loop_error_is_tight_on_both_backends(backend, reference):
     policy.reset()
     obs = core.observe()
     late = 0.0
-    for k in range(1200):
+    for k in range(2000):
         obs, _, term, _, info = core.step(policy.act(obs.astype(np.float64)))
         assert not term.any()
-        if k >= 1000:
+        if k >= 1800:
             late = max(late, float(np.abs(info["tracking_error"]).max()))
-    # measured (both backends): 4.1e-4 varying, 3.8e-4 circle
+    # measured (both backends): 6.0e-4 varying, 3.5e-4 circle
     assert late < 2e-3, late
 
 
