@@ -32,7 +32,7 @@ MODULES=(
   "channels|ftform_env/channels.py||tests/test_conditions.py tests/test_locality_exhaustive.py tests/test_stream_independence.py tests/test_envs_behaviour.py"
   "reward_wmr|ftform_env/wmr.py|ftform_env.wmr.xǁWMRBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
   "reward_hmas|ftform_env/hmas.py|ftform_env.hmas.xǁHMASBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
-  "fixed_time|baselines/fixed_time.py||tests/test_fixed_time.py"
+  "fixed_time|baselines/fixed_time.py||tests/test_fixed_time.py tests/test_fixed_time_formulas.py"
 )
 
 want=("$@")
