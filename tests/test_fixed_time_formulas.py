@@ -156,9 +156,17 @@ def test_update_checks_the_rate_once_per_new_step(monkeypatch):
     assert calls == [(0.01, 1.0)]
     obs.update(np.ones(3), np.zeros(3), 0.02)
     assert calls == [(0.01, 1.0), (0.02, 1.0)]
-    real(0.02, z_max=3.0)  # a bound for another |z| range does not count as the checked step
     obs.update(np.ones(3), np.zeros(3), 0.02)
     assert calls == [(0.01, 1.0), (0.02, 1.0)]
+    real(0.03, z_max=3.0)  # a bound for another |z| range does not count as the checked step
+    obs.update(np.ones(3), np.zeros(3), 0.03)
+    assert calls == [(0.01, 1.0), (0.02, 1.0), (0.03, 1.0)]
+
+
+def test_estimate_before_reset_is_refused():
+    with pytest.raises(RuntimeError) as exc:
+        FixedTimeObserver(PB).estimate(np.zeros(2))
+    assert str(exc.value) == "FixedTimeObserver: call reset(y0) before estimate/update"
 
 
 # --------------------------------------------------------------------------- observer state
@@ -217,3 +225,13 @@ def test_surface_integrand_accepts_scalar_and_matching_gains():
     by_hand = sum(kj * (np.sign(x) * abs(x) ** pj + np.sign(x) * abs(x) ** 1.5)
                   for kj, pj, x in zip((1.0, 2.0, 3.0), (0.5, 0.6, 0.7), e[0]))
     assert out.shape == (1,) and out[0] == pytest.approx(by_hand, rel=1e-14)
+
+
+def test_rate_gain_passes_its_range_on_and_copy_is_independent():
+    obs = FixedTimeObserver(PB)
+    assert obs.rate_gain(2.0) == pytest.approx(_L(PB, 2.0), rel=1e-14)
+    assert obs.rate_gain(2.0) > obs.rate_gain()
+    obs.reset(np.array([1.0, 2.0]))
+    twin = obs.copy()
+    obs.sigma[...] = 5.0  # the compiled policy paths write sigma in place
+    np.testing.assert_array_equal(twin.sigma, [1.0, 2.0])
