@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, timed_rate, peer_import, run, single_thread  # noqa: E402
 
 single_thread()
 
@@ -26,10 +26,12 @@ N = 3
 
 
 def _rate(step, steps, agent_steps_per_step):
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
-    return steps * agent_steps_per_step / (time.perf_counter() - t0)
+    """Agent-steps per second of ``steps`` calls of ``step``."""
+    def loop():
+        for _ in range(steps):
+            step()
+
+    return timed_rate(loop, steps * agent_steps_per_step)
 
 
 def core_case(B, threads, steps):
