@@ -12,7 +12,7 @@ from ftform_env import wmr_formation_v0
 
 from .policies import FixedTimeWMRPolicy
 
-__all__ = ["PAPER_SETUP", "QBOT_LIMITS", "run_wmr", "wmr_metrics", "settling_time", "chattering_index",
+__all__ = ["PAPER_SETUP", "QBOT_LIMITS", "run_wmr", "wmr_metrics", "settling_time", "batch_settling_times", "chattering_index",
            "period3_amplitude", "rho_condition"]
 
 #: The experiment of §5: 3 followers on the paper graph, equilateral triangle, circle of
@@ -87,6 +87,15 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float = TOL) -> float:
         return 0.0
     last = int(np.flatnonzero(over)[-1])
     return float("inf") if last == len(t) - 1 else float(t[last + 1])
+
+
+def batch_settling_times(err: np.ndarray, dt: float, tol: float = TOL) -> np.ndarray:
+    """:func:`settling_time` of every team at once: ``err`` (T+1, B) sampled every ``dt``
+    from t = 0; 0 where it never exceeds ``tol``, inf where it still does at the end."""
+    over = err > tol
+    steps = len(err) - 1
+    last = np.where(over.any(axis=0), steps - np.argmax(over[::-1], axis=0), -1)
+    return np.where(last < 0, 0.0, np.where(last >= steps, np.inf, np.minimum(last + 1, steps) * dt))
 
 
 def chattering_index(u: np.ndarray, dt: float, window: float = 0.2) -> np.ndarray:

@@ -16,7 +16,7 @@ from ftform_env.config import WMRConfig
 from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch
 
-from .experiments import PAPER_SETUP, TOL, chattering_index
+from .experiments import PAPER_SETUP, batch_settling_times, chattering_index
 from .params import WMRParams
 from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
 
@@ -97,9 +97,7 @@ def batch_rollout(policy_cls, seeds: Iterable[int], env_options: Optional[dict] 
         diverged |= term
         record(k + 1)
     t = np.arange(steps + 1) * dt
-    over = err > TOL
-    last = np.where(over.any(axis=0), steps - np.argmax(over[::-1], axis=0), -1)
-    settle = np.where(last < 0, 0.0, np.where(last >= steps, np.inf, t[np.minimum(last + 1, steps)]))
+    settle = batch_settling_times(err, dt)
     late = t >= t[-1] - residual_window
     chat = chattering_index(us, dt).mean(axis=(1, 2))  # (B,): mean over agents and inputs
     return {

@@ -9,7 +9,7 @@ import numpy as np
 
 from ftform_env import Topology, hmas_formation_v0
 
-from .experiments import PAPER_SETUP, QBOT_LIMITS, TOL, run_wmr, settling_time, wmr_metrics
+from .experiments import PAPER_SETUP, QBOT_LIMITS, TOL, batch_settling_times, run_wmr, settling_time, wmr_metrics
 from .fixed_time import theorem2_bound
 from .params import HMASParams, ObserverParams, ReachingParams, SurfaceParams
 from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy
@@ -189,8 +189,13 @@ def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0
     peak_v = np.zeros(B)
     clipped = np.zeros(B, dtype=bool)
     scale = core.input_scale()[:2]
-    over = np.zeros((steps + 1, B), dtype=bool)
-    over[0] = True
+    err = np.zeros((steps + 1, B))
+
+    def record(k):
+        fe = core.formation_error()
+        err[k] = np.maximum(np.linalg.norm(fe[..., :2], axis=-1).max(axis=1), np.abs(fe[..., 2]).max(axis=1))
+
+    record(0)
     for k in range(steps):
         a = policy.act(obs)
         u = policy.last["u"]
@@ -199,10 +204,8 @@ def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0
         obs, _, _, _, _ = core.step(a)
         obs = obs.astype(np.float64)
         peak_v = np.maximum(peak_v, np.abs(core.x[..., 4]).max(axis=1))
-        fe = core.formation_error()
-        over[k + 1] = np.maximum(np.linalg.norm(fe[..., :2], axis=-1).max(axis=1), np.abs(fe[..., 2]).max(axis=1)) > TOL
-    last = steps - np.argmax(over[::-1], axis=0)
-    settle = np.where(last >= steps, np.inf, (last + 1) * cfg.dt)
+        record(k + 1)
+    settle = batch_settling_times(err, cfg.dt)
     lim = QBOT_LIMITS
     out = {
         "teams": int(B), "box_position_m": position, "box_heading_rad": heading, "duration_s": duration, "mode": mode,

@@ -296,3 +296,24 @@ class _Shifted(_Counter):
         a[..., 1] = 0.05 * np.sin(0.3 * self.k)[:, None]
         self.k += 1
         return a
+
+
+def test_batch_settling_times_equal_the_single_team_settling_time():
+    from baselines.experiments import batch_settling_times, settling_time
+
+    dt = 0.01
+    t = np.arange(8) * dt
+    err = np.array([[0.5, 0.0, 0.5, 0.5],
+                    [0.5, 0.0, 0.005, 0.5],
+                    [0.02, 0.0, 0.005, 0.5],
+                    [0.005, 0.0, 0.02, 0.5],
+                    [0.005, 0.0, 0.005, 0.5],
+                    [0.005, 0.0, 0.005, 0.5],
+                    [0.005, 0.0, 0.005, 0.5],
+                    [0.005, 0.0, 0.005, 0.5]])
+    got = batch_settling_times(err, dt)
+    # by hand: last sample above 0.01 is index 2 (→ t[3]), never, index 3 (→ t[4]), the end (→ inf)
+    np.testing.assert_allclose(got[:3], [0.03, 0.0, 0.04], rtol=1e-12)
+    assert got[3] == np.inf
+    for b in range(4):
+        assert got[b] == pytest.approx(settling_time(t, err[:, b]), rel=1e-12)
