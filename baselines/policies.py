@@ -352,9 +352,7 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
             self.params.observer.check_bound(float(np.max(core.config.disturbance.bound(self.dim))))
 
     def required_message_dim(self, mode: str) -> int:
-        if mode == "distributed":
-            return (self.m + 1) * self.dim + 1
-        return super().required_message_dim(mode)
+        return self.message_dim_for(self.m, self.dim, mode)
 
     @staticmethod
     def message_dim_for(order: int, dim: int, mode: str = "distributed") -> int:
