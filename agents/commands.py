@@ -70,13 +70,28 @@ def _cmd_train(args) -> int:
     except ValueError as e:
         raise UsageError(f"--hp: {e}") from None
     out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)
+    if args.divergence_penalty == "hold" and args.reward != "cost":
+        raise UsageError("--divergence-penalty hold holds the comparison cost's error term: it needs --reward cost")
+    if args.baseline_params is not None:
+        from baselines.presets import UnknownPresetError
+
+        from .common import make_core, make_env_kwargs
+        from .residual import baseline_spec
+
+        if args.pure_rl:
+            raise UsageError("--baseline-params: pure RL (--pure-rl) has no baseline")
+        try:
+            baseline_spec(make_core(make_env_kwargs(args.scenario, args.env, args.env_kwargs), 1, args.env),
+                          args.baseline_params, args.env)
+        except (UnknownPresetError, ValueError) as e:
+            raise UsageError(f"--baseline-params: {e}") from None
     try:
         cfg = train(algo=args.algo, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=out,
                     pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
                     hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
                     reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
                     command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
-                    divergence_penalty=args.divergence_penalty)
+                    divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params)
     except UsageError:
         raise
     except ValueError as e:
@@ -185,9 +200,15 @@ def add_commands(sub) -> None:
     s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
                         "finite >= 0")
-    s.add_argument("--divergence-penalty", choices=["bound", "none"], default="bound",
+    s.add_argument("--divergence-penalty", choices=["bound", "hold", "none"], default="bound",
                    help="reward on a team's early termination (divergence, refused message): bound = minus the per-step "
-                        "cost bound times the steps left (ending early never pays); none = no penalty")
+                        "cost bound times the steps left (ending early never pays); hold = J's own accounting, each "
+                        "row's last error held for the steps left (the return is -J; --reward cost only); none = no "
+                        "penalty")
+    s.add_argument("--baseline-params", default=None, metavar="NAME",
+                   help="parameter set of the fixed-time baseline under the residual (WMR): default, alternate, "
+                        "aggressive, tuned (the preset of --scenario, with its input filter) or tuned:<scenario>; "
+                        "the checkpoint records every resolved gain; default %(default)s: default")
     s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",

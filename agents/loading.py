@@ -139,6 +139,10 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
         _fail(where, "alpha", f"must be a list of {I} finite numbers >= 0 (one per input component), got {alpha!r}")
     if not isinstance(meta["observer_sees_residual"], bool):
         _fail(where, "observer_sees_residual", f"must be true or false, got {meta['observer_sees_residual']!r}")
+    base = meta.get("baseline")
+    if base is not None and (not isinstance(base, dict) or meta["mode"] != "residual"):
+        _fail(where, "baseline", f"must be null or, in residual mode, a JSON object (agents.residual.baseline_spec), "
+                                 f"got {base!r}")
     kw = meta["env_kwargs"]
     if not isinstance(kw, dict):
         _fail(where, "env_kwargs", f"must be a JSON object of env options, got {type(kw).__name__}")
@@ -538,8 +542,12 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
             if int(meta[key]) != int(have):
                 raise CheckpointError(f"{path}: {key} mismatch: checkpoint {meta[key]}, env {have}")
     net = load_model(p, meta, device=device, trust=True) if legacy else load_policy(p, meta, device=device)
-    return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=meta["alpha"], metadata=meta,
-                         observer_sees_residual=bool(meta.get("observer_sees_residual", True)))
+    try:
+        return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=meta["alpha"], metadata=meta,
+                             observer_sees_residual=bool(meta.get("observer_sees_residual", True)),
+                             baseline_params=meta.get("baseline"))
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: the checkpoint's baseline record is not accepted ({type(e).__name__}: {e})") from None
 
 
 def predictor(model):

@@ -48,11 +48,18 @@ action), not the baseline's own proposal: ``sigma ← sigma + dt·(u_final − u
 after ``act`` (the observer's documented Euler update is linear in u).  Otherwise
 the observer would estimate d + α·a_res and the baseline would cancel the residual in
 fixed time.  ``observer_sees_residual=False`` turns that off (for ablations).
+
+The baseline under the residual is the fixed-time law of the env family with a named
+WMR parameter set (``baseline_params``: ``"default"``, ``"tuned"`` — the preset of the
+env's scenario with its input filter —, ``"tuned:<scenario>"``, ``"alternate"`` …).
+:func:`baseline_spec` resolves the name to a full record (every gain, the filter time
+constant, the closure); a checkpoint stores that record, so an agent is rebuilt on
+exactly the baseline it was trained on even after the presets are re-tuned.
 """
 from __future__ import annotations
 
 import copy
-from typing import Any, Callable, Dict, Optional, Sequence, Union
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -68,6 +75,9 @@ __all__ = [
     "MODES",
     "observation_scale",
     "residual_obs_dim",
+    "BASELINE_MODE",
+    "baseline_spec",
+    "build_baseline",
     "ResidualController",
     "ResidualAgent",
     "alpha_vector",
@@ -154,6 +164,66 @@ def residual_obs_dim(core, mode: str = "residual") -> int:
     return int(core.obs_dim) + (3 * i if mode == "residual" else 0) + i
 
 
+#: The closure of the residual's baseline (the default of the scripted policies).
+BASELINE_MODE = "distributed"
+
+
+def baseline_spec(core, params: Union[str, Mapping[str, Any], None] = None,
+                  env_family: Optional[str] = None) -> Optional[Dict[str, Any]]:
+    """The full, JSON-able record of the residual's fixed-time baseline.
+
+    Parameters
+    ----------
+    core : WMRBatch or HMASBatch
+        The batch core the baseline will drive (its scenario picks ``"tuned"``).
+    params : str, dict or None
+        A preset name (:mod:`baselines.presets`; None = ``"default"``), or a record
+        returned earlier by this function (validated again).
+    env_family : {"wmr", "hmas"}, optional
+        Taken from the core when omitted.
+
+    Returns
+    -------
+    dict or None
+        ``{"law": "fixed-time", "mode", "params_name", "params", "input_filter_tau"}``
+        for the WMR; None for the HMAS, whose baseline has one parameter set.
+    """
+    fam = env_family or ("wmr" if hasattr(core, "x") else "hmas")
+    if fam != "wmr":
+        if params not in (None, "default"):
+            raise ValueError(f"baseline_params: the {fam} baseline has only its default parameter set, got {params!r}")
+        return None
+    from baselines.presets import resolve_wmr, wmr_params_from_dict, wmr_params_to_dict
+
+    if isinstance(params, Mapping):
+        missing = [k for k in ("law", "mode", "params", "input_filter_tau") if k not in params]
+        if missing:
+            raise ValueError(f"baseline record lacks {', '.join(missing)}: {dict(params)}")
+        if params["law"] != "fixed-time" or params["mode"] != BASELINE_MODE:
+            raise ValueError(f"baseline record: law {params['law']!r} / mode {params['mode']!r} is not "
+                             f"'fixed-time' / {BASELINE_MODE!r}")
+        p, tau = wmr_params_from_dict(params["params"]), float(params["input_filter_tau"])
+        name = str(params.get("params_name", "custom"))
+    else:
+        name = "default" if params is None else params
+        p, tau = resolve_wmr(name, scenario=core.config.scenario, law="fixed-time")
+    if not (tau >= 0.0 and np.isfinite(tau)):
+        raise ValueError(f"baseline record: input_filter_tau = {tau!r} must be finite and >= 0")
+    return {"law": "fixed-time", "mode": BASELINE_MODE, "params_name": name, "params": wmr_params_to_dict(p),
+            "input_filter_tau": tau}
+
+
+def build_baseline(env, spec: Optional[Mapping[str, Any]], env_family: str = "wmr"):
+    """The fixed-time policy a :func:`baseline_spec` record describes (None: the family default)."""
+    fam = family(env_family)
+    if spec is None:
+        return fam.fixed_time_cls(env)
+    from baselines.presets import wmr_params_from_dict
+
+    return fam.fixed_time_cls(env, params=wmr_params_from_dict(spec["params"]), mode=spec["mode"],
+                              input_filter_tau=float(spec["input_filter_tau"]))
+
+
 class ResidualController:
     """The residual formulation on a batch ``(B, N, ·)``, shared by the SB3 VecEnv
     adapter, the centralised Gymnasium wrapper and the loaded agents.
@@ -164,7 +234,8 @@ class ResidualController:
     alternately, once per control step."""
 
     def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA,
-                 baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True):
+                 baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True,
+                 baseline_params: Union[str, Mapping[str, Any], None] = None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         core = core_of(env)
@@ -175,9 +246,18 @@ class ResidualController:
         self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
         self.env_family = env_family or ("wmr" if hasattr(core, "x") else "hmas")
         self.observer_sees_residual = bool(observer_sees_residual)
+        self.baseline_spec: Optional[Dict[str, Any]] = None
         if mode == "residual":
-            self.baseline = baseline if baseline is not None else family(self.env_family).fixed_time_cls(core_env(core))
+            if baseline is not None:
+                if baseline_params is not None:
+                    raise ValueError("give a baseline object or baseline_params, not both")
+                self.baseline = baseline
+            else:
+                self.baseline_spec = baseline_spec(core, baseline_params, self.env_family)
+                self.baseline = build_baseline(core_env(core), self.baseline_spec, self.env_family)
         else:
+            if baseline_params is not None:
+                raise ValueError("baseline_params applies to the residual mode only (pure RL has no baseline)")
             self.baseline = None
         self.obs_scale = observation_scale(core)
         kb = np.asarray(core.config.disturbance.bound(self.input_dim), dtype=np.float64).reshape(-1)
@@ -255,9 +335,9 @@ class ResidualAgent:
 
     def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
                  alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, baseline: Any = None, metadata: Optional[dict] = None,
-                 observer_sees_residual: bool = True):
+                 observer_sees_residual: bool = True, baseline_params: Union[str, Mapping[str, Any], None] = None):
         self.controller = ResidualController(env, mode=mode, alpha=alpha, baseline=baseline,
-                                             observer_sees_residual=observer_sees_residual)
+                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params)
         c = self.controller
         self.core, self.mode, self.alpha = c.core, c.mode, c.alpha
         self.n = c.n

@@ -164,6 +164,7 @@ def agent_metadata(venv, algo: str, extra: Optional[Mapping[str, Any]] = None) -
         "input_dim": int(core.input_dim),
         "action_dim": int(core.action_dim),
         "observer_sees_residual": bool(venv.controller.observer_sees_residual),
+        "baseline": venv.controller.baseline_spec,
         "versions": versions(),
     }
     meta.update(dict(extra or {}))
@@ -178,19 +179,20 @@ def _evaluate(model, venv, seeds: Sequence[int]) -> Dict[str, Any]:
 
     fn = predictor(model)
     rows = episode_metrics(rollout(lambda e: ResidualAgent(e, residual_fn=fn, mode=venv.mode, alpha=venv.alpha,
-                                                           observer_sees_residual=venv.controller.observer_sees_residual),
+                                                           observer_sees_residual=venv.controller.observer_sees_residual,
+                                                           baseline_params=venv.controller.baseline_spec),
                                    venv.env_kwargs, seeds, env=venv.env_family, trajectory_team=None))
     s = summarize(rows)
     return {"cost": s["cost"]["mean"], "summary": s}
 
 
 def _baseline_cost(venv, seeds) -> float:
-    from .common import family
     from .metrics import episode_metrics, rollout, summarize
+    from .residual import build_baseline
 
-    fam = family(venv.env_family)
-    rows = episode_metrics(rollout(lambda e: fam.fixed_time_cls(e), venv.env_kwargs, seeds, env=venv.env_family,
-                                   trajectory_team=None))
+    spec = venv.controller.baseline_spec
+    rows = episode_metrics(rollout(lambda e: build_baseline(e, spec, venv.env_family), venv.env_kwargs, seeds,
+                                   env=venv.env_family, trajectory_team=None))
     return summarize(rows)["cost"]["mean"]
 
 
@@ -276,7 +278,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
-          overwrite: bool = False, divergence_penalty: str = "bound") -> Dict[str, Any]:
+          overwrite: bool = False, divergence_penalty: str = "bound",
+          baseline_params: Optional[str] = None) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
@@ -299,7 +302,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
-                           tracking_weight=tracking_weight, divergence_penalty=divergence_penalty)
+                           tracking_weight=tracking_weight, divergence_penalty=divergence_penalty,
+                           baseline_params=baseline_params)
     out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
     RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
     torch.set_num_threads(1)
@@ -334,6 +338,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "tracking_weight": tracking_weight,
         "divergence_penalty": divergence_penalty,
         "divergence_penalty_per_step_left": venv._penalty_per_step,
+        "baseline": venv.controller.baseline_spec,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",
         "timesteps_requested": requested,

@@ -27,8 +27,15 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
       ``n_left`` = max_cycles − steps done, ``c̄`` = :meth:`FormationVecEnv.step_cost_bound`
       the largest per-step, per-row cost any policy can incur while the team has not
       diverged.  Every continuation of the episode returns at least that much (also
-      discounted, γ ≤ 1), so ending it early is never better than staying.  ``"none"``:
-      no penalty (a truncation never gets one).
+      discounted, γ ≤ 1), so ending it early is never better than staying.
+      ``"hold"`` (cost reward only): the penalty is how the comparison cost J itself
+      scores the rest of a diverged episode — each row's error ‖P_i‖ at the terminal
+      step held for the ``n_left`` steps, no input — i.e. ``−reward_scale · w · ‖P_i‖ ·
+      n_left``; the return is then −J (up to the chattering linearisation) for every
+      episode, diverged or not, so the learner optimises exactly what it is compared
+      on, with a penalty far below ``"bound"``'s worst case (which prices the largest
+      input for every step left).  ``"none"``: no
+      penalty (a truncation never gets one).
     * seeds: ``seed(s)`` makes team k's next episode use ``spawn_streams(s + k)`` —
       the PettingZoo env's ``reset(seed=s + k)`` — and its e-th automatic reset after
       that ``spawn_streams(SeedSequence([s + k, e]))``; SB3 calls ``seed`` with the
@@ -59,7 +66,7 @@ from .residual import DEFAULT_ALPHA, ResidualController
 __all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
 
 REWARDS = ("env", "cost")
-DIVERGENCE_PENALTIES = ("bound", "none")
+DIVERGENCE_PENALTIES = ("bound", "hold", "none")
 
 
 _STATE_MODULES = ("agents.", "baselines.")
@@ -119,7 +126,7 @@ class FormationVecEnv(VecEnv):
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
-                 divergence_penalty: Optional[str] = None):
+                 divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
@@ -133,7 +140,7 @@ class FormationVecEnv(VecEnv):
         self.core = make_core(self.env_kwargs, self.teams, env)
         self.n_agents = self.core.n
         self.controller = ResidualController(core_env(self.core), mode=mode, alpha=alpha, env_family=env,
-                                             observer_sees_residual=observer_sees_residual)
+                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params)
         self.mode = mode
         self.alpha = self.controller.alpha
         self.reward_mode = reward
@@ -152,6 +159,8 @@ class FormationVecEnv(VecEnv):
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
         self.protocol_overflows = 0  # team episodes ended because the baseline refused a message
+        if self.divergence_penalty == "hold" and reward != "cost":
+            raise ValueError("divergence_penalty='hold' holds the comparison cost's error term: it needs reward='cost'")
         if self.divergence_penalty is None:  # the bound where the reward has one (HMAS env reward: none)
             self.divergence_penalty = "bound" if self._has_cost_bound() else "none"
         self._penalty_per_step = self.step_cost_bound() if self.divergence_penalty == "bound" else 0.0
@@ -261,9 +270,12 @@ class FormationVecEnv(VecEnv):
             trunc &= ~overflow
             done |= overflow
         rew = np.array(rew, dtype=np.float64)
-        if self.divergence_penalty == "bound" and term.any():
+        if self.divergence_penalty != "none" and term.any():
             n_left = np.maximum(int(self.core.config.max_cycles) - steps_done, 0)
-            rew[term] -= (self._penalty_per_step * n_left[term])[:, None]
+            if self.divergence_penalty == "bound":
+                rew[term] -= (self._penalty_per_step * n_left[term])[:, None]
+            else:  # "hold": J's own continuation, the error held at its last value, no input
+                rew[term] -= self._cost.tracking_weight * pos[term] * n_left[term][:, None]
         if not done.any():
             r = r_all
         else:

@@ -71,3 +71,40 @@ def test_truncation_gets_no_penalty():
             break
     assert ip[0]["TimeLimit.truncated"] or not ip[0].get("diverged", False)
     np.testing.assert_array_equal(rp, rf)
+
+
+def test_hold_penalty_is_the_last_error_held_for_the_steps_left():
+    from agents.metrics import position_error
+
+    env_kwargs = dict(DEFAULT_ENV, max_cycles=60, divergence_radius=0.3)
+    hold, free = [FormationVecEnv(env_kwargs, teams=2, mode="pure", reward="cost", reward_scale=0.5,
+                                  tracking_weight=2.0, divergence_penalty=p) for p in ("hold", "none")]
+    seen = []
+    step = hold.core.step
+
+    def recording_step(act):  # the slot errors the step ends in, before the adapter resets the team
+        out = step(act)
+        seen.append(np.array(out[4]["formation_error"]))
+        return out
+
+    hold.core.step = recording_step
+    for v in (hold, free):
+        v.seed(3)
+        v.reset()
+    N = hold.n_agents
+    act = np.zeros((hold.num_envs, 2), np.float32)
+    act[:N] = 1.0
+    for k in range(60):
+        _, rh, dh, ih = hold.step(act)
+        _, rf, _, _ = free.step(act)
+        if dh[0]:
+            break
+    assert dh[0] and ih[0]["diverged"] and not dh[N]
+    steps_left = 60 - (k + 1)
+    assert steps_left > 0
+    last_err = position_error(seen[-1])[0]  # (N,) ‖P_i‖ of team 0 at its terminal step
+    assert last_err.max() > 0.1
+    np.testing.assert_allclose(rh[:N] - rf[:N], -0.5 * 2.0 * last_err * steps_left, rtol=1e-5)
+    np.testing.assert_array_equal(rh[N:], rf[N:])  # the team still running is untouched
+    with pytest.raises(ValueError, match="needs reward='cost'"):
+        FormationVecEnv(env_kwargs, teams=1, mode="pure", reward="env", divergence_penalty="hold")

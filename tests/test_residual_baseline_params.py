@@ -1,0 +1,97 @@
+"""The residual's baseline as a named parameter set, recorded in full in the checkpoint."""
+import json
+
+import numpy as np
+import pytest
+
+from agents.common import DEFAULT_ENV, make_core, make_env_kwargs
+from agents.metrics import rollout
+from agents.residual import ResidualAgent, ResidualController, baseline_spec, build_baseline
+from baselines.policies import FixedTimeWMRPolicy
+from agents.common import core_env
+from baselines.presets import UnknownPresetError, load_preset, wmr_params_from_dict, wmr_params_to_dict
+
+REALISTIC = dict(make_env_kwargs("qbot_realistic"), max_cycles=80)
+
+
+def _noisy(r):
+    return np.sin(np.arange(r.shape[0] * 2, dtype=np.float64)).reshape(r.shape[0], 2)
+
+
+def _actions(factory, kw=REALISTIC, seeds=(3, 4)):
+    return rollout(factory, kw, list(seeds), trajectory_team=None)["a"]
+
+
+def test_tuned_spec_holds_the_preset_of_the_scenario():
+    core = make_core(REALISTIC, 1)
+    spec = baseline_spec(core, "tuned")
+    entry = load_preset("qbot_realistic", "fixed-time")
+    assert spec["params_name"] == "tuned"
+    assert spec["params"] == wmr_params_to_dict(wmr_params_from_dict(entry["params"]))
+    assert spec["input_filter_tau"] == float(entry["input_filter_tau"]) > 0
+    json.dumps(spec, allow_nan=False)  # a checkpoint field
+
+
+@pytest.mark.parametrize("name", ["default", "tuned"])
+def test_alpha_zero_on_a_named_baseline_is_that_baseline_bit_for_bit(name):
+    want = _actions(lambda e: FixedTimeWMRPolicy(e, params=name))
+    got = _actions(lambda e: ResidualAgent(e, residual_fn=_noisy, alpha=0.0, baseline_params=name))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_tuned_and_default_baselines_differ():
+    a = _actions(lambda e: ResidualAgent(e, residual_fn=None, baseline_params="default"))
+    b = _actions(lambda e: ResidualAgent(e, residual_fn=None, baseline_params="tuned"))
+    assert np.abs(a - b).max() > 1e-3
+
+
+def test_a_spec_round_trips_and_rebuilds_the_same_policy():
+    core = make_core(REALISTIC, 1)
+    spec = baseline_spec(core, "tuned")
+    again = baseline_spec(core, json.loads(json.dumps(spec)))
+    assert again == spec
+    want = _actions(lambda e: FixedTimeWMRPolicy(e, params="tuned"))
+    got = _actions(lambda e: build_baseline(e, again, "wmr"))
+    np.testing.assert_array_equal(got, want)
+
+
+def test_bad_baseline_params_are_named():
+    core = make_core(dict(DEFAULT_ENV), 1)
+    with pytest.raises(UnknownPresetError, match="nosuch"):
+        baseline_spec(core, "nosuch")
+    spec = baseline_spec(core, "default")
+    with pytest.raises(ValueError, match="lacks input_filter_tau"):
+        baseline_spec(core, {k: v for k, v in spec.items() if k != "input_filter_tau"})
+    with pytest.raises(ValueError, match="law 'linear'"):
+        baseline_spec(core, dict(spec, law="linear"))
+    bad = json.loads(json.dumps(spec))
+    bad["params"]["observer_linear"]["eps"] = -1.0
+    with pytest.raises(ValueError):
+        baseline_spec(core, bad)
+    with pytest.raises(ValueError, match="pure RL"):
+        ResidualController(core_env(core), mode="pure", baseline_params="tuned")
+    hcore = make_core(make_env_kwargs("ideal", "hmas"), 1, "hmas")
+    assert baseline_spec(hcore, None, "hmas") is None
+    with pytest.raises(ValueError, match="hmas baseline has only its default"):
+        baseline_spec(hcore, "tuned", "hmas")
+
+
+def test_checkpoint_records_and_reloads_the_tuned_baseline(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from agents.loading import load_agent, read_metadata
+    from agents.train import train
+
+    out = tmp_path / "run"
+    train("ppo", scenario="qbot_realistic", timesteps=300, seed=0, out=out, eval_seeds=1, eval_every=10_000,
+          progress=False, tensorboard=False, baseline_params="tuned", env_overrides={"max_cycles": 40},
+          hyperparams={"n_steps": 8, "batch_size": 48})
+    meta = read_metadata(out / "last")
+    assert meta["baseline"]["params_name"] == "tuned"
+    assert meta["baseline"] == json.loads((out / "config.json").read_text())["baseline"]
+    kw = dict(meta["env_kwargs"])
+    from baselines.params import WMRParams
+
+    ag = load_agent(out / "last", env=core_env(make_core(kw, 2)))
+    assert wmr_params_to_dict(ag.baseline.params) == meta["baseline"]["params"] != wmr_params_to_dict(WMRParams.default())
+    assert ag.baseline.input_filter_tau == meta["baseline"]["input_filter_tau"] > 0
+    assert np.isfinite(_actions(lambda e: load_agent(out / "last", env=e), kw=kw)).all()
