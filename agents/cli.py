@@ -29,6 +29,7 @@ COMMANDS = {
     "compare": "agents.commands",
     "tune": "agents.commands",
     "aggregate": "agents.commands",
+    "curves": "agents.commands",
     "convert-checkpoint": "agents.commands",
 }
 

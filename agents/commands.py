@@ -153,6 +153,15 @@ def _cmd_aggregate(args) -> int:
     return 0
 
 
+def _cmd_curves(args) -> int:
+    from .curves import learning_curves, markdown
+
+    doc = learning_curves(args.runs, out=args.out, overwrite=args.overwrite)
+    print(markdown(doc))
+    print(f"wrote {Path(args.out) / 'curves.json'}, curves.md, curves.png")
+    return 0
+
+
 def _cmd_convert(args) -> int:
     from .loading import convert_checkpoint, is_checkpoint
 
@@ -172,7 +181,7 @@ TRUST_HELP = ("load SB3 zip checkpoints of the earlier format: loading one unpic
 
 
 def add_commands(sub) -> None:
-    """Add ``train``, ``compare``, ``tune``, ``aggregate`` and ``convert-checkpoint`` to the subparsers ``sub``."""
+    """Add ``train``, ``compare``, ``tune``, ``aggregate``, ``curves`` and ``convert-checkpoint`` to the subparsers ``sub``."""
     from .train import DEFAULT_TEAMS
 
     s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
@@ -277,6 +286,12 @@ def add_commands(sub) -> None:
     s.add_argument("--reps", type=positive_int, default=2000, metavar="N", help="bootstrap resamples (integer >= 1)")
     s.add_argument("--seed", type=seed_int, default=0, help="seed of the bootstrap (integer >= 0)")
     s.set_defaults(func=_cmd_aggregate)
+    s = sub.add_parser("curves", formatter_class=HelpFormatter,
+                       help="learning curves (evaluation J against timesteps) of training runs, grouped by configuration")
+    s.add_argument("runs", nargs="+", type=existing_path, metavar="RUN",
+                   help="run directories of ftform train (.../<config>_seed<k>, each with eval.json and config.json)")
+    add_out_flags(s, "out/curves", "curves.json, curves.md and curves.png")
+    s.set_defaults(func=_cmd_curves)
     s = sub.add_parser("convert-checkpoint", formatter_class=HelpFormatter,
                        help="convert a trusted SB3 zip checkpoint into a checkpoint directory (safetensors + JSON)")
     s.add_argument("src", type=existing_path, metavar="SRC", help="the SB3 zip checkpoint")
