@@ -49,6 +49,13 @@ after ``act`` (the observer's documented Euler update is linear in u).  Otherwis
 the observer would estimate d + α·a_res and the baseline would cancel the residual in
 fixed time.  ``observer_sees_residual=False`` turns that off (for ablations).
 
+A baseline with an input filter (``input_filter_tau`` τ > 0, the tuned presets) low-passes
+its own command; the residual goes through the same filter, so the network cannot
+reinject the sensor noise the filter removes: the filter's input is a_law + α·a_res,
+i.e. a_i = clip(a_filt_i + α·β·a_res_i, −1, 1) with β = 1 − exp(−dt/τ), and the filter
+continues from a_i (``continue_filter_from``).  The residual's authority is then α in steady
+state and α·β within one step.
+
 The baseline under the residual is the fixed-time law of the env family with a named
 WMR parameter set (``baseline_params``: ``"default"``, ``"tuned"`` — the preset of the
 env's scenario with its input filter —, ``"tuned:<scenario>"``, ``"alternate"`` …).
@@ -259,6 +266,9 @@ class ResidualController:
             if baseline_params is not None:
                 raise ValueError("baseline_params applies to the residual mode only (pure RL has no baseline)")
             self.baseline = None
+        # the residual enters before the baseline's input filter: α·β per step, accumulated
+        # by the filter (the filter continues from the input really sent)
+        self.residual_gain = self.alpha * float(getattr(self.baseline, "filter_gain", 1.0))
         self.obs_scale = observation_scale(core)
         kb = np.asarray(core.config.disturbance.bound(self.input_dim), dtype=np.float64).reshape(-1)
         self.dhat_scale = np.where(kb > 0, kb, 1.0)
@@ -310,9 +320,11 @@ class ResidualController:
         I = self.input_dim
         if self.baseline is not None:
             act = base.copy()
-            act[..., :I] = np.clip(base[..., :I] + self.alpha * a_res, -1.0, 1.0)
+            act[..., :I] = np.clip(base[..., :I] + self.residual_gain * a_res, -1.0, 1.0)
             if self.observer_sees_residual:
                 self._feed_applied_input(base[..., :I], act[..., :I])
+            elif hasattr(self.baseline, "continue_filter_from"):
+                self.baseline.continue_filter_from(act[..., :I])
         else:
             act = np.zeros_like(base)
             act[..., :I] = a_res

@@ -240,12 +240,31 @@ class _DistributedPolicy:
         """Tell the policy that the normalised input sent this step was ``a_final``
         (B, N, input_dim) rather than its own proposal (e.g. a learned residual was
         added).  The observer integrates the input it believes was applied; without this
-        correction d̂ absorbs the difference and the law cancels it in fixed time."""
+        correction d̂ absorbs the difference and the law cancels it in fixed time.
+
+        The input filter (if on) also continues from ``a_final``
+        (:meth:`continue_filter_from`)."""
+        self.continue_filter_from(a_final)
         if not self.use_observer or getattr(self._observer, "sigma", None) is None:
             return
         delta = (np.asarray(a_final, dtype=np.float64) - self.last["a"]) * self.input_scale
         if np.any(delta):
             self._observer.sigma = self._observer.sigma + self.dt * delta
+
+    @property
+    def filter_gain(self) -> float:
+        """β = 1 − exp(−dt/τ) of the input filter (1.0 without one): an addition of β·x to
+        this step's filtered input, kept in the filter's state, is exactly x added to the
+        filter's input."""
+        return float(self._filter_beta) if self.input_filter_tau > 0 else 1.0
+
+    def continue_filter_from(self, a_final: np.ndarray) -> None:
+        """With the input filter on (``input_filter_tau > 0``), continue it from the
+        normalised input really sent, ``a_final`` (B, N, input_dim): what was added to the
+        filtered input stays in the filter's state and decays with τ, i.e. it went through
+        the filter.  No-op without a filter."""
+        if self.input_filter_tau > 0 and self._filt is not None:
+            self._filt = np.asarray(a_final, dtype=np.float64).copy()
 
     # ------------------------------------------------------------------ helpers
     def _neighbors(self, obs, size):

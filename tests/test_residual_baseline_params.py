@@ -95,3 +95,27 @@ def test_checkpoint_records_and_reloads_the_tuned_baseline(tmp_path):
     assert wmr_params_to_dict(ag.baseline.params) == meta["baseline"]["params"] != wmr_params_to_dict(WMRParams.default())
     assert ag.baseline.input_filter_tau == meta["baseline"]["input_filter_tau"] > 0
     assert np.isfinite(_actions(lambda e: load_agent(out / "last", env=e), kw=kw)).all()
+
+
+def test_the_residual_goes_through_the_baselines_input_filter():
+    core = make_core(REALISTIC, 3)
+    from ftform_env.simulation import spawn_streams
+
+    core.reset(None, [spawn_streams(s) for s in (5, 6, 7)])
+    const = np.array([0.5, -0.25])
+    agent = ResidualAgent(core_env(core), residual_fn=lambda r: np.tile(const, (r.shape[0], 1)), alpha=0.3,
+                          baseline_params="tuned")
+    base = agent.baseline
+    beta = 1.0 - np.exp(-core.config.dt / base.input_filter_tau)
+    assert base.filter_gain == beta < 0.2
+    obs = core.observe()
+    for _ in range(30):
+        act = agent.act(obs)
+        a_base, a = agent.last["a_base"], act[..., :2]
+        inside = np.abs(a_base + 0.3 * beta * const) < 1.0
+        np.testing.assert_allclose(a[inside], (a_base + 0.3 * beta * const)[inside], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(base._filt, a)  # the filter continues from what was sent
+        obs = core.step(act)[0]
+    # without a filter the residual enters at full gain
+    plain = ResidualAgent(core_env(core), residual_fn=None, alpha=0.3, baseline_params="default")
+    assert plain.baseline.filter_gain == 1.0 and np.allclose(plain.controller.residual_gain, 0.3)
