@@ -56,7 +56,7 @@ def _cmd_train(args) -> int:
 
     mode = "pure" if args.pure_rl else "residual"
     _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
-    alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or 0.3)
+    alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or None)
     if args.alpha and len(args.alpha) > 1:
         from .common import make_core, make_env_kwargs
 
@@ -203,8 +203,9 @@ def add_commands(sub) -> None:
                    help=f"teams K in the adapter (rows = K·N), integer >= 1; default %(default)s: {DEFAULT_TEAMS['ppo']} for "
                         f"PPO, {DEFAULT_TEAMS['sac']} for SAC")
     s.add_argument("--alpha", type=nonnegative_float, nargs="+", default=None, metavar="A",
-                   help="residual gain (fraction of the input range), one number or one per input, finite >= 0; "
-                        "default %(default)s: 0.3")
+                   help="residual gain (fraction of the input range; with --pure-rl the scale of the network's "
+                        "action), one number or one per input, finite >= 0; default %(default)s: 0.3 (residual), "
+                        "1 (pure RL: the whole range)")
     s.add_argument("--reward", choices=["cost", "env"], default="cost", help="comparison-cost density or the env reward")
     s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "

@@ -41,7 +41,8 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
 Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
 running statistics), so the features are a pure function of the trajectory and
 reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1. and 4. only and its
-action is the whole normalised input (messages zero).
+action, times α (``PURE_ALPHA`` = 1 by default: the whole range), is the normalised
+input (messages zero).
 
 The baseline's disturbance observer is told the input really commanded (the final
 action), not the baseline's own proposal: ``sigma ← sigma + dt·(u_final − u_base)``
@@ -76,6 +77,7 @@ from .common import core_env, core_of, family
 
 __all__ = [
     "DEFAULT_ALPHA",
+    "PURE_ALPHA",
     "OBS_CLIP",
     "S_SCALE",
     "AGE_SCALE",
@@ -100,6 +102,8 @@ S_SCALE = 0.1
 #: scale of message ages (control steps) in the observation, when the env has them.
 AGE_SCALE = 10.0
 MODES = ("residual", "pure")
+#: α of pure RL when none is given: the network's action is the whole normalised input.
+PURE_ALPHA = 1.0
 #: initial log-std of the Gaussian policies: residual starts near the baseline (std 0.135
 #: before the α gain), pure RL has to explore from scratch.
 LOG_STD_INIT = {"residual": -2.0, "pure": -0.5}
@@ -240,7 +244,7 @@ class ResidualController:
     ``(B,N,A) float64`` and records ``last`` = {a_base, a_res, action}.  Call them
     alternately, once per control step."""
 
-    def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA,
+    def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float], None] = None,
                  baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True,
                  baseline_params: Union[str, Mapping[str, Any], None] = None):
         if mode not in MODES:
@@ -249,7 +253,8 @@ class ResidualController:
         self.core = core
         self.mode = mode
         self.n, self.input_dim, self.action_dim = core.n, int(core.input_dim), int(core.action_dim)
-        self.alpha = alpha_vector(alpha, self.input_dim)
+        # None: DEFAULT_ALPHA on the residual, PURE_ALPHA (the whole range) for pure RL
+        self.alpha = alpha_vector((PURE_ALPHA if mode == "pure" else DEFAULT_ALPHA) if alpha is None else alpha, self.input_dim)
         self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
         self.env_family = env_family or ("wmr" if hasattr(core, "x") else "hmas")
         self.observer_sees_residual = bool(observer_sees_residual)
@@ -327,7 +332,7 @@ class ResidualController:
                 self.baseline.continue_filter_from(act[..., :I])
         else:
             act = np.zeros_like(base)
-            act[..., :I] = a_res
+            act[..., :I] = self.alpha * a_res
         self._prev = act[..., :I].copy()
         self.last = {"a_base": base[..., :I], "a_res": a_res, "action": act}
         self._base = None
@@ -346,7 +351,7 @@ class ResidualAgent:
     [−1, 1] (a trained network's deterministic action; ``None`` = exactly zero)."""
 
     def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
-                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, baseline: Any = None, metadata: Optional[dict] = None,
+                 alpha: Union[float, Sequence[float], None] = None, baseline: Any = None, metadata: Optional[dict] = None,
                  observer_sees_residual: bool = True, baseline_params: Union[str, Mapping[str, Any], None] = None):
         self.controller = ResidualController(env, mode=mode, alpha=alpha, baseline=baseline,
                                              observer_sees_residual=observer_sees_residual, baseline_params=baseline_params)

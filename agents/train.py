@@ -35,7 +35,7 @@ from typing import Any, Dict, Mapping, Optional, Sequence
 from baselines.io import RunDir, claim_out_dir, write_json
 
 from .common import EVAL_SEED_BASE, make_env_kwargs, versions
-from .residual import DEFAULT_ALPHA, initial_log_std
+from .residual import DEFAULT_ALPHA, PURE_ALPHA, initial_log_std
 
 __all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "TRAIN_RESULTS", "train", "hyperparameters", "agent_metadata",
            "default_out", "effective_timesteps"]
@@ -165,6 +165,7 @@ def agent_metadata(venv, algo: str, extra: Optional[Mapping[str, Any]] = None) -
         "action_dim": int(core.action_dim),
         "observer_sees_residual": bool(venv.controller.observer_sees_residual),
         "baseline": venv.controller.baseline_spec,
+        "pure_action_scale": True,
         "versions": versions(),
     }
     meta.update(dict(extra or {}))
@@ -274,7 +275,7 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
 
 
 def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out=None,
-          pure_rl: bool = False, teams: Optional[int] = None, alpha=DEFAULT_ALPHA, env: str = "wmr",
+          pure_rl: bool = False, teams: Optional[int] = None, alpha=None, env: str = "wmr",
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
@@ -291,6 +292,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     from .vec_adapter import FormationVecEnv
 
     mode = "pure" if pure_rl else "residual"
+    if alpha is None:
+        alpha = PURE_ALPHA if pure_rl else DEFAULT_ALPHA
     for name, v, lo in (("timesteps", timesteps, 1), ("eval_seeds", eval_seeds, 1), ("teams", teams, 1),
                         ("eval_every", eval_every, 1), ("seed", seed, 0)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):

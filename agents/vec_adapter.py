@@ -124,7 +124,7 @@ class FormationVecEnv(VecEnv):
     """K teams × N followers as K·N SB3 rows on one batch core (see the module doc)."""
 
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
-                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env: str = "wmr", reward: str = "env",
+                 alpha: Union[float, Sequence[float], None] = None, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
                  divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None):
         if reward not in REWARDS:
@@ -399,7 +399,7 @@ class CentralizedResidualEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, mode: str = "residual",
-                 alpha: Union[float, Sequence[float]] = DEFAULT_ALPHA, env_id: str = "ftform/WMRFormation-v0",
+                 alpha: Union[float, Sequence[float], None] = None, env_id: str = "ftform/WMRFormation-v0",
                  observer_sees_residual: bool = True):
         import ftform_env  # noqa: F401  (registers the ids)
 

@@ -119,3 +119,27 @@ def test_the_residual_goes_through_the_baselines_input_filter():
     # without a filter the residual enters at full gain
     plain = ResidualAgent(core_env(core), residual_fn=None, alpha=0.3, baseline_params="default")
     assert plain.baseline.filter_gain == 1.0 and np.allclose(plain.controller.residual_gain, 0.3)
+
+
+def test_pure_rl_action_is_scaled_by_alpha_and_legacy_manifests_keep_the_whole_range(tmp_path):
+    from ftform_env.simulation import spawn_streams
+
+    core = make_core(dict(DEFAULT_ENV), 2)
+    core.reset(None, [spawn_streams(s) for s in (1, 2)])
+    for alpha, want in ((None, 0.7), (0.3, 0.21)):
+        p = ResidualController(core_env(core), mode="pure", alpha=alpha)
+        p.observe(core.observe())
+        np.testing.assert_allclose(p.combine(np.full((2, core.n, 2), 0.7))[..., :2], want, rtol=0, atol=1e-15)
+    pytest.importorskip("stable_baselines3")
+    from agents.loading import MANIFEST, load_agent
+    from agents.train import train
+
+    out = tmp_path / "pure"
+    train("ppo", timesteps=100, seed=0, out=out, pure_rl=True, alpha=0.3, eval_seeds=1, eval_every=10_000,
+          progress=False, tensorboard=False, env_overrides={"max_cycles": 30}, hyperparams={"n_steps": 4, "batch_size": 48})
+    assert np.allclose(load_agent(out / "last").controller.alpha, 0.3)
+    man = out / "last" / MANIFEST
+    meta = json.loads(man.read_text())
+    del meta["pure_action_scale"]
+    man.write_text(json.dumps(meta))
+    assert np.allclose(load_agent(out / "last").controller.alpha, 1.0)
