@@ -7,7 +7,7 @@
 #   bash scripts/train_and_compare.sh [OUT] [TIMESTEPS_SCALE]   (default OUT=docs/results/agents, scale 1)
 #   SEEDS="0 1 2" bash scripts/train_and_compare.sh             (the training seeds; >= 3 for reported agents)
 # TIMESTEPS_SCALE < 1 shortens every run (a smoke: 0.001).  Runs one process at a time
-# (torch on one thread); at scale 1 about 75 minutes per seed on a 2-core CPU.
+# (torch on one thread); JOBS=2 runs two trainings at once (one per core).
 # Training runs of OUT are never replaced: a configuration/seed whose run directory already
 # holds a run is skipped (remove it to retrain); the comparisons and aggregates are replaced.
 set -euo pipefail
@@ -20,30 +20,43 @@ mkdir -p "$OUT"
 steps() { python3 -c "import sys; print(max(1, int(float(sys.argv[1]) * float(sys.argv[2]))))" "$1" "$SCALE"; }
 
 # name scenario timesteps eval_every extra flags...
+# The residual on the tuned baseline (docs/results.md: with PPO's defaults it drifts away from
+# the tuned optimum; Monte-Carlo returns and a small exploration noise keep it near it).
+NEAR_OPT="--hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
 CONFIGS=(
-  "ppo_residual_realistic qbot_realistic 10000000 500000 --algo ppo"
-  "sac_residual_realistic qbot_realistic 1200000 100000 --algo sac"
-  "ppo_pure_realistic qbot_realistic 10000000 500000 --algo ppo --pure-rl"
-  "ppo_residual_ideal ideal 5000000 500000 --algo ppo"
-  # the position error weighted 4x in the training reward (J unchanged)
-  "ppo_residual_realistic_w4 qbot_realistic 10000000 500000 --algo ppo --tracking-weight 4"
-  "ppo_residual_ideal_w4 ideal 5000000 500000 --algo ppo --tracking-weight 4"
+  "ppo_residual_tuned_realistic qbot_realistic 3000000 300000 --algo ppo --baseline-params tuned --divergence-penalty hold $NEAR_OPT"
+  "ppo_residual_tuned_ideal ideal 3000000 300000 --algo ppo --baseline-params tuned --divergence-penalty hold $NEAR_OPT"
+  # the residual on the default (untuned) baseline, PPO's defaults
+  "ppo_residual_default_realistic qbot_realistic 4000000 400000 --algo ppo --divergence-penalty hold"
+  # pure RL: the network's action times alpha = 0.3 is the whole input
+  "ppo_pure_ideal ideal 3000000 300000 --algo ppo --pure-rl --alpha 0.3 --divergence-penalty hold --hp log_std_init=-1.5"
+  "ppo_pure_realistic qbot_realistic 3000000 300000 --algo ppo --pure-rl --alpha 0.3 --divergence-penalty hold --hp log_std_init=-1.5"
 )
+JOBS=${JOBS:-1}
+running=0
 for cfg in "${CONFIGS[@]}"; do
   read -r name scenario ts every extra <<<"$cfg"
   for seed in $SEEDS; do
     run="$OUT/${name}_seed${seed}"
     if [ -f "$run/config.json" ]; then echo "skip $run (already trained)"; continue; fi
+    echo "train $run" >&2
     # shellcheck disable=SC2086
     $FTFORM train $extra --scenario "$scenario" --timesteps "$(steps "$ts")" --seed "$seed" \
-      --eval-every "$(steps "$every")" --out "$run" --no-progress
+      --eval-every "$(steps "$every")" --out "$run" --no-progress &
+    running=$((running + 1))
+    if [ "$running" -ge "$JOBS" ]; then wait -n; running=$((running - 1)); fi
   done
 done
+wait
 best() { for s in $SEEDS; do echo "$OUT/$1_seed$s/best"; done; }
+runs() { for c in "$@"; do for s in $SEEDS; do echo "$OUT/${c}_seed$s"; done; done; }
 # shellcheck disable=SC2046
 $FTFORM compare --scenario qbot_realistic --seeds 20 --out "$OUT/compare_realistic" --overwrite --no-progress \
-  $(best ppo_residual_realistic) $(best ppo_residual_realistic_w4) $(best sac_residual_realistic) $(best ppo_pure_realistic)
+  $(best ppo_residual_tuned_realistic) $(best ppo_residual_default_realistic) $(best ppo_pure_realistic)
 # shellcheck disable=SC2046
 $FTFORM compare --scenario ideal --seeds 20 --out "$OUT/compare_ideal" --overwrite --no-progress \
-  $(best ppo_residual_ideal) $(best ppo_residual_ideal_w4)
+  $(best ppo_residual_tuned_ideal) $(best ppo_pure_ideal)
 $FTFORM aggregate "$OUT/compare_realistic/compare.json" "$OUT/compare_ideal/compare.json" --out "$OUT/aggregate" --overwrite
+# shellcheck disable=SC2046
+$FTFORM curves $(runs ppo_residual_tuned_realistic ppo_residual_tuned_ideal ppo_residual_default_realistic ppo_pure_ideal ppo_pure_realistic) \
+  --out "$OUT/curves" --overwrite
