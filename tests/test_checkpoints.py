@@ -356,17 +356,23 @@ def test_paths_say_what_is_wrong(ppo, tmp_path):
 
 
 # --------------------------------------------------------------------------- committed
-def test_committed_checkpoints_act_as_their_zips_did():
-    """The reference actions were computed from the SB3 zips (loaded with trust) on
-    fixed observations before the conversion; the converted directories match exactly."""
-    ref = np.load(ROOT / "tests" / "data" / "committed_checkpoint_actions.npz", allow_pickle=False)
-    keys = sorted({k.split(":")[0] for k in ref.files})
-    dirs = sorted(f"{p.parent.parent.name}/{p.parent.name}" for p in AGENTS.glob(f"*/*/{MANIFEST}"))
-    assert keys == dirs and len(keys) == 12
-    assert not list(AGENTS.rglob("*.zip"))
-    for key in keys:
-        policy = load_policy(AGENTS / key)
-        a, _ = policy.predict(ref[key + ":obs"], deterministic=True)
-        np.testing.assert_array_equal(a, ref[key + ":actions"], err_msg=key)
-    agent = load_agent(AGENTS / "ppo_residual_ideal" / "best")
-    assert agent.mode == "residual" and agent.metadata["converted_from"]["format"] == LEGACY_FORMAT
+def _committed_runs():
+    return sorted(p.parent for p in AGENTS.glob("*_seed0/config.json"))
+
+
+def test_committed_agents_reproduce_their_recorded_evaluation():
+    """Each committed configuration's best checkpoint (training seed 0), loaded from its
+    manifest alone (baseline record included), scores exactly the evaluation J that
+    training recorded for it on the evaluation seeds."""
+    from agents.metrics import episode_metrics, rollout, summarize
+
+    runs = _committed_runs()
+    assert len(runs) >= 3, f"no committed agents under {AGENTS}"
+    for run in runs:
+        cfg = json.loads((run / "config.json").read_text())
+        best = cfg["best_eval"]
+        meta = read_metadata(run / "best")
+        assert meta["timesteps"] == best["timesteps"], run.name
+        rows = episode_metrics(rollout(lambda e: load_agent(run / "best", env=e), meta["env_kwargs"], cfg["eval_seeds"],
+                                       env=meta["env"], trajectory_team=None))
+        assert summarize(rows)["cost"]["mean"] == best["cost"], run.name

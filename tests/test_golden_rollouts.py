@@ -1,0 +1,34 @@
+"""Fixed-seed episodes of the public envs under the scripted baseline agree with the
+recorded golden rollouts (tests/golden_rollouts.py), on both compute backends.
+
+The file was written by the numba backend; the two backends agree to round-off
+(tests/test_kernels.py), so both are held to 1e-12 here: any change of behaviour moves
+numbers by far more."""
+import json
+
+import numpy as np
+import pytest
+
+from ftform_env import kernels
+from tests.golden_rollouts import CASES, PATH, record
+
+GOLDEN = json.loads(PATH.read_text())
+BACKENDS = ["numpy"] + (["numba"] if kernels.available() else [])
+
+
+def test_the_golden_file_covers_every_case():
+    assert sorted(GOLDEN) == sorted(CASES)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_rollout_matches_the_golden_record(name, backend):
+    want = GOLDEN[name]
+    with kernels.use(backend):
+        got = record(name)
+    assert sorted(got["obs"]) == sorted(want["obs"])
+    for t in want["obs"]:
+        for agent, o in want["obs"][t].items():
+            np.testing.assert_allclose(got["obs"][t][agent], o, rtol=1e-12, atol=1e-12, err_msg=f"{name} step {t} {agent}")
+    np.testing.assert_allclose(got["rewards"], want["rewards"], rtol=1e-12, atol=1e-12, err_msg=f"{name} rewards")
+    np.testing.assert_allclose(got["state"], want["state"], rtol=1e-12, atol=1e-12, err_msg=f"{name} final state")
