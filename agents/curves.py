@@ -103,24 +103,29 @@ def _plot(groups: Mapping[str, Any], path: Path) -> None:
     from ftform_env.palette import follower, hex_color
 
     n = len(groups)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
-    for ax, (cfg, g) in zip(axes[0], groups.items()):
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, (cfg, g) in zip(axes.flat, groups.items()):
         col = hex_color(follower(0))
         for x in g["runs"]:
             ax.plot(np.asarray(x["timesteps"]) / 1e6, x["cost"], color=col, lw=0.8, alpha=0.45)
         lens = {len(x["timesteps"]) for x in g["runs"]}
-        if len(lens) == 1:  # same evaluation grid: the mean over seeds
+        if len(lens) == 1 and len(g["runs"]) > 1:  # same evaluation grid: the mean over seeds
             ax.plot(np.asarray(g["runs"][0]["timesteps"]) / 1e6, np.mean([x["cost"] for x in g["runs"]], axis=0),
                     color=col, lw=2.0, label=f"mean of {len(g['runs'])} seeds")
         if g["baseline_cost"] is not None:
             ax.axhline(g["baseline_cost"], color="0.3", ls="--", lw=1.0, label="baseline")
         ax.set_yscale("log")
         ax.set_title(cfg, fontsize=9)
-        ax.set_xlabel("timesteps [M]")
+        ax.set_xlabel("timesteps [M]", fontsize=8)
         ax.grid(True, alpha=0.3, which="both")
         if ax.get_legend_handles_labels()[1]:
             ax.legend(fontsize=7)
-    axes[0][0].set_ylabel("evaluation J")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("evaluation J")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
