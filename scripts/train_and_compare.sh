@@ -28,9 +28,10 @@ CONFIGS=(
   "ppo_residual_tuned_ideal ideal 3000000 300000 --algo ppo --baseline-params tuned --divergence-penalty hold $NEAR_OPT"
   # the residual on the default (untuned) baseline, PPO's defaults
   "ppo_residual_default_realistic qbot_realistic 4000000 400000 --algo ppo --divergence-penalty hold"
-  # pure RL: the network's action times alpha = 0.3 is the whole input
-  "ppo_pure_ideal ideal 3000000 300000 --algo ppo --pure-rl --alpha 0.3 --divergence-penalty hold --hp log_std_init=-1.5"
-  "ppo_pure_realistic qbot_realistic 3000000 300000 --algo ppo --pure-rl --alpha 0.3 --divergence-penalty hold --hp log_std_init=-1.5"
+  # pure RL (the network's action is the whole input; evaluated often: in the probes its
+  # only improvement came early, docs/results/probes)
+  "ppo_pure_ideal ideal 2000000 100000 --algo ppo --pure-rl --divergence-penalty hold"
+  "ppo_pure_realistic qbot_realistic 2000000 100000 --algo ppo --pure-rl --divergence-penalty hold"
 )
 JOBS=${JOBS:-1}
 running=0
