@@ -107,10 +107,16 @@ class _StepProgress:
             self.bar = None
 
 
-def _gain_set(name: str):
-    from .params import WMRParams
+#: ``--gain-set`` of ``ftform paper``: the named sets of baselines.presets (the paper's setup
+#: is the ideal scenario, so ``tuned`` is the ideal preset).
+PAPER_GAIN_SETS = ("default", "alternate", "aggressive", "tuned", "tuned:qbot_realistic")
 
-    return {"default": WMRParams.default, "alternate": WMRParams.alternate, "aggressive": WMRParams.aggressive}[name]()
+
+def _gain_set(name: str):
+    """``(WMRParams, input_filter_tau)`` of a named set (baselines.presets)."""
+    from .presets import resolve_wmr
+
+    return resolve_wmr(name, scenario="ideal", law="fixed-time")
 
 
 def _paper_H():
@@ -132,20 +138,21 @@ def _cmd_paper(args) -> int:
     from .policies import FixedTimeWMRPolicy
     from .studies import wmr_limits_study
 
-    params = _gain_set(args.gain_set)
+    params, tau = _gain_set(args.gain_set)
     with RunDir(args.out, PAPER_RESULTS, "paper", overwrite=args.overwrite) as stage:
         t0 = time.perf_counter()
         print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at "
               f"{1 / args.dt:g} Hz ({steps} steps), mode={args.mode}, gains={args.gain_set}")
         runs = {}
         for mode in dict.fromkeys((args.mode, "centralized")):  # the exact closure beside the chosen one
-            fac = functools.partial(FixedTimeWMRPolicy, mode=mode, params=params)
+            fac = functools.partial(FixedTimeWMRPolicy, mode=mode, params=params, input_filter_tau=tau)
             progress = _StepProgress(steps, f"paper ({mode})", enabled=not args.no_progress)
             runs[mode] = run_wmr(fac, seed=args.seed, duration=args.duration, dt=args.dt,
                                  frames_every=0 if (args.no_gif or mode != args.mode) else 10, on_step=progress)
         r = runs[args.mode]
         m = wmr_metrics(r)
-        m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, mode=args.mode, gain_set=args.gain_set)
+        m.update(seed=args.seed, dt=args.dt, duration_s=args.duration, mode=args.mode, gain_set=args.gain_set,
+                 input_filter_tau_s=tau)
         h_norm = 1.0 if args.mode == "distributed" else float(np.linalg.norm(_paper_H(), 2))
         rp = (params.reaching_attitude.rho, params.reaching_position.rho)
         m["rho_condition"] = rho_condition(r, rp, h_norm, after=min(8.0, args.duration / 2))
@@ -157,7 +164,7 @@ def _cmd_paper(args) -> int:
         if not args.no_progress:
             print("paper: QBot 2e limits from the corners of the ±0.5 m, ±1 rad box (512 teams, one batch) …",
                   file=sys.stderr, flush=True)
-        m["box_corners"] = wmr_limits_study(params, mode=args.mode, duration=min(20.0, args.duration))
+        m["box_corners"] = wmr_limits_study(params, mode=args.mode, duration=min(20.0, args.duration), input_filter_tau=tau)
         m["wall_time_s"] = time.perf_counter() - t0
         write_json(stage / "metrics.json", m)
         paths = plot_all(r, stage)
@@ -324,8 +331,9 @@ def add_commands(sub) -> None:
     s.add_argument("--no-progress", action="store_true", help="no progress lines or bar on stderr")
     s.add_argument("--mode", choices=["distributed", "jacobi", "centralized"], default="distributed",
                    help="closure of the protocol's loop (the centralized closure is always run beside it)")
-    s.add_argument("--gain-set", choices=["default", "alternate", "aggressive"], default="default",
-                   help="WMRParams.default(), .alternate() or .aggressive()")
+    s.add_argument("--gain-set", choices=list(PAPER_GAIN_SETS), default="default",
+                   help="WMRParams.default(), .alternate(), .aggressive(), or a tuned preset with its input filter "
+                        "(tuned: the ideal scenario's; tuned:qbot_realistic)")
     s.set_defaults(func=_cmd_paper)
     s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear",
                        formatter_class=HelpFormatter)

@@ -164,10 +164,13 @@ def box_corner_states(core, position: float = 0.5, heading: float = 1.0):
 
 
 def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0.5, heading: float = 1.0,
-                     duration: float = 20.0) -> Dict[str, float]:
+                     duration: float = 20.0, input_filter_tau: Optional[float] = None) -> Dict[str, float]:
     """The paper's experiment from every corner of the ±``position`` m, ±``heading`` rad
-    box of initial errors, as one batch: peak commanded inputs (before any clip) and
-    speed against :data:`QBOT_LIMITS`, and the slowest settling (1 cm / 0.01 rad)."""
+    box of initial errors, as one batch: peak commanded inputs (the law's, before any clip
+    or filter) and speed against :data:`QBOT_LIMITS`, and the slowest settling (1 cm /
+    0.01 rad).  With an input filter (``input_filter_tau`` > 0) the peaks of the filtered
+    input sent to the robot are reported too (``peak_applied_*``), and the limit check uses
+    those (a clipped law command still fails the check)."""
     from ftform_env.config import WMRConfig
     from ftform_env.simulation import spawn_streams
     from ftform_env.wmr import WMRBatch
@@ -181,8 +184,10 @@ def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0
     B = len(init)
     core = WMRBatch(cfg, batch=B)
     core.reset(None, [spawn_streams(s) for s in range(B)], list(init))
-    policy = FixedTimeWMRPolicy(core_env(core), params=params, mode=mode)
+    policy = FixedTimeWMRPolicy(core_env(core), params=params, mode=mode, input_filter_tau=input_filter_tau)
     policy.reset()
+    filtered = policy.input_filter_tau > 0
+    peak_ua = np.zeros((B, 2))
     obs = core.observe().astype(np.float64)
     steps = opts["max_cycles"] - 1
     peak_u = np.zeros((B, 2))
@@ -201,6 +206,7 @@ def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0
         u = policy.last["u"]
         peak_u = np.maximum(peak_u, np.abs(u).max(axis=1))
         clipped |= (np.abs(u) > scale).any(axis=(1, 2))
+        peak_ua = np.maximum(peak_ua, np.abs(policy.last["u_applied"]).max(axis=1))
         obs, _, _, _, _ = core.step(a)
         obs = obs.astype(np.float64)
         peak_v = np.maximum(peak_v, np.abs(core.x[..., 4]).max(axis=1))
@@ -214,7 +220,11 @@ def wmr_limits_study(params=None, mode: str = "distributed", position: float = 0
         "settled_teams": int(np.isfinite(settle).sum()), "settling_time_max_s": float(settle.max()),
         "settling_time_median_s": float(np.median(settle)),
     }
-    out["within_qbot_limits"] = bool(out["peak_angular_accel_rad_s2"] <= lim["angular_accel"]
-                                     and out["peak_linear_accel_m_s2"] <= lim["linear_accel"]
+    pa, pl = out["peak_angular_accel_rad_s2"], out["peak_linear_accel_m_s2"]
+    if filtered:
+        out["input_filter_tau_s"] = float(policy.input_filter_tau)
+        out["peak_applied_angular_accel_rad_s2"] = pa = float(peak_ua[:, 0].max())
+        out["peak_applied_linear_accel_m_s2"] = pl = float(peak_ua[:, 1].max())
+    out["within_qbot_limits"] = bool(pa <= lim["angular_accel"] and pl <= lim["linear_accel"]
                                      and out["peak_speed_m_s"] <= lim["speed"] and out["clipped_teams"] == 0)
     return out

@@ -8,6 +8,8 @@ ftform paper --out "$R/paper" --overwrite
 ftform paper --gain-set alternate --no-gif --out "$R/paper_alternate" --overwrite
 ftform paper --mode jacobi --no-gif --out "$R/paper_jacobi" --overwrite
 ftform paper --mode jacobi --gain-set aggressive --no-gif --out "$R/paper_jacobi_aggressive" --overwrite
+ftform paper --gain-set tuned --no-gif --out "$R/paper_tuned" --overwrite
+ftform paper --gain-set tuned:qbot_realistic --no-gif --out "$R/paper_tuned_qbot_realistic" --overwrite
 ftform fixed-time --out "$R/fixed_time" --overwrite
 ftform fixed-time --gain-set alternate --out "$R/fixed_time_alternate" --overwrite
 ftform fixed-time --mode centralized --out "$R/fixed_time_centralized" --overwrite
