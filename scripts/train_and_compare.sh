@@ -8,8 +8,9 @@
 #   SEEDS="0 1 2" bash scripts/train_and_compare.sh             (the training seeds; >= 3 for reported agents)
 # TIMESTEPS_SCALE < 1 shortens every run (a smoke: 0.001).  Runs one process at a time
 # (torch on one thread); JOBS=2 runs two trainings at once (one per core).
-# Training runs of OUT are never replaced: a configuration/seed whose run directory already
-# holds a run is skipped (remove it to retrain); the comparisons and aggregates are replaced.
+# Finished training runs of OUT are never replaced: a configuration/seed whose run directory
+# holds a finished run (its last/ checkpoint) is skipped (remove it to retrain); an
+# interrupted one is retrained; the comparisons, aggregates and curves are replaced.
 set -euo pipefail
 OUT=${1:-docs/results/agents}
 SCALE=${2:-1}
@@ -39,11 +40,12 @@ for cfg in "${CONFIGS[@]}"; do
   read -r name scenario ts every extra <<<"$cfg"
   for seed in $SEEDS; do
     run="$OUT/${name}_seed${seed}"
-    if [ -f "$run/config.json" ]; then echo "skip $run (already trained)"; continue; fi
-    echo "train $run" >&2
+    if [ -d "$run/last" ]; then echo "skip $run (already trained)"; continue; fi
+    again=()
+    if [ -e "$run/config.json" ]; then again=(--overwrite); echo "retrain $run (interrupted)" >&2; else echo "train $run" >&2; fi
     # shellcheck disable=SC2086
     $FTFORM train $extra --scenario "$scenario" --timesteps "$(steps "$ts")" --seed "$seed" \
-      --eval-every "$(steps "$every")" --out "$run" --no-progress &
+      --eval-every "$(steps "$every")" --out "$run" --no-progress "${again[@]}" &
     running=$((running + 1))
     if [ "$running" -ge "$JOBS" ]; then wait -n; running=$((running - 1)); fi
   done
