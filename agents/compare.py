@@ -64,10 +64,12 @@ def _scenario_of(env_kwargs: Mapping[str, Any]) -> str:
     return str(env_kwargs.get("scenario", "ideal"))
 
 
-def _label(meta: Mapping[str, Any], path: str, taken: set) -> str:
+def _label(meta: Mapping[str, Any], path: str, taken: set, qualify: bool = False) -> str:
+    """``"<algo> residual|pure RL"``, with ``(<run>/<checkpoint>)`` when ``qualify`` (several
+    checkpoints compared: every row names its run) or the plain label is taken."""
     base = f"{meta['algo']} {'pure RL' if meta['mode'] == 'pure' else 'residual'}"
     label = base
-    if label in taken:
+    if qualify or label in taken:
         label = f"{base} ({Path(path).parent.name}/{Path(path).name})"
     k = 2
     while label in taken:
@@ -135,7 +137,7 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
             tuned_note = f"no tuned presets for the {env} env"
         taken = set(SCRIPTED)
         for p, m in zip(checkpoints, metas):
-            label = _label(m, p, taken)
+            label = _label(m, p, taken, qualify=len(checkpoints) > 1)
             policies.append((label, p, lambda e, p=p: load_agent(p, e, check_env=not cross_env, trust=trust)))
         results: Dict[str, Any] = {}
         curves: Dict[str, np.ndarray] = {}

@@ -148,7 +148,8 @@ def test_compare_smoke(tmp_path, ppo_run, capsys):
     assert main(["compare", "--out", str(out), "--seeds", "2", "--no-progress", str(ppo_run / "best"),
                  str(ppo_run / "last")]) == 0
     doc = json.loads((out / "compare.json").read_text())
-    assert list(doc["policies"]) == ["fixed-time", "linear", "fixed-time (tuned)", "linear (tuned)", "ppo residual",
+    best = "ppo residual (" + ppo_run.name + "/best)"
+    assert list(doc["policies"]) == ["fixed-time", "linear", "fixed-time (tuned)", "linear (tuned)", best,
                                      "ppo residual (" + ppo_run.name + "/last)"]
     assert doc["env_kwargs"] == dict(DEFAULT_ENV, max_cycles=40) and doc["seeds"] == [1_000_000, 1_000_001]
     assert doc["cost"]["lambda"] == LAMBDA_ENERGY and doc["cost"]["mu"] == MU_CHATTER
@@ -159,7 +160,7 @@ def test_compare_smoke(tmp_path, ppo_run, capsys):
             assert ep["diverged"] == 0.0
     md = (out / "compare.md").read_text()
     assert "| fixed-time |" in md and "**Verdict.** ideal:" in md
-    assert doc["policies"]["ppo residual"]["paired"]["vs_reference"]["against"] == "fixed-time (tuned)"
+    assert doc["policies"][best]["paired"]["vs_reference"]["against"] == "fixed-time (tuned)"
     for name in ("error_curves.png", "trajectories.png", "cost.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     gif = (out / "formation_fixed_time_vs_best.gif").read_bytes()
