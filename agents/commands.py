@@ -91,7 +91,8 @@ def _cmd_train(args) -> int:
                     hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
                     reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
                     command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
-                    divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params)
+                    divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params,
+                    prev_input=not args.no_prev_input)
     except UsageError:
         raise
     except ValueError as e:
@@ -219,6 +220,8 @@ def add_commands(sub) -> None:
                    help="parameter set of the fixed-time baseline under the residual (WMR): default, alternate, "
                         "aggressive, tuned (the preset of --scenario, with its input filter) or tuned:<scenario>; "
                         "the checkpoint records every resolved gain; default %(default)s: default")
+    s.add_argument("--no-prev-input", action="store_true",
+                   help="leave the agent's previous input out of the residual observation (an ablation)")
     s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",

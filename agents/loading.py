@@ -128,10 +128,14 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
         _fail(where, "env", f"must be one of {ENVS}, got {meta['env']!r}")
     sizes = {k: _int_field(where, meta, k) for k in SIZES}
     I = sizes["input_dim"]
-    want_r = sizes["obs_dim"] + (3 * I if meta["mode"] == "residual" else 0) + I
+    prev = meta.get("prev_input", True)
+    if not isinstance(prev, bool):
+        _fail(where, "prev_input", f"must be true or false, got {prev!r}")
+    k = (3 if meta["mode"] == "residual" else 0) + int(prev)
+    want_r = sizes["obs_dim"] + k * I
     if sizes["residual_obs_dim"] != want_r:
-        _fail(where, "residual_obs_dim", f"must be obs_dim + {'4' if meta['mode'] == 'residual' else '1'} × input_dim "
-                                         f"= {want_r} in {meta['mode']} mode, got {sizes['residual_obs_dim']}")
+        _fail(where, "residual_obs_dim", f"must be obs_dim + {k} × input_dim = {want_r} in {meta['mode']} mode"
+                                         f"{'' if prev else ' without the previous input'}, got {sizes['residual_obs_dim']}")
     if sizes["action_dim"] < I:
         _fail(where, "action_dim", f"must be >= input_dim = {I}, got {sizes['action_dim']}")
     alpha = meta["alpha"]
@@ -548,7 +552,7 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
     try:
         return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=alpha, metadata=meta,
                              observer_sees_residual=bool(meta.get("observer_sees_residual", True)),
-                             baseline_params=meta.get("baseline"))
+                             baseline_params=meta.get("baseline"), prev_input=meta.get("prev_input", True))
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(f"{path}: the checkpoint's baseline record is not accepted ({type(e).__name__}: {e})") from None
 

@@ -36,7 +36,9 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
    the disturbance visible (the residual can compensate the observer's lag);
 4. the agent's own previous final input a_i(t−1) (zero after a reset): with it the
    residual can low-pass the sign-term chattering of the protocol, which a memoryless
-   function of o_i cannot.
+   function of o_i cannot.  ``prev_input=False`` leaves it out (an ablation: the action
+   sets this feature of the next observation directly, which a bootstrapping critic can
+   exploit).
 
 Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
 running statistics), so the features are a pure function of the trajectory and
@@ -169,10 +171,11 @@ def observation_scale(core) -> np.ndarray:
     return scale
 
 
-def residual_obs_dim(core, mode: str = "residual") -> int:
-    """Size of the residual network's observation: O + (I + I + I if residual) + I."""
+def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True) -> int:
+    """Size of the residual network's observation: O + (I + I + I if residual) + (I if
+    ``prev_input``)."""
     i = int(core.input_dim)
-    return int(core.obs_dim) + (3 * i if mode == "residual" else 0) + i
+    return int(core.obs_dim) + (3 * i if mode == "residual" else 0) + (i if prev_input else 0)
 
 
 #: The closure of the residual's baseline (the default of the scripted policies).
@@ -246,7 +249,7 @@ class ResidualController:
 
     def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float], None] = None,
                  baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True,
-                 baseline_params: Union[str, Mapping[str, Any], None] = None):
+                 baseline_params: Union[str, Mapping[str, Any], None] = None, prev_input: bool = True):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         core = core_of(env)
@@ -277,7 +280,9 @@ class ResidualController:
         self.obs_scale = observation_scale(core)
         kb = np.asarray(core.config.disturbance.bound(self.input_dim), dtype=np.float64).reshape(-1)
         self.dhat_scale = np.where(kb > 0, kb, 1.0)
-        self.obs_dim = residual_obs_dim(core, mode)
+        #: whether feature 4 (the previous final input) is in the observation
+        self.prev_input = bool(prev_input)
+        self.obs_dim = residual_obs_dim(core, mode, self.prev_input)
         self._prev: Optional[np.ndarray] = None
         self._base: Optional[np.ndarray] = None
         self.last: Dict[str, np.ndarray] = {}
@@ -313,7 +318,8 @@ class ResidualController:
                       np.clip(np.asarray(last["d_hat"]) / self.dhat_scale, -OBS_CLIP, OBS_CLIP)]
         else:
             base = np.zeros((B, self.n, self.action_dim))
-        feats.append(self._prev)
+        if self.prev_input:
+            feats.append(self._prev)
         self._base = base
         return np.concatenate(feats, axis=-1).astype(np.float32)
 
@@ -352,9 +358,11 @@ class ResidualAgent:
 
     def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
                  alpha: Union[float, Sequence[float], None] = None, baseline: Any = None, metadata: Optional[dict] = None,
-                 observer_sees_residual: bool = True, baseline_params: Union[str, Mapping[str, Any], None] = None):
+                 observer_sees_residual: bool = True, baseline_params: Union[str, Mapping[str, Any], None] = None,
+                 prev_input: bool = True):
         self.controller = ResidualController(env, mode=mode, alpha=alpha, baseline=baseline,
-                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params)
+                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params,
+                                             prev_input=prev_input)
         c = self.controller
         self.core, self.mode, self.alpha = c.core, c.mode, c.alpha
         self.n = c.n

@@ -166,6 +166,7 @@ def agent_metadata(venv, algo: str, extra: Optional[Mapping[str, Any]] = None) -
         "observer_sees_residual": bool(venv.controller.observer_sees_residual),
         "baseline": venv.controller.baseline_spec,
         "pure_action_scale": True,
+        "prev_input": bool(venv.controller.prev_input),
         "versions": versions(),
     }
     meta.update(dict(extra or {}))
@@ -181,7 +182,8 @@ def _evaluate(model, venv, seeds: Sequence[int]) -> Dict[str, Any]:
     fn = predictor(model)
     rows = episode_metrics(rollout(lambda e: ResidualAgent(e, residual_fn=fn, mode=venv.mode, alpha=venv.alpha,
                                                            observer_sees_residual=venv.controller.observer_sees_residual,
-                                                           baseline_params=venv.controller.baseline_spec),
+                                                           baseline_params=venv.controller.baseline_spec,
+                                                           prev_input=venv.controller.prev_input),
                                    venv.env_kwargs, seeds, env=venv.env_family, trajectory_team=None))
     s = summarize(rows)
     return {"cost": s["cost"]["mean"], "summary": s}
@@ -280,7 +282,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
           overwrite: bool = False, divergence_penalty: str = "bound",
-          baseline_params: Optional[str] = None) -> Dict[str, Any]:
+          baseline_params: Optional[str] = None, prev_input: bool = True) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
@@ -306,7 +308,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
                            tracking_weight=tracking_weight, divergence_penalty=divergence_penalty,
-                           baseline_params=baseline_params)
+                           baseline_params=baseline_params, prev_input=prev_input)
     out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
     RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
     torch.set_num_threads(1)
@@ -341,6 +343,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "tracking_weight": tracking_weight,
         "divergence_penalty": divergence_penalty,
         "divergence_penalty_per_step_left": venv._penalty_per_step,
+        "prev_input": bool(prev_input),
         "baseline": venv.controller.baseline_spec,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",

@@ -126,7 +126,8 @@ class FormationVecEnv(VecEnv):
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float], None] = None, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
-                 divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None):
+                 divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None,
+                 prev_input: bool = True):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
@@ -140,7 +141,8 @@ class FormationVecEnv(VecEnv):
         self.core = make_core(self.env_kwargs, self.teams, env)
         self.n_agents = self.core.n
         self.controller = ResidualController(core_env(self.core), mode=mode, alpha=alpha, env_family=env,
-                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params)
+                                             observer_sees_residual=observer_sees_residual, baseline_params=baseline_params,
+                                             prev_input=prev_input)
         self.mode = mode
         self.alpha = self.controller.alpha
         self.reward_mode = reward

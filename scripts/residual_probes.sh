@@ -24,6 +24,10 @@ PROBES=(
   "ideal_logstd-3_gamma0.999_lambda0.98_seed0|--scenario ideal $T --hp log_std_init=-3 --hp gamma=0.999 --hp gae_lambda=0.98"
   "ideal_lr1e-4_logstd-3_lambda1_seed0|--scenario ideal $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
   "ideal_lr1e-4_logstd-3_lambda1_gamma0.999_seed0|--scenario ideal $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --hp gamma=0.999"
+  "ideal_lr1e-4_logstd-3_seed0|--scenario ideal $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=0.95"
+  # the previous-input feature left out (the critic-shortcut hypothesis of docs/results.md)
+  "ideal_ppo_defaults_no_prev_input_seed0|--scenario ideal $T --no-prev-input"
+  "ideal_lr1e-4_logstd-3_no_prev_input_seed0|--scenario ideal $T --no-prev-input --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=0.95"
   "realistic_ppo_defaults_seed0|--scenario qbot_realistic --baseline-params tuned --divergence-penalty hold --timesteps 4000000 --eval-every 400000 --seed 0 --no-progress"
   "realistic_lr1e-4_logstd-3_lambda1_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
   "pure_realistic_bound_seed0|--pure-rl --scenario qbot_realistic --timesteps 2000000 --eval-every 200000 --seed 0 --no-progress"

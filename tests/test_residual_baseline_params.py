@@ -143,3 +143,30 @@ def test_pure_rl_action_is_scaled_by_alpha_and_legacy_manifests_keep_the_whole_r
     del meta["pure_action_scale"]
     man.write_text(json.dumps(meta))
     assert np.allclose(load_agent(out / "last").controller.alpha, 1.0)
+
+
+def test_without_the_previous_input_feature(tmp_path):
+    from ftform_env.simulation import spawn_streams
+
+    core = make_core(dict(DEFAULT_ENV), 2)
+    core.reset(None, [spawn_streams(s) for s in (1, 2)])
+    with_prev = ResidualController(core_env(core), baseline_params="default")
+    without = ResidualController(core_env(core), baseline_params="default", prev_input=False)
+    r1, r0 = with_prev.observe(core.observe()), without.observe(core.observe())
+    assert r1.shape[-1] == r0.shape[-1] + 2 == without.obs_dim + 2
+    np.testing.assert_array_equal(r1[..., :-2], r0)  # the same features, the last one left out
+    pytest.importorskip("stable_baselines3")
+    from agents.loading import MANIFEST, CheckpointError, load_agent
+    from agents.train import train
+
+    out = tmp_path / "np"
+    train("ppo", timesteps=100, seed=0, out=out, prev_input=False, eval_seeds=1, eval_every=10_000, progress=False,
+          tensorboard=False, env_overrides={"max_cycles": 30}, hyperparams={"n_steps": 4, "batch_size": 48})
+    agent = load_agent(out / "last")
+    assert agent.controller.prev_input is False and agent.controller.obs_dim == without.obs_dim
+    man = out / "last" / MANIFEST
+    meta = json.loads(man.read_text())
+    meta["prev_input"] = True  # sizes no longer match the feature set
+    man.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="residual_obs_dim"):
+        load_agent(out / "last")
