@@ -160,8 +160,11 @@ class _DistributedPolicy:
         return dispatch(self.act, self.agents, observations)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages)."""
-        out = self._act_unfiltered(obs)
+        """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages).
+
+        The law runs in float64 whatever the observations' dtype (the env's are float32:
+        NumPy would otherwise keep parts of the reference path in float32)."""
+        out = self._act_unfiltered(np.asarray(obs, dtype=np.float64))
         if self.input_filter_tau > 0:
             out = self._filter_input(out)
         return out

@@ -214,3 +214,22 @@ def test_paper_printed_params_match_reference():
         params = paper_printed_wmr_params(validate=False)
     _pair(lambda b: wmr_formation_v0.vector_env(b, message_dim=2, max_cycles=150),
           lambda env: FixedTimeWMRPolicy(env, params=params, mode="centralized"), 3, 30, WMR_KEYS, reset_at=(10,))
+
+
+@pytest.mark.parametrize("cls,ekw", [(FixedTimeWMRPolicy, dict(message_dim=2, reference="varying")),
+                                     (FixedTimeHMASPolicy, dict(order=3, message_dim=9))], ids=["wmr", "hmas"])
+def test_float32_observations_run_the_law_in_float64_on_both_paths(cls, ekw):
+    """The env's observations are float32; both paths compute in float64 from them (the
+    reference path used to keep float32 intermediates: ~1e-8 apart)."""
+    mod = wmr_formation_v0 if cls is FixedTimeWMRPolicy else hmas_formation_v0
+    env = mod.vector_env(8, max_cycles=50, **ekw)
+    obs, _ = env.reset(seed=5)
+    obs = np.asarray(obs).reshape(8, env.core.n, env.core.obs_dim)
+    assert obs.dtype == np.float32
+    acts = []
+    for backend in ("numba", "numpy"):
+        p = cls(env)
+        p.backend = backend
+        p.reset()
+        acts.append(p.act(obs))
+    np.testing.assert_allclose(acts[0], acts[1], rtol=1e-12, atol=1e-12)
