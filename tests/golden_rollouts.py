@@ -2,6 +2,11 @@
 fixed-time baseline, recorded once, so a refactor of the core, the kernels or the
 policies that changes any number is caught.
 
+Two kinds: PettingZoo episodes (B = 1; every agent's observation at a few steps, every
+reward, the final state) and batch-core episodes (B = 64, WMR and HMAS, ideal and
+realistic; the final state, per-step sums, and a SHA-256 of every step's state and
+reward bytes for the bit-for-bit check on the recording machine's CPU model).
+
     python -m tests.golden_rollouts            # rewrite tests/data/golden_rollouts.json
 
 Rewrite the file only for an intended change of behaviour, and say so in the commit.
@@ -54,9 +59,74 @@ def record(name: str) -> Dict[str, Any]:
     return out
 
 
+#: name -> (family, env options, first seed) of the B = 64 batch-core cases.
+BATCH = 64
+BATCH_STEPS = 60
+BATCH_CASES: Dict[str, Any] = {
+    "wmr_ideal_b64": ("wmr", dict(topology="paper", formation="triangle", reference="varying", disturbance="multisine",
+                                  message_dim=2), 100),
+    "wmr_realistic_b64": ("wmr", dict(topology="paper", formation="triangle", reference="circle",
+                                      disturbance="multisine", message_dim=2, scenario="qbot_realistic"), 200),
+    "hmas_ideal_b64": ("hmas", dict(order=3, message_dim=9), 300),
+    "hmas_realistic_b64": ("hmas", dict(order=3, message_dim=9, scenario="qbot_realistic"), 400),
+}
+
+
+def cpu_model() -> str:
+    """The CPU model name of this machine (where the bit-for-bit hash is meaningful)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def record_batch(name: str) -> Dict[str, Any]:
+    """One batch-core episode of BATCH teams (seeds first … first + 63) for BATCH_STEPS steps."""
+    import hashlib
+
+    from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy
+    from baselines.robustness import core_env
+    from ftform_env.config import HMASConfig, WMRConfig
+    from ftform_env.hmas import HMASBatch
+    from ftform_env.simulation import spawn_streams
+    from ftform_env.wmr import WMRBatch
+
+    fam, kw, first = BATCH_CASES[name]
+    cfg_cls, batch_cls, pol_cls = ((WMRConfig, WMRBatch, FixedTimeWMRPolicy) if fam == "wmr"
+                                   else (HMASConfig, HMASBatch, FixedTimeHMASPolicy))
+    core = batch_cls(cfg_cls.from_options(**kw), batch=BATCH)
+    core.reset(None, [spawn_streams(first + b) for b in range(BATCH)])
+    policy = pol_cls(core_env(core))
+    policy.reset()
+    obs = core.observe()
+    h = hashlib.sha256()
+    sums = []
+    for _ in range(BATCH_STEPS):
+        obs, rew, _, _, _ = core.step(policy.act(obs))
+        x = np.ascontiguousarray(core.state(), dtype=np.float64)
+        r = np.ascontiguousarray(rew, dtype=np.float64)
+        h.update(x.tobytes())
+        h.update(r.tobytes())
+        sums.append([float(x.sum()), float(np.abs(x).sum()), float(r.sum())])
+    return {"sha256": h.hexdigest(), "sums": sums, "final_state": np.asarray(core.state(), dtype=np.float64).tolist()}
+
+
 def main() -> None:
+    from ftform_env import kernels
+
     PATH.parent.mkdir(parents=True, exist_ok=True)
-    PATH.write_text(json.dumps({name: record(name) for name in CASES}, indent=None, sort_keys=True) + "\n")
+    doc: Dict[str, Any] = {name: record(name) for name in CASES}
+    backend = "numba" if kernels.available() else "numpy"
+    with kernels.use(backend):
+        doc["batch"] = {name: record_batch(name) for name in BATCH_CASES}
+    doc["batch_backend"] = backend
+    doc["cpu_model"] = cpu_model()
+    PATH.write_text(json.dumps(doc, indent=None, sort_keys=True) + "\n")
     print(f"wrote {PATH}")
 
 

@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 
 from ftform_env import kernels
-from tests.golden_rollouts import CASES, PATH, record
+from tests.golden_rollouts import BATCH_CASES, CASES, PATH, cpu_model, record, record_batch
 
 GOLDEN = json.loads(PATH.read_text())
 BACKENDS = ["numpy"] + (["numba"] if kernels.available() else [])
 
 
 def test_the_golden_file_covers_every_case():
-    assert sorted(GOLDEN) == sorted(CASES)
+    assert sorted(k for k in GOLDEN if k in CASES) == sorted(CASES)
+    assert sorted(GOLDEN["batch"]) == sorted(BATCH_CASES)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -32,3 +33,15 @@ def test_rollout_matches_the_golden_record(name, backend):
             np.testing.assert_allclose(got["obs"][t][agent], o, rtol=1e-12, atol=1e-12, err_msg=f"{name} step {t} {agent}")
     np.testing.assert_allclose(got["rewards"], want["rewards"], rtol=1e-12, atol=1e-12, err_msg=f"{name} rewards")
     np.testing.assert_allclose(got["state"], want["state"], rtol=1e-12, atol=1e-12, err_msg=f"{name} final state")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", sorted(BATCH_CASES))
+def test_batch_rollout_matches_the_golden_record(name, backend):
+    want = GOLDEN["batch"][name]
+    with kernels.use(backend):
+        got = record_batch(name)
+    np.testing.assert_allclose(got["sums"], want["sums"], rtol=1e-12, atol=1e-12, err_msg=f"{name} per-step sums")
+    np.testing.assert_allclose(got["final_state"], want["final_state"], rtol=1e-12, atol=1e-12, err_msg=name)
+    if backend == GOLDEN["batch_backend"] and cpu_model() == GOLDEN["cpu_model"]:
+        assert got["sha256"] == want["sha256"], f"{name}: not bit for bit on {cpu_model()}"
