@@ -112,7 +112,8 @@ def test_fresh_info_dicts_every_step():
 @pytest.mark.parametrize("env_id", list(ftform_env.ENV_IDS))
 def test_gymnasium_joint_view_checkers(env_id):
     from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env = pytest.importorskip("stable_baselines3.common.env_checker").check_env
 
     env = gymnasium.make(env_id, max_cycles=50, render_mode="rgb_array")
     # 'human' needs a display, so the render check runs on the rgb_array env only.
