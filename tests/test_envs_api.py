@@ -113,7 +113,10 @@ def test_fresh_info_dicts_every_step():
 def test_gymnasium_joint_view_checkers(env_id):
     from gymnasium.utils.env_checker import check_env
 
-    sb3_check_env = pytest.importorskip("stable_baselines3.common.env_checker").check_env
+    try:  # the RL extra is optional for the core env tests
+        from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    except ImportError:
+        sb3_check_env = None
 
     env = gymnasium.make(env_id, max_cycles=50, render_mode="rgb_array")
     # 'human' needs a display, so the render check runs on the rgb_array env only.
@@ -122,7 +125,8 @@ def test_gymnasium_joint_view_checkers(env_id):
 
     env.reset(seed=0)
     env_render_passive_checker(env.unwrapped)
-    sb3_check_env(gymnasium.make(env_id, max_cycles=50).unwrapped)
+    if sb3_check_env is not None:
+        sb3_check_env(gymnasium.make(env_id, max_cycles=50).unwrapped)
     assert "rgb_array" in env.metadata["render_modes"]
 
 
