@@ -30,6 +30,7 @@ COMMANDS = {
     "tune": "agents.commands",
     "aggregate": "agents.commands",
     "convert-checkpoint": "agents.commands",
+    "benchmark": "agents.benchmark",
 }
 
 

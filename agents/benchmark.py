@@ -1,0 +1,287 @@
+"""``ftform benchmark POLICY --out DIR``: score a policy on a task suite of
+:mod:`ftform_env.benchmarks`.
+
+Per task, every evaluation seed runs as one batch core (compiled kernels where numba is
+installed) through :func:`agents.metrics.rollout`, the rollout of ``ftform compare``, and
+:func:`agents.metrics.episode_metrics` gives the per-episode metrics and the comparison
+cost J.  The normalised score of an episode is ``100 · (J_zero − J) / (J_zero − J_ref)``
+with the task's anchors; the task score is the mean over its episodes.
+
+The aggregate over tasks follows rliable: the per-episode scores form a (episodes ×
+tasks) matrix, the IQM (and the mean) of all its entries is reported with a percentile
+CI from the stratified bootstrap (episodes resampled within each task),
+:func:`agents.aggregate.stratified_bootstrap_ci` and :func:`agents.aggregate.iqm`.  A
+task the policy does not apply to (``NotApplicable``) is recorded with its reason and left
+out; the aggregate then says over which tasks it runs and is marked partial.
+
+Output in ``--out``: ``benchmark.json`` (strict JSON: the suite, every task's options,
+anchors, per-episode metrics and scores, the aggregate, versions, wall times),
+``benchmark.md`` (the table) and ``scores.png`` (scores with their CIs).  An ``--out``
+that holds them is refused unless ``--overwrite``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from baselines.io import RunDir, UsageError, write_json, write_text
+from ftform_env.benchmarks import NotApplicable, Suite, Task, suite as get_suite
+
+from .benchmark_policy import CheckedPolicy, PolicySpec, resolve_policy
+from .common import versions
+from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
+
+__all__ = ["BENCHMARK_RESULTS", "evaluate_task", "measure_anchors", "check_anchors", "aggregate_scores", "benchmark", "markdown", "add_commands"]
+
+BENCHMARK_RESULTS = ("benchmark.json", "benchmark.md", "scores.png")
+SCORE_DEFINITION = "score = 100 * (J_zero - J) / (J_zero - J_reference), per episode; task score = mean over episodes"
+
+
+def _log(progress: bool, text: str) -> None:
+    if progress:
+        print(text, file=sys.stderr, flush=True)
+
+
+def evaluate_task(spec: PolicySpec, task: Task) -> Dict[str, Any]:
+    """Run ``spec`` on ``task``: ``{"status": "scored", "episodes": [...], "summary": …,
+    "score": …}`` or ``{"status": "not_applicable", "reason": …}``."""
+    t0 = time.perf_counter()
+
+    def factory(env):
+        return CheckedPolicy(spec.build(task, env), task.id, env.core, task.seeds)
+
+    try:
+        r = rollout(factory, task.env_options(), task.seeds, env=task.family, steps=task.horizon, trajectory_team=None)
+    except NotApplicable as e:
+        return {"status": "not_applicable", "reason": str(e)}
+    rows = episode_metrics(r)
+    scores = np.atleast_1d(task.score([row["cost"] for row in rows]))
+    for row, s in zip(rows, scores):
+        row["score"] = float(s)
+    return {"status": "scored", "episodes": rows, "summary": summarize(rows, keys=None),
+            "score": float(task.score(float(np.mean([row["cost"] for row in rows])))),
+            "wall_s": time.perf_counter() - t0}
+
+
+def measure_anchors(suite_version: str = "v0", tasks: Optional[Sequence[str]] = None,
+                    progress: bool = False) -> Dict[str, Dict[str, float]]:
+    """Run each task's zero and reference policies and return ``{task: {"cost_zero": …,
+    "cost_reference": …}}``, the mean J over its seeds (what the suite's anchors must equal)."""
+    out: Dict[str, Dict[str, float]] = {}
+    for task in get_suite(suite_version).select(tasks):
+        costs = {}
+        for key, name in (("cost_zero", task.zero_policy), ("cost_reference", task.reference_policy)):
+            res = evaluate_task(resolve_policy(name), task)
+            if res["status"] != "scored":
+                raise RuntimeError(f"task {task.id}: its anchor policy {name!r} does not apply: {res['reason']}")
+            costs[key] = float(np.mean([e["cost"] for e in res["episodes"]]))
+        _log(progress, f"{task.id}: {costs}")
+        out[task.id] = costs
+    return out
+
+
+def check_anchors(suite_version: str = "v0", tasks: Optional[Sequence[str]] = None, progress: bool = True) -> None:
+    """Raise ``AssertionError`` naming every task whose measured anchors differ (bit for
+    bit) from the suite's: the suite version's numbers have moved."""
+    suite = get_suite(suite_version)
+    bad = []
+    for tid, got in measure_anchors(suite_version, tasks, progress=progress).items():
+        want = suite.task(tid).anchors
+        if (got["cost_zero"], got["cost_reference"]) != (want.cost_zero, want.cost_reference):
+            bad.append(f"{tid}: measured ({got['cost_zero']!r}, {got['cost_reference']!r}), suite "
+                       f"({want.cost_zero!r}, {want.cost_reference!r})")
+    if bad:
+        raise AssertionError(f"the anchors of suite {suite_version} moved; a change that moves them needs a new suite "
+                             "version:\n  " + "\n  ".join(bad))
+
+
+def aggregate_scores(per_task: Mapping[str, Sequence[float]], reps: int = 2000, seed: int = 0,
+                     level: float = 0.95) -> Dict[str, Any]:
+    """IQM and mean of the (episodes × tasks) score matrix with stratified-bootstrap CIs,
+    and each task's mean score with its bootstrap CI."""
+    from .aggregate import iqm, stratified_bootstrap_ci
+
+    if not per_task:
+        raise ValueError("no scored task to aggregate")
+    lengths = {len(v) for v in per_task.values()}
+    if len(lengths) != 1:
+        raise ValueError(f"every task needs the same number of episodes, got {sorted(lengths)}")
+    M = np.column_stack([np.asarray(v, dtype=np.float64) for v in per_task.values()])
+
+    def mean(m):
+        return float(np.mean(m))
+
+    def ci(func, m):
+        p, lo, hi = stratified_bootstrap_ci(func, m, reps=reps, seed=seed, level=level)
+        return {"point": p, "low": lo, "high": hi}
+
+    return {"iqm": ci(iqm, M), "mean": ci(mean, M),
+            "tasks": {k: ci(mean, M[:, j]) for j, k in enumerate(per_task)},
+            "episodes_per_task": int(M.shape[0]), "reps": int(reps), "bootstrap_seed": int(seed), "level": level,
+            "method": "rliable: IQM / mean over the (episodes x tasks) score matrix, stratified-bootstrap percentile CI "
+                      "(episodes resampled within each task)"}
+
+
+def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Sequence[str]] = None,
+              overwrite: bool = False, progress: bool = True, plots: bool = True, reps: int = 2000, seed: int = 0,
+              trust: bool = False, command: Optional[List[str]] = None) -> Dict[str, Any]:
+    """Score ``policy`` on the suite and write the results into ``out``; returns the
+    ``benchmark.json`` document.  ``tasks`` selects task ids (default all)."""
+    from ftform_env import kernels
+
+    t_start = time.perf_counter()
+    try:
+        suite: Suite = get_suite(suite_version)
+        selected = suite.select(tasks)
+    except LookupError as e:
+        raise UsageError(str(e)) from None
+    run = RunDir(Path(out), BENCHMARK_RESULTS, "benchmark", overwrite=overwrite)
+    run.check()  # before any work
+    spec = resolve_policy(policy, trust=trust)
+    results: Dict[str, Any] = {}
+    for k, task in enumerate(selected, 1):
+        _log(progress, f"[{k}/{len(selected)}] {task.id}: {len(task.seeds)} episodes x {task.horizon} steps …")
+        res = evaluate_task(spec, task)
+        results[task.id] = {**task.describe(), **res}
+        if res["status"] == "scored":
+            _log(progress, f"[{k}/{len(selected)}] {task.id}: J = {res['summary']['cost']['mean']:.4g}, "
+                           f"score {res['score']:.2f} ({res['wall_s']:.1f} s)")
+        else:
+            _log(progress, f"[{k}/{len(selected)}] {task.id}: not applicable: {res['reason']}")
+    scored = {tid: [e["score"] for e in r["episodes"]] for tid, r in results.items() if r["status"] == "scored"}
+    agg = aggregate_scores(scored, reps=reps, seed=seed) if scored else None
+    for tid, r in results.items():
+        if agg is not None and tid in agg["tasks"]:
+            r["score_ci"] = agg["tasks"][tid]
+    doc = {
+        "suite": suite.version,
+        "suite_tasks": list(suite.ids),
+        "tasks_selected": [t.id for t in selected],
+        "tasks_scored": list(scored),
+        "complete": len(scored) == len(suite.ids),
+        "policy": {"spec": policy, "kind": spec.kind, **spec.info},
+        "score_definition": SCORE_DEFINITION,
+        "cost": {"definition": "J = IAE + lambda*energy + mu*chattering", "lambda": LAMBDA_ENERGY, "mu": MU_CHATTER},
+        "tasks": results,
+        "aggregate": agg,
+        "backend": kernels.get_backend(),
+        "versions": versions(),
+        "command": list(command) if command is not None else None,
+        "wall_time_s": None,
+    }
+    with run as stage:
+        if plots and agg is not None:
+            plot_scores(doc, stage / "scores.png")
+        doc["wall_time_s"] = time.perf_counter() - t_start
+        write_json(stage / "benchmark.json", doc)
+        write_text(stage / "benchmark.md", markdown(doc) + "\n")
+    _log(progress, f"benchmark {policy} on {suite.version}: {doc['wall_time_s']:.1f} s")
+    return doc
+
+
+def _fmt_ci(d: Optional[Mapping[str, float]]) -> str:
+    return "–" if not d else f"{d['point']:.2f} [{d['low']:.2f}, {d['high']:.2f}]"
+
+
+def markdown(doc: Mapping[str, Any]) -> str:
+    """The ``benchmark.md`` table of a ``benchmark.json`` document."""
+    agg = doc.get("aggregate")
+    pol = doc["policy"]
+    lines = [f"Policy `{pol['spec']}` ({pol['kind']}) on ftform-bench `{doc['suite']}`; "
+             f"{doc['score_definition']}; J = IAE + {doc['cost']['lambda']}·energy + {doc['cost']['mu']}·chattering.", "",
+             "| task | episodes × steps | reference (100) | J zero | J reference | J policy (mean ± 95 %) | diverged | "
+             "score [95 % CI] |", "|---|---|---|---|---|---|---|---|"]
+    for tid, r in doc["tasks"].items():
+        a = r["anchors"]
+        head = f"| {tid} | {len(r['seeds'])} × {r['horizon']} | `{r['reference_policy']}` | {a['cost_zero']:.4g} | " \
+               f"{a['cost_reference']:.4g} | "
+        if r["status"] != "scored":
+            lines.append(head + f"not applicable: {r['reason']} | – | – |")
+            continue
+        c, d = r["summary"]["cost"], r["summary"]["diverged"]
+        lines.append(head + f"{c['mean']:.4g} ± {c['ci95']:.2g} | {d['mean']:.2f} | {_fmt_ci(r.get('score_ci'))} |")
+    lines.append("")
+    if agg is None:
+        lines.append("No task scored: no aggregate.")
+    else:
+        n, total = len(doc["tasks_scored"]), len(doc["suite_tasks"])
+        part = "" if doc["complete"] else (f" **Partial: over {n} of the suite's {total} tasks** "
+                                           "(not comparable with a whole-suite aggregate).")
+        lines.append(f"**Aggregate** over {n} task(s) × {agg['episodes_per_task']} episodes: IQM score "
+                     f"{_fmt_ci(agg['iqm'])}, mean score {_fmt_ci(agg['mean'])} (95 % stratified-bootstrap CIs, "
+                     f"{agg['reps']} resamples).{part}")
+    return "\n".join(lines)
+
+
+def plot_scores(doc: Mapping[str, Any], path) -> str:
+    """Bar plot: each scored task's mean score and the IQM, with their bootstrap CIs."""
+    from baselines.figures import _figure, _save
+
+    agg = doc["aggregate"]
+    labels = list(agg["tasks"]) + ["IQM"]
+    pts = [agg["tasks"][k] for k in agg["tasks"]] + [agg["iqm"]]
+    val = np.array([p["point"] for p in pts])
+    err = np.array([[p["point"] - p["low"] for p in pts], [p["high"] - p["point"] for p in pts]])
+    fig, axes = _figure(figsize=(max(6.4, 0.9 * len(labels) + 2), 4.6))
+    ax = axes[0, 0]
+    pos = np.arange(len(labels))
+    ax.bar(pos, val, yerr=err, capsize=4, color=[f"C{k % 10}" for k in range(len(labels) - 1)] + ["0.3"],
+           edgecolor="black", lw=0.6)
+    ax.axhline(100.0, color="black", lw=0.8, ls="--", label="reference (100)")
+    lo, hi = float(np.min(val - err[0])), float(np.max(val + err[1]))
+    lo, hi = min(lo, 100.0), max(hi, 100.0)
+    pad = max(0.1 * (hi - lo), 0.05)
+    ax.set_ylim(lo - pad if lo - pad > 0 else 0.0, hi + pad)
+    ax.set_xticks(pos)
+    ax.set_xticklabels(labels, rotation=25, ha="right")
+    ax.set_ylabel("normalised score (0: zero input, 100: reference)")
+    ax.set_title(f"ftform-bench {doc['suite']}: {doc['policy']['spec']} (95 % bootstrap CIs)")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return _save(fig, path)
+
+
+def _cmd_benchmark(args) -> int:
+    try:
+        import rliable  # noqa: F401
+    except ImportError:
+        raise UsageError("ftform benchmark needs rliable for the IQM: pip install 'ftform[tune]'") from None
+    doc = benchmark(args.policy, out=args.out, suite_version=args.suite, tasks=args.tasks, overwrite=args.overwrite,
+                    progress=not args.no_progress, plots=not args.no_plots, reps=args.reps, seed=args.seed,
+                    trust=args.trust_checkpoint, command=["ftform", *getattr(args, "argv", [])])
+    print(markdown(doc))
+    print(f"wrote {Path(args.out) / 'benchmark.json'}, benchmark.md" + (", scores.png" if doc["aggregate"] and
+                                                                       not args.no_plots else "")
+          + f" ({doc['wall_time_s']:.1f} s)")
+    return 0
+
+
+def add_commands(sub) -> None:
+    """Add ``benchmark`` to the subparsers ``sub``."""
+    from baselines.cli import add_out_flags
+    from baselines.cliargs import HelpFormatter, positive_int, seed_int
+    from baselines.registry import baseline_names
+    from ftform_env.benchmarks import SUITE_VERSIONS
+
+    s = sub.add_parser("benchmark", formatter_class=HelpFormatter,
+                       help="score a policy on the ftform-bench task suite: normalised scores, IQM with bootstrap CIs")
+    s.add_argument("policy", metavar="POLICY",
+                   help="a scripted baseline (" + ", ".join(baseline_names()) + "), a checkpoint directory of "
+                        "ftform train, or module:factory / file.py:factory (factory(env) -> policy with "
+                        "reset() and act((B, N, O)) -> (B, N, A))")
+    add_out_flags(s, "out/benchmark", "benchmark.json, benchmark.md and scores.png")
+    s.add_argument("--suite", choices=list(SUITE_VERSIONS), default="v0",
+                   help="suite version (v0-smoke: 2 seeds, 3 s; for tests only)")
+    s.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
+                   help="task ids to run; default %(default)s: every task of the suite")
+    s.add_argument("--reps", type=positive_int, default=2000, metavar="N", help="bootstrap resamples (integer >= 1)")
+    s.add_argument("--seed", type=seed_int, default=0, help="seed of the bootstrap (integer >= 0)")
+    s.add_argument("--trust-checkpoint", action="store_true",
+                   help="allow an SB3 zip checkpoint (loading one unpickles and can run code; only files you trust)")
+    s.add_argument("--no-plots", action="store_true", help="no scores.png")
+    s.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    s.set_defaults(func=_cmd_benchmark)

@@ -1,0 +1,175 @@
+"""The scripted baselines by name: one table of ``name -> factory(env) -> policy``.
+
+Every factory takes the env a policy is built from (a PettingZoo env or any object with
+``.core``) and returns a policy with the baselines' calling convention
+(``reset(seed=None, ids=None)``, ``__call__`` on a dict, an (N, O) or a (B, N, O) array,
+``act((B, N, O)) -> (B, N, A)``).  The family (WMR or HMAS) is read from the env:
+
+==============================  =============================================================
+name                            policy
+==============================  =============================================================
+``zero``                        :class:`ZeroPolicy`: zero input and zero messages (the uncontrolled team)
+``fixed_time``                  the distributed fixed-time law, default parameters
+``fixed_time:tuned``            WMR: ``params="tuned"``, the preset of the env's scenario
+``fixed_time:tuned:<scenario>`` WMR: the preset tuned for ``<scenario>`` (``ideal``, ``qbot_realistic``)
+``fixed_time:alternate``        WMR: ``WMRParams.alternate()``
+``fixed_time:aggressive``       WMR: ``WMRParams.aggressive()``
+``linear``                      the linear consensus law (same observer), default parameters
+``linear:tuned``                WMR: ``params="tuned"`` of the linear law
+``linear:tuned:<scenario>``     WMR: the linear preset tuned for ``<scenario>``
+==============================  =============================================================
+
+A name that does not apply to the env (a WMR parameter set on the HMAS, a tuned preset
+that does not exist) raises :class:`ftform_env.benchmarks.NotApplicable` saying why, never
+a silent substitute.  An unknown name raises :class:`UnknownBaselineError`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+
+from ftform_env.benchmarks import NotApplicable
+
+from .interface import dispatch
+
+__all__ = ["Baseline", "ZeroPolicy", "UnknownBaselineError", "BASELINES", "baseline_names", "get_baseline",
+           "make_baseline"]
+
+
+class UnknownBaselineError(LookupError):
+    """A baseline name that is not in :data:`BASELINES`."""
+
+
+def _core(env):
+    core = getattr(env, "core", None) or getattr(getattr(env, "unwrapped", None), "core", None)
+    if core is None:
+        raise TypeError("baselines are built from an ftform env (its .core batch simulation)")
+    return core
+
+
+def _family(env) -> str:
+    from ftform_env.hmas import HMASBatch
+
+    return "hmas" if isinstance(_core(env), HMASBatch) else "wmr"
+
+
+class ZeroPolicy:
+    """Zero normalised input and zero messages for every agent: the uncontrolled team
+    (what scores 0 in ``ftform benchmark``)."""
+
+    def __init__(self, env):
+        core = _core(env)
+        self.n, self.action_dim = core.n, core.action_dim
+        self.agents = [f"follower_{i}" for i in range(self.n)]
+
+    def reset(self, seed: Optional[int] = None, ids=None) -> None:
+        """Nothing to forget (accepted for the uniform interface)."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(B, N, O) observations -> (B, N, A) zeros."""
+        return np.zeros(np.shape(obs)[:-1] + (self.action_dim,))
+
+    def __call__(self, observations):
+        return dispatch(self.act, self.agents, observations)
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """A registered scripted baseline.
+
+    Parameters
+    ----------
+    name : str
+        The registry name.
+    description : str
+        One line for tables and ``ftform benchmark --help``.
+    law : str
+        ``"zero"``, ``"fixed-time"`` or ``"linear"``.
+    params : str or None
+        The WMR parameter-set name (``"default"``, ``"alternate"``, ``"aggressive"``,
+        ``"tuned"``, ``"tuned:<scenario>"``); None: the family's default.
+    """
+
+    name: str
+    description: str
+    law: str
+    params: Optional[str] = None
+
+    def __post_init__(self):
+        if self.law not in ("zero", "fixed-time", "linear"):
+            raise ValueError(f"Baseline {self.name}: law must be 'zero', 'fixed-time' or 'linear', got {self.law!r}")
+
+    def preset(self, env) -> Optional[Tuple[str, str]]:
+        """``(scenario, law)`` of the tuned preset this baseline loads on ``env`` (None if none)."""
+        if self.params is None or not self.params.startswith("tuned"):
+            return None
+        scen = self.params.split(":", 1)[1] if ":" in self.params else str(_core(env).config.scenario)
+        return scen, self.law
+
+    def __call__(self, env):
+        """Build the policy for ``env`` (NotApplicable if this baseline has no meaning there)."""
+        if self.law == "zero":
+            return ZeroPolicy(env)
+        from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
+
+        if _family(env) == "hmas":
+            if self.params is not None:
+                raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the WMR env "
+                                    "only (no tuned or named HMAS preset)")
+            return (FixedTimeHMASPolicy if self.law == "fixed-time" else LinearConsensusPolicy)(env)
+        cls = FixedTimeWMRPolicy if self.law == "fixed-time" else LinearConsensusWMRPolicy
+        if self.params is None:
+            return cls(env)
+        pre = self.preset(env)
+        if pre is not None:
+            from .presets import UnknownPresetError, load_preset
+
+            try:
+                load_preset(*pre)
+            except UnknownPresetError as e:
+                raise NotApplicable(f"baseline {self.name!r}: {e}") from None
+        return cls(env, params=self.params)
+
+
+def _table() -> Dict[str, Baseline]:
+    rows = [Baseline("zero", "zero input and zero messages (the uncontrolled team)", "zero")]
+    for law, key in (("fixed-time", "fixed_time"), ("linear", "linear")):
+        what = "distributed fixed-time law" if law == "fixed-time" else "linear consensus law (same observer)"
+        rows += [
+            Baseline(key, f"the {what}, default parameters", law),
+            Baseline(f"{key}:tuned", f"the {what}, the tuned preset of the env's scenario (WMR)", law, "tuned"),
+            Baseline(f"{key}:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario (WMR)", law,
+                     "tuned:ideal"),
+            Baseline(f"{key}:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic (WMR)", law,
+                     "tuned:qbot_realistic"),
+        ]
+    rows += [Baseline("fixed_time:alternate", "the distributed fixed-time law, WMRParams.alternate() (WMR)",
+                      "fixed-time", "alternate"),
+             Baseline("fixed_time:aggressive", "the distributed fixed-time law, WMRParams.aggressive() (WMR)",
+                      "fixed-time", "aggressive")]
+    return {b.name: b for b in rows}
+
+
+#: name -> Baseline (a callable factory ``env -> policy``).
+BASELINES: Dict[str, Baseline] = _table()
+
+
+def baseline_names() -> Tuple[str, ...]:
+    """The registered names, in table order."""
+    return tuple(BASELINES)
+
+
+def get_baseline(name: str) -> Baseline:
+    """The registered baseline ``name`` (:class:`UnknownBaselineError` listing the names)."""
+    try:
+        return BASELINES[name]
+    except (KeyError, TypeError):
+        raise UnknownBaselineError(f"unknown scripted baseline {name!r}; registered: {', '.join(BASELINES)}") from None
+
+
+def make_baseline(name: str, env) -> Any:
+    """``get_baseline(name)(env)``: the policy, built for ``env``."""
+    return get_baseline(name)(env)
+
