@@ -235,10 +235,12 @@ def plot_scores(doc: Mapping[str, Any], path) -> str:
     lo, hi = float(np.min(val - err[0])), float(np.max(val + err[1]))
     lo, hi = min(lo, 100.0), max(hi, 100.0)
     pad = max(0.1 * (hi - lo), 0.05)
-    ax.set_ylim(lo - pad if lo - pad > 0 else 0.0, hi + pad)
+    bottom = lo - pad if lo - pad > 0 else 0.0
+    ax.set_ylim(bottom, hi + pad)
     ax.set_xticks(pos)
     ax.set_xticklabels(labels, rotation=25, ha="right")
-    ax.set_ylabel("normalised score (0: zero input, 100: reference)")
+    ax.set_ylabel("normalised score (0: zero input, 100: reference)"
+                  + (f"\naxis from {bottom:.4g}, not 0" if bottom > 0 else ""))
     ax.set_title(f"ftform-bench {doc['suite']}: {doc['policy']['spec']} (95 % bootstrap CIs)")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)

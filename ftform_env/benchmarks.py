@@ -104,7 +104,7 @@ def normalized_score(cost, cost_zero: float, cost_reference: float):
     c = np.asarray(cost, dtype=np.float64)
     if not np.all(np.isfinite(c)):
         raise ValueError("costs must be finite to be scored")
-    s = 100.0 * (z - c) / (z - r)
+    s = 100.0 * ((z - c) / (z - r))  # the ratio first: exactly 0 and 100 at the anchors
     return float(s) if s.ndim == 0 else s
 
 
