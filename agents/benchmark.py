@@ -35,7 +35,8 @@ from .benchmark_policy import CheckedPolicy, PolicySpec, resolve_policy
 from .common import versions
 from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 
-__all__ = ["BENCHMARK_RESULTS", "evaluate_task", "measure_anchors", "check_anchors", "aggregate_scores", "benchmark", "markdown", "add_commands"]
+__all__ = ["BENCHMARK_RESULTS", "evaluate_task", "measure_anchors", "check_anchors", "aggregate_scores", "benchmark",
+           "markdown", "reference_tables", "add_commands"]
 
 BENCHMARK_RESULTS = ("benchmark.json", "benchmark.md", "scores.png")
 SCORE_DEFINITION = "score = 100 * (J_zero - J) / (J_zero - J_reference), per episode; task score = mean over episodes"
@@ -214,6 +215,29 @@ def markdown(doc: Mapping[str, Any]) -> str:
         lines.append(f"**Aggregate** over {n} task(s) × {agg['episodes_per_task']} episodes: IQM score "
                      f"{_fmt_ci(agg['iqm'])}, mean score {_fmt_ci(agg['mean'])} (95 % stratified-bootstrap CIs, "
                      f"{agg['reps']} resamples).{part}")
+    return "\n".join(lines)
+
+
+def reference_tables(docs: Sequence[Mapping[str, Any]]) -> str:
+    """The two tables of docs/benchmark.md from ``benchmark.json`` documents of one suite:
+    score [95 % CI] per task with the IQM and mean, and mean J ± 95 % t-interval."""
+    ids = list(docs[0]["suite_tasks"])
+    head = "| policy | " + " | ".join(ids) + " |"
+    lines = [head[:-1] + "| IQM [95 % CI] | mean [95 % CI] |", "|---" * (len(ids) + 3) + "|"]
+    for d in docs:
+        cells = [_fmt_ci(d["tasks"][t].get("score_ci")) if d["tasks"][t]["status"] == "scored" else "n/a" for t in ids]
+        a = d["aggregate"]
+        part = "" if d["complete"] else f" (partial: {len(d['tasks_scored'])} of {len(ids)} tasks)"
+        lines.append(f"| `{d['policy']['spec']}` | " + " | ".join(cells) + f" | {_fmt_ci(a['iqm'])}{part} | "
+                     f"{_fmt_ci(a['mean'])} |")
+    lines += ["", head, "|---" * (len(ids) + 1) + "|"]
+    for d in docs:
+        cells = []
+        for t in ids:
+            r = d["tasks"][t]
+            c = r["summary"]["cost"] if r["status"] == "scored" else None
+            cells.append("n/a" if c is None else f"{c['mean']:.4g} ± {c['ci95']:.2g}")
+        lines.append(f"| `{d['policy']['spec']}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -118,19 +118,22 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
                                       f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
         seed_list = [int(seed_base) + i for i in range(int(seeds))]
-        policies: List[tuple] = [(FT, None, lambda e: fam.fixed_time_cls(e)), (LIN, None, lambda e: fam.linear_cls(e))]
+        from baselines.registry import make_baseline
+
+        policies: List[tuple] = [(FT, None, lambda e: make_baseline("fixed_time", e)),
+                                 (LIN, None, lambda e: make_baseline("linear", e))]
         scen0 = scenario if scenario is not None else _scenario_of(env_kwargs)
         tuned_note = None
         if tuned and env == "wmr":
             from baselines.presets import UnknownPresetError, load_preset
 
-            for label, law, cls in ((FT_TUNED, "fixed-time", fam.fixed_time_cls), (LIN_TUNED, "linear", fam.linear_cls)):
+            for label, law, name in ((FT_TUNED, "fixed-time", "fixed_time:tuned"), (LIN_TUNED, "linear", "linear:tuned")):
                 try:
                     load_preset(scen0, law)
                 except UnknownPresetError as e:
                     tuned_note = f"no tuned rows: {e}"
                     continue
-                policies.append((label, None, lambda e, cls=cls: cls(e, params="tuned")))
+                policies.append((label, None, lambda e, name=name: make_baseline(name, e)))
         elif tuned:
             tuned_note = f"no tuned presets for the {env} env"
         taken = set(SCRIPTED)

@@ -277,7 +277,7 @@ class Suite:
 #: The WMR options of the paper's experiment (§5), as agents.common.DEFAULT_ENV.
 _PAPER = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
 _HORIZON = 2000  # 20 s at dt = 0.01 s, the horizon the tuned presets were tuned on
-_SEEDS = tuple(range(4_000_000, 4_000_020))  # disjoint from training, evaluation (5e5), held-out (1e6) and 3e6 seeds
+_SEEDS = tuple(range(4_000_000, 4_000_050))  # disjoint from training, evaluation (5e5), held-out (1e6) and 3e6 seeds
 _SMOKE_HORIZON = 300
 _SMOKE_SEEDS = _SEEDS[:2]
 
@@ -316,11 +316,11 @@ def _task_specs():
 #: by scripts/benchmark_references.sh and, for v0-smoke, by tests/test_benchmark_suite.py.
 _ANCHORS = {
     "v0": {
-        "wmr3-paper-ideal": (22.721138466080326, 0.6722171321262488),
-        "wmr3-paper-qbot": (28.842520737332517, 0.9868023618289982),
-        "wmr12-random-lossy": (19.285750788679138, 0.6763006504597529),
-        "wmr6-switching": (22.397746673470905, 0.6312883625671961),
-        "hmas5-ring-m3": (700.0208429518682, 2.5972632304271217),
+        "wmr3-paper-ideal": (21.459992240918144, 0.6285034455870141),
+        "wmr3-paper-qbot": (26.454179181809558, 0.9363706501471879),
+        "wmr12-random-lossy": (20.328913843264445, 0.6914531516030674),
+        "wmr6-switching": (21.787453353797865, 0.6372475022264134),
+        "hmas5-ring-m3": (717.2268718957583, 2.548818132093505),
     },
     "v0-smoke": {
         "wmr3-paper-ideal": (0.9623669820351728, 0.6957640726964722),

@@ -6,14 +6,15 @@
 # Output: docs/results/benchmark/<suite>/<name>/{benchmark.json,benchmark.md,scores.png};
 # <name> is the baseline name with ':' -> '_' (fixed_time:tuned -> fixed_time_tuned), or
 # for a checkpoint <run>_<best|last> (…/ppo_residual_ideal_seed0/best -> ppo_residual_ideal_seed0_best).
-# Set FTFORM to choose the command (default: python -m agents.cli).
+# Set FTFORM to choose the command (default: python -m agents.cli); CHECK_ANCHORS=0 skips the
+# anchor check (a minute of CPU) when the anchors were just measured.
 set -euo pipefail
 OUT=${OUT:-docs/results/benchmark}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MPLBACKEND=Agg
 FTFORM=${FTFORM:-python -m agents.cli}
 BASELINES="zero fixed_time fixed_time:tuned linear linear:tuned"
 # the anchors (zero and reference policy per task) must not have moved
-for suite in v0-smoke v0; do
+for suite in $([ "${CHECK_ANCHORS:-1}" = 0 ] || echo v0-smoke v0); do
   python -c "import sys; from agents.benchmark import check_anchors; check_anchors(sys.argv[1])" "$suite"
 done
 for suite in v0-smoke v0; do
@@ -31,3 +32,11 @@ for ckpt in "$@"; do
   $FTFORM benchmark "$ckpt" --suite v0 --out "$OUT/v0/$name" --overwrite --no-progress > /dev/null
   echo "v0 $ckpt -> $OUT/v0/$name"
 done
+# the tables of docs/benchmark.md ("Reference scores (v0)")
+python - "$OUT/v0" $BASELINES <<'PY'
+import json, sys
+from pathlib import Path
+from agents.benchmark import reference_tables
+out, names = Path(sys.argv[1]), sys.argv[2:]
+print(reference_tables([json.loads((out / n.replace(":", "_") / "benchmark.json").read_text()) for n in names]))
+PY

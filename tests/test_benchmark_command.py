@@ -239,3 +239,29 @@ def test_checkpoints_run_where_their_sizes_fit(tmp_path):
     assert np.isfinite(d["tasks"]["wmr3-paper-ideal"]["score"])
     na = d["tasks"]["wmr12-random-lossy"]
     assert na["status"] == "not_applicable" and "followers 3" in na["reason"] and "12" in na["reason"]
+
+
+def test_docs_tables_are_the_committed_references():
+    from agents.benchmark import reference_tables
+
+    text = (ROOT / "docs" / "benchmark.md").read_text()
+    table = reference_tables([_committed("v0", p) for p in SCRIPTED])
+    for row in table.splitlines():
+        if row.startswith("| `"):
+            assert row in text, row
+
+
+def test_the_readme_policy_scores_with_one_command(tmp_path, rescored):
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    code = next(m.group(1) for m in re.finditer(r"```python\n(.*?)```", readme, flags=re.S) if "# my_policy.py" in m.group(1))
+    cmd = next(line for line in readme.splitlines() if line.startswith("ftform benchmark my_policy.py"))
+    (tmp_path / "my_policy.py").write_text(code)
+    argv = cmd.split("#")[0].split()[1:]
+    assert argv[:2] == ["benchmark", "my_policy.py:make_policy"]
+    argv[1] = f"{tmp_path / 'my_policy.py'}:make_policy"
+    argv[argv.index("--out") + 1] = str(tmp_path / "out")
+    assert main(argv + ["--suite", "v0-smoke", "--no-progress", "--no-plots", *ONE]) == 0
+    got = json.loads((tmp_path / "out" / "benchmark.json").read_text())["tasks"]["wmr3-paper-ideal"]
+    assert got["episodes"] == json.loads(json.dumps(rescored["zero"]["tasks"]["wmr3-paper-ideal"]["episodes"]))

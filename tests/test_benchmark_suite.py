@@ -30,7 +30,7 @@ def test_v0_tasks_cover_the_paper_realistic_large_switching_and_hmas():
     hcfg = HMASConfig.from_options(**hm.env_options())
     assert hm.family == "hmas" and hcfg.order == 3 and hm.env_id == "ftform/HMASFormation-v0"
     for t in s.tasks:
-        assert t.horizon == t.env_kwargs["max_cycles"] and len(t.seeds) == 20
+        assert t.horizon == t.env_kwargs["max_cycles"] and len(t.seeds) == 50
         # the evaluation seeds are none of the project's training, evaluation or held-out seeds
         assert min(t.seeds) > HELDOUT_SEED_BASE + 10_000 and min(t.seeds) > EVAL_SEED_BASE + 10_000
         assert t.zero_policy == "zero" and t.reference_note
