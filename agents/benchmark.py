@@ -103,7 +103,20 @@ def check_anchors(suite_version: str = "v0", tasks: Optional[Sequence[str]] = No
 def aggregate_scores(per_task: Mapping[str, Sequence[float]], reps: int = 2000, seed: int = 0,
                      level: float = 0.95) -> Dict[str, Any]:
     """IQM and mean of the (episodes × tasks) score matrix with stratified-bootstrap CIs,
-    and each task's mean score with its bootstrap CI."""
+    and each task's mean score with its bootstrap CI.
+
+    Parameters
+    ----------
+    per_task : mapping of str to sequence of float
+        Per-episode scores of each task (the same number of episodes for every task).
+    reps, seed, level
+        Bootstrap resamples, seed and confidence level.
+
+    Returns
+    -------
+    dict
+        ``iqm``, ``mean`` and ``tasks[<id>]`` as ``{"point", "low", "high"}``, and the settings.
+    """
     from .aggregate import iqm, stratified_bootstrap_ci
 
     if not per_task:
@@ -130,8 +143,42 @@ def aggregate_scores(per_task: Mapping[str, Sequence[float]], reps: int = 2000, 
 def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Sequence[str]] = None,
               overwrite: bool = False, progress: bool = True, plots: bool = True, reps: int = 2000, seed: int = 0,
               trust: bool = False, command: Optional[List[str]] = None) -> Dict[str, Any]:
-    """Score ``policy`` on the suite and write the results into ``out``; returns the
-    ``benchmark.json`` document.  ``tasks`` selects task ids (default all)."""
+    """Score ``policy`` on a suite and write ``benchmark.json``, ``benchmark.md`` and
+    ``scores.png`` into ``out``.
+
+    Parameters
+    ----------
+    policy : str
+        A registered baseline, a checkpoint directory or ``module:factory``
+        (:func:`agents.benchmark_policy.resolve_policy`).
+    out : path
+        The output directory (:class:`baselines.io.RunDir`).
+    suite_version : str
+        ``"v0"`` or ``"v0-smoke"``.
+    tasks : sequence of str, optional
+        Task ids to run (default: all, in suite order).
+    overwrite : bool
+        Replace earlier results in ``out`` instead of refusing.
+    progress, plots : bool
+        Progress lines on stderr; ``scores.png``.
+    reps, seed : int
+        Bootstrap resamples and seed.
+    trust : bool
+        Allow an SB3 zip checkpoint (its loading unpickles).
+    command : list of str, optional
+        The command line, recorded in the JSON.
+
+    Returns
+    -------
+    dict
+        The ``benchmark.json`` document.
+
+    Raises
+    ------
+    baselines.io.UsageError
+        An unknown suite or task, a used ``out`` without ``overwrite``, or a
+        :class:`~agents.benchmark_policy.BenchmarkPolicyError` naming the task and agent.
+    """
     from ftform_env import kernels
 
     t_start = time.perf_counter()
