@@ -31,6 +31,7 @@ COMMANDS = {
     "aggregate": "agents.commands",
     "curves": "agents.commands",
     "convert-checkpoint": "agents.commands",
+    "benchmark": "agents.benchmark",
 }
 
 
