@@ -5,7 +5,8 @@ so ``ftform paper`` imports neither torch nor SB3 nor the agent layer.
 Every flag has a type with its range (:mod:`baselines.cliargs`) and help with its
 default and unit.  A bad value, an unusable or already used ``--out`` and an unusable
 checkpoint are user errors: ``ftform CMD: error: …`` naming the flag on stderr, exit
-status 2, no traceback.
+status 2, no traceback.  A failed task of a sweep (``--ray``, or serially) is reported with
+its cell and seeds and the task's traceback, exit status 1.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from typing import Optional
 
 from baselines.cliargs import HelpFormatter
 from baselines.io import UsageError
+from baselines.tasks import TaskError
 
 #: Subcommand -> the module whose ``add_commands(sub)`` defines it (in help order).
 COMMANDS = {
@@ -58,6 +60,9 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except UsageError as e:
         args._parser.error(str(e))  # prints usage and the message, exits 2
+    except TaskError as e:  # a task of a sweep failed: each one named with its cell and seeds
+        print(f"{e.details()}\n\nftform {args.command}: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from baselines.cli import add_out_flags
+from baselines.cli import add_out_flags, add_ray_flags, ray_options
 from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
 from baselines.io import UsageError
 
@@ -111,10 +111,11 @@ def _cmd_train(args) -> int:
 def _cmd_compare(args) -> int:
     from .compare import compare
 
+    ray_kw = ray_options(args)
     doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
                   cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
                   trust=args.trust_checkpoint, overwrite=args.overwrite, seed_base=args.seed_base,
-                  tuned=not args.no_tuned)
+                  tuned=not args.no_tuned, **ray_kw)
     print((Path(args.out) / "compare.md").read_text())
     print(f"wrote {Path(args.out) / 'compare.json'} and the figures to {args.out} ({doc['wall_time_s']:.1f} s)")
     return 0
@@ -252,6 +253,7 @@ def add_commands(sub) -> None:
     s.add_argument("--trust-checkpoint", action="store_true", help=TRUST_HELP)
     s.add_argument("--no-plots", action="store_true", help="no figures or GIF")
     s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_ray_flags(s, "rows (one task per policy, all seeds in one batch)")
     s.set_defaults(func=_cmd_compare)
     s = sub.add_parser("tune", formatter_class=HelpFormatter,
                        help="tune a scripted WMR baseline (fixed-time or linear) per scenario with Optuna")

@@ -40,7 +40,7 @@ from baselines.io import RunDir, UsageError, write_json, write_text
 from .common import HELDOUT_SEED_BASE, config_differences, family, make_env_kwargs, versions
 from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 
-__all__ = ["compare", "verdict", "TARGETS", "COMPARE_RESULTS"]
+__all__ = ["compare", "verdict", "policy_factory", "policy_row", "TARGETS", "COMPARE_RESULTS"]
 
 #: The files ``compare`` writes into ``out`` (the GIF only with a learned agent and plots).
 COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectories.png", "cost.png",
@@ -82,12 +82,16 @@ def _label(meta: Mapping[str, Any], path: str, taken: set, qualify: bool = False
 def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Optional[str] = None, seeds: int = 20,
             env_overrides: Optional[Mapping[str, Any]] = None, env: str = "wmr", cross_env: bool = False,
             plots: bool = True, progress: bool = True, trust: bool = False, overwrite: bool = False,
-            seed_base: int = HELDOUT_SEED_BASE, tuned: bool = True) -> Dict[str, Any]:
+            seed_base: int = HELDOUT_SEED_BASE, tuned: bool = True, use_ray: bool = False,
+            address: Optional[str] = None, num_cpus: Optional[int] = None) -> Dict[str, Any]:
     """Run the comparison; returns the document written to ``out/compare.json``.
 
     ``trust`` allows SB3 zip checkpoints (their loading unpickles and can run code from
     the file); ``overwrite`` replaces an earlier comparison in ``out``; ``seed_base``
-    is the first evaluation seed; ``tuned=False`` leaves the tuned scripted rows out."""
+    is the first evaluation seed; ``tuned=False`` leaves the tuned scripted rows out.
+    ``use_ray`` runs each row (policy) as a Ray task (:func:`baselines.tasks.map_tasks`;
+    local Ray with ``num_cpus`` CPUs, or the cluster at ``address``), with the serial
+    run's numbers bit for bit; only ``wall_s`` and ``wall_time_s`` differ."""
     from .loading import CheckpointError, load_agent, read_metadata
 
     t_start = time.perf_counter()
@@ -120,49 +124,48 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
                                       f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
         seed_list = [int(seed_base) + i for i in range(int(seeds))]
-        policies: List[tuple] = [(FT, None, lambda e: fam.fixed_time_cls(e)), (LIN, None, lambda e: fam.linear_cls(e))]
+        rows_spec: List[tuple] = [(FT, "fixed-time", None), (LIN, "linear", None)]
         scen0 = scenario if scenario is not None else _scenario_of(env_kwargs)
         tuned_note = None
         if tuned and env == "wmr":
             from baselines.presets import UnknownPresetError, load_preset
 
-            for label, law, cls in ((FT_TUNED, "fixed-time", fam.fixed_time_cls), (LIN_TUNED, "linear", fam.linear_cls)):
+            for label, law in ((FT_TUNED, "fixed-time"), (LIN_TUNED, "linear")):
                 try:
                     load_preset(scen0, law)
                 except UnknownPresetError as e:
                     tuned_note = f"no tuned rows: {e}"
                     continue
-                policies.append((label, None, lambda e, cls=cls: cls(e, params="tuned")))
+                rows_spec.append((label, f"{law} (tuned)", None))
         elif tuned:
             tuned_note = f"no tuned presets for the {env} env"
         taken = set(SCRIPTED)
         for p, m in zip(checkpoints, metas):
-            label = _label(m, p, taken, qualify=len(checkpoints) > 1)
-            policies.append((label, p, lambda e, p=p: load_agent(p, e, check_env=not cross_env, trust=trust)))
+            rows_spec.append((_label(m, p, taken, qualify=len(checkpoints) > 1), "checkpoint", p))
+        policies: List[tuple] = [(label, path, policy_factory(kind, env, path, check_env=not cross_env, trust=trust))
+                                 for label, kind, path in rows_spec]
+        from baselines.tasks import map_tasks
+
+        # absolute checkpoint paths: a Ray worker may run in another directory (on a cluster, the
+        # checkpoints must be at the same path on every node, e.g. a shared file system)
+        tasks = [(kind, env, None if path is None else os.path.abspath(path), not cross_env, trust, env_kwargs, seed_list)
+                 for _, kind, path in rows_spec]
+        span = f"seeds {seed_list[0]}…{seed_list[-1]}" if len(seed_list) > 1 else f"seed {seed_list[0]}"
+        labels = [f"{label} ({span})" for label, _, _ in rows_spec]
+        outs = map_tasks(policy_row, tasks, labels, use_ray=use_ray, address=address, num_cpus=num_cpus,
+                         desc="compare", progress=progress)
         results: Dict[str, Any] = {}
         curves: Dict[str, np.ndarray] = {}
         trajs: Dict[str, Any] = {}
-        it = policies
-        if progress:
-            try:
-                from tqdm import tqdm
-
-                it = tqdm(policies, desc="compare", unit="policy")
-            except ImportError:
-                pass
-        for label, path, factory in it:
-            t0 = time.perf_counter()
-            r = rollout(factory, env_kwargs, seed_list, env=env, trajectory_team=0)
-            rows = episode_metrics(r)
-            results[label] = {"checkpoint": path, "summary": summarize(rows), "episodes": rows,
-                              "wall_s": time.perf_counter() - t0}
+        for (label, _, path), o in zip(rows_spec, outs):
+            results[label] = {"checkpoint": path, "summary": o["summary"], "episodes": o["episodes"], "wall_s": o["wall_s"]}
             if path is not None:
                 m = metas[checkpoints.index(path)]
                 results[label]["agent"] = {k: m.get(k) for k in ("algo", "mode", "alpha", "env_kwargs", "training")}
-            curves[label] = r["pos_err"].mean(axis=2)  # (B, T+1)
-            t_axis = r["t"]
-            if "xy" in r:
-                trajs[label] = (r["xy"], r["slots"])
+            curves[label] = o["curve"]
+            t_axis = o["t"]
+            if o["xy"] is not None:
+                trajs[label] = (o["xy"], o["slots"])
         scen = scen0
         paired = paired_differences(results)
         for label, d in paired.items():
@@ -194,6 +197,34 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                                     stage / "formation_fixed_time_vs_best.gif", env=env))
             doc["figures"] = [os.fspath(out / Path(f).name) for f in figs]
     return doc
+
+
+def policy_factory(kind: str, env: str, path: Optional[str] = None, check_env: bool = True, trust: bool = False):
+    """The factory ``f(env_like) -> policy`` of one row: ``kind`` ``"fixed-time"``,
+    ``"linear"``, ``"fixed-time (tuned)"``, ``"linear (tuned)"`` (the env family's scripted
+    laws, the tuned ones with ``params="tuned"``) or ``"checkpoint"`` (the agent at ``path``)."""
+    fam = family(env)
+    if kind == "checkpoint":
+        from .loading import load_agent
+
+        return lambda e: load_agent(path, e, check_env=check_env, trust=trust)
+    cls = {"fixed-time": fam.fixed_time_cls, "linear": fam.linear_cls}[kind.replace(" (tuned)", "")]
+    if kind.endswith("(tuned)"):
+        return lambda e: cls(e, params="tuned")
+    return lambda e: cls(e)
+
+
+def policy_row(kind: str, env: str, path: Optional[str], check_env: bool, trust: bool, env_kwargs: Mapping[str, Any],
+               seeds: Sequence[int]) -> Dict[str, Any]:
+    """One row of the comparison: the policy of :func:`policy_factory` on ``seeds`` (one
+    batch core).  A pure function of its arguments (one Ray task).  Returns
+    ``summary``, ``episodes``, ``wall_s``, ``curve`` (B, T+1) mean formation error, ``t``
+    and the first team's ``xy`` / ``slots`` (None without them)."""
+    t0 = time.perf_counter()
+    r = rollout(policy_factory(kind, env, path, check_env, trust), env_kwargs, list(seeds), env=env, trajectory_team=0)
+    rows = episode_metrics(r)
+    return {"summary": summarize(rows), "episodes": rows, "wall_s": time.perf_counter() - t0,
+            "curve": r["pos_err"].mean(axis=2), "t": r["t"], "xy": r.get("xy"), "slots": r.get("slots")}
 
 
 def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int, path, env: str = "wmr",

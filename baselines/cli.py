@@ -277,6 +277,7 @@ def _cmd_robustness(args) -> int:
     from .robustness import robustness_study
 
     _steps(args.duration, 0.01, "--duration", CHATTER_WINDOW_S)
+    ray_options(args)
     with RunDir(args.out, ROBUSTNESS_RESULTS, "robustness", overwrite=args.overwrite) as stage:
         _robustness_body(args, stage, plot_robustness, robustness_study)
     return 0
@@ -284,8 +285,9 @@ def _cmd_robustness(args) -> int:
 
 def _robustness_body(args, stage, plot_robustness, robustness_study) -> None:
     t0 = time.perf_counter()
-    res = robustness_study(seeds=range(args.seeds), duration=args.duration, progress=_progress)
+    res = robustness_study(seeds=range(args.seeds), duration=args.duration, progress=True, **ray_options(args))
     res["wall_time_s"] = time.perf_counter() - t0
+    res["engine"] = "ray" if args.ray else "serial"
     head = ("| factor | level | policy | settled (1 cm) | settling time [s] (median) | residual error [m] | chattering [rad/s², m/s²] "
             "| IAE [m·s] | energy | divergence |")
     lines = [head, "|---" * 10 + "|"]
@@ -316,6 +318,46 @@ def add_out_flags(s, default: str, what: str = "results") -> None:
     s.add_argument("--overwrite", action="store_true",
                    help="replace this command's previous results in --out (and remove those of them this run does not "
                         "write again); other files in --out are kept")
+
+
+def add_ray_flags(s, what: str = "tasks") -> None:
+    """``--ray``, ``--address`` and ``--ray-cpus`` of a sweep command (:func:`ray_options`)."""
+    s.add_argument("--ray", action="store_true",
+                   help=f"run the {what} as Ray tasks (needs the ray extra); the results are the serial run's, bit for bit")
+    s.add_argument("--address", type=ray_address, default=None, metavar="ADDR",
+                   help="with --ray: join the Ray cluster at ADDR (auto, HOST:PORT or ray://HOST:PORT; the package must be "
+                        "installed on every node); default %(default)s: a local Ray instance")
+    s.add_argument("--ray-cpus", type=positive_int, default=None, metavar="K",
+                   help="with --ray and no --address: CPUs of the local Ray instance, integer >= 1; default %(default)s: "
+                        "all of this machine's")
+
+
+def ray_address(text: str) -> str:
+    """A Ray cluster address: ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``."""
+    import argparse
+    import re
+
+    t = text.strip()
+    if t == "auto" or re.fullmatch(r"(ray://)?[A-Za-z0-9_.\-\[\]:]+:[0-9]{1,5}", t):
+        return t
+    raise argparse.ArgumentTypeError(f"expected auto, HOST:PORT or ray://HOST:PORT, got {text!r}")
+
+
+def ray_options(args) -> dict:
+    """``use_ray`` / ``address`` / ``num_cpus`` of the parsed ``--ray`` flags; a
+    UsageError for ``--address`` or ``--ray-cpus`` without ``--ray``, or ``--ray``
+    without Ray installed (checked before any work)."""
+    if not args.ray:
+        for flag, v in (("--address", args.address), ("--ray-cpus", args.ray_cpus)):
+            if v is not None:
+                raise UsageError(f"{flag} needs --ray")
+        return {}
+    if args.address is not None and args.ray_cpus is not None:
+        raise UsageError("--ray-cpus sets the CPUs of a local Ray instance; a cluster (--address) has its own")
+    from .tasks import require_ray
+
+    require_ray()
+    return {"use_ray": True, "address": args.address, "num_cpus": args.ray_cpus}
 
 
 def add_commands(sub) -> None:
@@ -370,4 +412,5 @@ def add_commands(sub) -> None:
     s.add_argument("--seeds", type=positive_int, default=10, help="seeds per cell (seeds 0 … N-1, integer >= 1)")
     s.add_argument("--duration", type=positive_float, default=20.0, metavar="SECONDS",
                    help="simulated time per run [s] at a 0.01 s step, finite > 0")
+    add_ray_flags(s, "cells (one task per cell and policy, all seeds in one batch)")
     s.set_defaults(func=_cmd_robustness)

@@ -20,7 +20,7 @@ from .experiments import PAPER_SETUP, batch_settling_times, chattering_index
 from .params import WMRParams
 from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
 
-__all__ = ["GRID", "POLICIES", "condition_options", "batch_rollout", "robustness_study"]
+__all__ = ["GRID", "POLICIES", "condition_options", "batch_rollout", "cell_label", "cell_row", "robustness_study"]
 
 def _jacobi_aggressive(env):
     return FixedTimeWMRPolicy(env, params=WMRParams.aggressive(), mode="jacobi")
@@ -128,21 +128,57 @@ def _summary(values: np.ndarray) -> Dict[str, float]:
     }
 
 
+def cell_label(factor: str, level, policy: str, seeds: List[int]) -> str:
+    """What a task of the sweep is: its cell, policy and seeds (for progress and failures)."""
+    span = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}…{seeds[-1]}"
+    return f"{factor}={'none' if level is None else level} / {policy} ({span})"
+
+
+def cell_row(factor: str, level, name: str, policy_cls: Callable, seeds: List[int], duration: float) -> dict:
+    """One row of the study: ``policy_cls`` on the cell (``factor``, ``level``), all
+    ``seeds`` in one batch.  A pure function of its arguments (one Ray task)."""
+    m = batch_rollout(policy_cls, seeds, condition_options(factor, level), duration)
+    row = {"factor": factor, "level": level, "policy": name, "seeds": len(seeds)}
+    for k, v in m.items():
+        row[k] = _summary(v)
+    row["divergence_rate"] = float(m["diverged"].mean())
+    return row
+
+
 def robustness_study(seeds: Iterable[int] = range(10), duration: float = 20.0, grid: Optional[dict] = None,
-                     policies: Optional[Dict[str, Callable]] = None, progress: Callable = lambda it, desc="": it) -> Dict[str, List[dict]]:
+                     policies: Optional[Dict[str, Callable]] = None, progress: bool = True, use_ray: bool = False,
+                     address: Optional[str] = None, num_cpus: Optional[int] = None,
+                     preset_cell: bool = True) -> Dict[str, List[dict]]:
     """Every (factor, level, policy) cell of ``grid`` (default :data:`GRID`) plus the
-    ``qbot_realistic`` scenario; rows with per-metric mean/std/median over the seeds."""
+    ``qbot_realistic`` scenario; rows with per-metric mean/std/median over the seeds.
+
+    Parameters
+    ----------
+    seeds, duration : the seeds of every cell (one batch) and the simulated time [s].
+    grid, policies : the factors and levels, and the policies by name (module-level
+        classes or functions of the env, so that Ray can ship them).
+    progress : bool
+        A progress bar over the cells (tqdm on stderr, when installed).
+    use_ray, address, num_cpus
+        Run every (cell, policy) as a Ray task (:func:`baselines.tasks.map_tasks`):
+        local Ray with ``num_cpus`` CPUs, or the cluster at ``address``.  The rows are
+        the serial run's, bit for bit.
+    preset_cell : bool
+        Add the ``qbot_realistic`` cell.
+
+    Raises
+    ------
+    baselines.tasks.TaskError
+        A cell failed (named with its policy and seeds).
+    """
+    from .tasks import map_tasks
+
     grid = GRID if grid is None else grid
     policies = POLICIES if policies is None else policies
-    seeds = list(seeds)
-    cells = [(f, lv) for f, levels in grid.items() for lv in levels] + [("scenario", "qbot_realistic")]
-    rows = []
-    for factor, level in progress(cells, desc="robustness"):
-        for name, cls in policies.items():
-            m = batch_rollout(cls, seeds, condition_options(factor, level), duration)
-            row = {"factor": factor, "level": level, "policy": name, "seeds": len(seeds)}
-            for k, v in m.items():
-                row[k] = _summary(v)
-            row["divergence_rate"] = float(m["diverged"].mean())
-            rows.append(row)
+    seeds = [int(s) for s in seeds]
+    cells = [(f, lv) for f, levels in grid.items() for lv in levels] + ([("scenario", "qbot_realistic")] if preset_cell else [])
+    tasks = [(factor, level, name, cls, seeds, duration) for factor, level in cells for name, cls in policies.items()]
+    labels = [cell_label(t[0], t[1], t[2], seeds) for t in tasks]
+    rows = map_tasks(cell_row, tasks, labels, use_ray=use_ray, address=address, num_cpus=num_cpus,
+                     desc="robustness", progress=progress)
     return {"rows": rows, "seeds": seeds, "duration_s": duration}
