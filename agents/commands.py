@@ -7,8 +7,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from baselines.cli import add_out_flags, add_ray_flags, ray_options
-from baselines.cliargs import HelpFormatter, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
+from baselines.cli import add_out_flags, add_ray_flags, ray_address, ray_options
+from baselines.cliargs import HelpFormatter, bounded_int, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
 from baselines.io import UsageError
 
 
@@ -50,10 +50,59 @@ def _env_kwargs(scenario, env, overrides, flags="--env-kwargs"):
     return kw
 
 
+def _cmd_train_rllib(args) -> int:
+    """``ftform train --engine rllib``: residual PPO on RLlib (agents.rllib)."""
+    for bad, flag in ((args.algo != "ppo", "--algo sac"), (args.pure_rl, "--pure-rl"), (args.teams is not None, "--teams"),
+                      (args.reward != "cost", "--reward env"), (args.divergence_penalty != "bound", "--divergence-penalty none")):
+        if bad:
+            raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the cost reward, one team per "
+                             f"env runner episode)")
+    if args.tracking_weight <= 0:
+        raise UsageError(f"--tracking-weight must be > 0 with --engine rllib, got {args.tracking_weight:g}")
+    from baselines.tasks import require_ray
+
+    require_ray()
+    from .rllib import default_out, rllib_hyperparameters, train_rllib
+
+    _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
+    hp = dict(args.hp or [])
+    try:
+        rllib_hyperparameters(hp)
+    except ValueError as e:
+        raise UsageError(f"--hp: {e}") from None
+    alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or 0.3)
+    out = args.out if args.out is not None else default_out(args.scenario, args.seed)
+    try:
+        cfg = train_rllib(scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=out,
+                          num_env_runners=args.num_env_runners, address=args.address, alpha=alpha, env=args.env,
+                          env_overrides=args.env_kwargs, hyperparams=hp, eval_seeds=args.eval_seeds,
+                          eval_every=args.eval_every, tracking_weight=args.tracking_weight, progress=not args.no_progress,
+                          command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite)
+    except UsageError:
+        raise
+    except ValueError as e:
+        if str(e).startswith("hyperparameters refused"):
+            raise UsageError(f"--hp: {e}") from None
+        if str(e).startswith("alpha"):
+            raise UsageError(f"--alpha: {e}") from None
+        raise
+    best = cfg["best_eval"]
+    print(f"trained {cfg['trained_timesteps']} timesteps in {cfg['wall_time_s']:.1f} s ({cfg['steps_per_s']:.0f} steps/s) "
+          f"on RLlib with {cfg['num_env_runners']} env runner(s); best eval cost {best['cost']:.4g} at {best['timesteps']} "
+          f"steps (fixed-time baseline {cfg['baseline_eval_cost']:.4g})")
+    print(f"wrote {Path(out) / 'best'}, {Path(out) / 'last'}, {Path(out) / 'config.json'}")
+    return 0
+
+
 def _cmd_train(args) -> int:
     from .residual import alpha_vector
     from .train import default_out, hyperparameters, train
 
+    if args.engine == "rllib":
+        return _cmd_train_rllib(args)
+    for flag, v in (("--num-env-runners", args.num_env_runners != 1), ("--address", args.address is not None)):
+        if v:
+            raise UsageError(f"{flag} needs --engine rllib")
     mode = "pure" if args.pure_rl else "residual"
     _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
     alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or None)
@@ -231,8 +280,19 @@ def add_commands(sub) -> None:
     s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
                    help="JSON object of env options over the scenario's")
     s.add_argument("--hp", type=_hp_arg, action="append", metavar="KEY=VALUE",
-                   help="hyperparameter override (JSON value), repeatable; default %(default)s: docs/agents.md")
+                   help="hyperparameter override (JSON value), repeatable; default %(default)s: docs/agents.md (with "
+                        "--engine rllib: the keys of agents.rllib.RLLIB_DEFAULTS)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    s.add_argument("--engine", choices=["sb3", "rllib"], default="sb3",
+                   help="sb3: the batch adapter (PPO/SAC); rllib: residual PPO on RLlib's new API stack with one module "
+                        "shared by the followers (needs the ray extra; default --out out/train/rllib_ppo_residual_"
+                        "<scenario>_seed<seed>)")
+    s.add_argument("--num-env-runners", type=bounded_int(0, 1024), default=1, metavar="K",
+                   help="with --engine rllib: Ray env runners sampling in parallel (integer 0 … 1024; 0: sample in the "
+                        "driver); a local Ray gets K+1 CPUs")
+    s.add_argument("--address", type=ray_address, default=None, metavar="ADDR",
+                   help="with --engine rllib: join the Ray cluster at ADDR (auto, HOST:PORT or ray://HOST:PORT); "
+                        "default %(default)s: a local Ray instance")
     s.set_defaults(func=_cmd_train)
     s = sub.add_parser("compare", help="baselines vs checkpoints on held-out seeds: table, JSON, plots, verdict",
                        formatter_class=HelpFormatter)

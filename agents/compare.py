@@ -68,6 +68,8 @@ def _label(meta: Mapping[str, Any], path: str, taken: set, qualify: bool = False
     """``"<algo> residual|pure RL"``, with ``(<run>/<checkpoint>)`` when ``qualify`` (several
     checkpoints compared: every row names its run) or the plain label is taken."""
     base = f"{meta['algo']} {'pure RL' if meta['mode'] == 'pure' else 'residual'}"
+    if (meta.get("training") or {}).get("engine") == "rllib":
+        base += " (rllib)"
     label = base
     if qualify or label in taken:
         label = f"{base} ({Path(path).parent.name}/{Path(path).name})"

@@ -52,19 +52,103 @@ def test_a_failing_ray_task_is_named(local_ray):
     assert "unknown factor 'no_such_factor'" in str(ei.value)
 
 
-def test_compare_cli_on_ray_is_the_serial_run(local_ray, tmp_path, capsys):
+TINY = ["--timesteps", "1", "--env-kwargs", '{"max_cycles": 60}', "--hp", "train_batch_size=120",
+        "--hp", "minibatch_size=120", "--hp", "num_epochs=1", "--eval-seeds", "2", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def rllib_run(local_ray, tmp_path_factory):
+    """One RLlib PPO iteration with one remote env runner, exported."""
+    from agents.cli import main
+
+    out = tmp_path_factory.mktemp("rllib") / "run"
+    assert main(["train", "--engine", "rllib", "--num-env-runners", "1", "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_rllib_weights_map_onto_the_sb3_policy():
+    """A default PPO module of random weights and the SB3 policy the export builds give the same mean action."""
+    import numpy as np
+    import torch
+    from gymnasium import spaces
+    from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import DefaultPPOTorchRLModule
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    from agents.rllib import sb3_policy
+
+    O, I, net = 31, 2, [16, 8]
+    spec = RLModuleSpec(module_class=DefaultPPOTorchRLModule,
+                        observation_space=spaces.Box(-10, 10, (O,), np.float32), action_space=spaces.Box(-1, 1, (I,), np.float32),
+                        model_config=DefaultModelConfig(fcnet_hiddens=net, fcnet_activation="tanh", vf_share_layers=False,
+                                                        free_log_std=True))
+    torch.manual_seed(0)
+    module = spec.build()
+    with torch.no_grad():
+        for p in module.parameters():
+            p.normal_(0.0, 0.5)
+    state = {k: v.detach().numpy() for k, v in module.state_dict().items()}
+    policy, _ = sb3_policy(state, O, I, net, log_std_init=-2.0)
+    obs = torch.as_tensor(np.random.default_rng(1).normal(0, 2, (64, O)), dtype=torch.float32)
+    with torch.no_grad():
+        out = module.forward_inference({"obs": obs})
+        mean_rllib = out["action_dist_inputs"][:, :I]
+        dist = policy.get_distribution(obs).distribution
+        values_rllib = module.compute_values({"obs": obs})
+        values_sb3 = policy.predict_values(obs)[:, 0]
+    assert float(mean_rllib.abs().max()) > 0.1  # a non-trivial map
+    assert torch.allclose(dist.mean, mean_rllib, atol=1e-6, rtol=0)
+    assert torch.allclose(dist.stddev, torch.exp(module.pi.log_std).expand_as(dist.stddev), atol=1e-7, rtol=0)
+    assert torch.allclose(values_sb3, values_rllib, atol=1e-5, rtol=0)
+
+
+def test_sb3_state_dict_names_a_wrong_layout():
+    import numpy as np
+
+    from agents.rllib import sb3_state_dict
+
+    with pytest.raises(ValueError, match="missing .*pi.log_std"):
+        sb3_state_dict({"pi.net.mlp.0.weight": np.zeros((2, 4))}, 1)
+
+
+def test_rllib_run_is_an_ordinary_checkpoint(rllib_run):
+    from agents.loading import load_agent, read_metadata
+
+    cfg = json.loads((rllib_run / "config.json").read_text())
+    assert cfg["engine"] == "rllib" and cfg["iterations"] == 1 and cfg["num_env_runners"] == 1
+    assert cfg["trained_timesteps"] >= 120 * 3
+    hist = json.loads((rllib_run / "eval.json").read_text())
+    assert [h["iteration"] for h in hist] == [0, 1]
+    assert hist[0]["cost"] == pytest.approx(cfg["baseline_eval_cost"])  # the zero head is the baseline
+    for name in ("best", "last"):
+        meta = read_metadata(rllib_run / name)
+        assert meta["algo"] == "ppo" and meta["training"]["engine"] == "rllib"
+        agent = load_agent(rllib_run / name)  # safetensors + JSON only
+        assert agent is not None
+
+
+def test_train_rllib_refuses_a_used_out(rllib_run, capsys):
+    from agents.cli import main
+
+    with pytest.raises(SystemExit) as ei:
+        main(["train", "--engine", "rllib", "--num-env-runners", "0", "--out", str(rllib_run), *TINY])
+    assert ei.value.code == 2 and "--overwrite" in capsys.readouterr().err
+
+
+def test_compare_cli_on_ray_is_the_serial_run(local_ray, rllib_run, tmp_path, capsys):
+    """ftform compare of the scripted rows and the RLlib agent, serially and on Ray."""
     from agents.cli import main
 
     docs = []
     for name, extra in (("serial", []), ("ray", ["--ray"])):
         out = tmp_path / name
-        assert main(["compare", "--out", str(out), "--seeds", "2", "--no-plots", "--no-progress",
-                     "--env-kwargs", '{"max_cycles": 150}', *extra]) == 0
+        assert main(["compare", str(rllib_run / "last"), "--out", str(out), "--seeds", "2", "--no-plots", "--no-progress",
+                     *extra]) == 0
         doc = json.loads((out / "compare.json").read_text())
         for k in ("wall_time_s", "versions"):
             doc.pop(k)
         for row in doc["policies"].values():
             row.pop("wall_s")
         docs.append(doc)
-    assert len(docs[0]["policies"]) >= 2
+    assert "ppo residual (rllib)" in docs[0]["policies"] and len(docs[0]["policies"]) >= 3
     assert _same(docs[1], docs[0])

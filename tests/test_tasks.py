@@ -107,3 +107,26 @@ def test_import_ftform_env_and_the_sweep_layer_load_no_ray():
             "print(json.dumps(sorted(m for m in ('ray', 'torch') if m in sys.modules)))")
     r = subprocess.run([sys.executable, "-c", "import json\n" + code], capture_output=True, text=True, check=True)
     assert json.loads(r.stdout) == []
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--num-env-runners", "2"], "--num-env-runners needs --engine rllib"),
+    (["--address", "auto"], "--address needs --engine rllib"),
+    (["--engine", "rllib", "--algo", "sac"], "--algo sac is not available with --engine rllib"),
+    (["--engine", "rllib", "--pure-rl"], "--pure-rl is not available with --engine rllib"),
+    (["--engine", "rllib", "--teams", "4"], "--teams is not available with --engine rllib"),
+    (["--engine", "rllib", "--num-env-runners", "-1"], "must be an integer >= 0"),
+    (["--engine", "rllib", "--address", "nowhere"], "expected auto, HOST:PORT or ray://HOST:PORT"),
+    (["--engine", "rllib", "--tracking-weight", "0"], "--tracking-weight must be > 0 with --engine rllib"),
+])
+def test_train_engine_flags(tmp_path, capsys, argv, match):
+    code, err = _run(["train", "--out", str(tmp_path / "t"), "--timesteps", "10", *argv], capsys)
+    assert code == 2 and match in err and "Traceback" not in err
+    assert not (tmp_path / "t").exists()
+
+
+def test_train_rllib_without_ray_exits_2(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    code, err = _run(["train", "--engine", "rllib", "--out", str(tmp_path / "t"), "--timesteps", "10"], capsys)
+    assert code == 2 and "needs Ray" in err and "Traceback" not in err
+    assert not (tmp_path / "t").exists()
