@@ -130,11 +130,11 @@ def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> b
     return True
 
 
-def _ray(fn, tasks, labels, desc, progress, address, num_cpus) -> List[Any]:
+def _ray(fn, tasks, labels, desc, progress, address, num_cpus, cpus_per_task) -> List[Any]:
     ray = require_ray()
     started = init_ray(address, num_cpus)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+        remote = ray.remote(num_cpus=cpus_per_task, max_retries=0)(fn)
         refs = [remote.remote(*args) for args in tasks]
         where = {ref: i for i, ref in enumerate(refs)}
         results: List[Any] = [None] * len(refs)
@@ -174,7 +174,7 @@ def _ray(fn, tasks, labels, desc, progress, address, num_cpus) -> List[Any]:
 
 def map_tasks(fn: Callable, tasks: Sequence[Sequence[Any]], labels: Optional[Sequence[str]] = None, *,
               use_ray: bool = False, address: Optional[str] = None, num_cpus: Optional[int] = None,
-              desc: str = "tasks", progress: bool = True) -> List[Any]:
+              desc: str = "tasks", progress: bool = True, cpus_per_task: int = 1) -> List[Any]:
     """``[fn(*args) for args in tasks]``, serially or as Ray tasks.
 
     Parameters
@@ -199,6 +199,10 @@ def map_tasks(fn: Callable, tasks: Sequence[Sequence[Any]], labels: Optional[Seq
         Name of the progress bar (tqdm on stderr, when installed).
     progress : bool
         Show the progress bar.
+    cpus_per_task : int
+        CPUs Ray reserves for each task (a task that runs threads, such as a timed
+        batch step on several threads, asks for as many as it uses, so that no other
+        task shares its cores).
 
     Returns
     -------
@@ -221,4 +225,6 @@ def map_tasks(fn: Callable, tasks: Sequence[Sequence[Any]], labels: Optional[Seq
         if address is not None or num_cpus is not None:
             raise UsageError("--address and --ray-cpus need --ray")
         return _serial(fn, tasks, labels, desc, progress)
-    return _ray(fn, tasks, labels, desc, progress, address, num_cpus)
+    if isinstance(cpus_per_task, bool) or not isinstance(cpus_per_task, int) or cpus_per_task < 1:
+        raise ValueError(f"cpus_per_task must be an integer >= 1, got {cpus_per_task!r}")
+    return _ray(fn, tasks, labels, desc, progress, address, num_cpus, cpus_per_task)

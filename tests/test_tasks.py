@@ -48,6 +48,11 @@ def test_address_without_ray_is_refused():
         map_tasks(_div, [(1, 2)], address="auto", progress=False)
 
 
+def test_cpus_per_task_is_checked():
+    with pytest.raises(ValueError, match="cpus_per_task must be an integer >= 1"):
+        map_tasks(_div, [(1, 2)], use_ray=True, cpus_per_task=0, progress=False)
+
+
 def _run(argv, capsys):
     with pytest.raises(SystemExit) as ei:
         main(argv)
