@@ -53,10 +53,13 @@ def _env_kwargs(scenario, env, overrides, flags="--env-kwargs"):
 def _cmd_train_rllib(args) -> int:
     """``ftform train --engine rllib``: residual PPO on RLlib (agents.rllib)."""
     for bad, flag in ((args.algo != "ppo", "--algo sac"), (args.pure_rl, "--pure-rl"), (args.teams is not None, "--teams"),
-                      (args.reward != "cost", "--reward env"), (args.divergence_penalty != "bound", "--divergence-penalty none")):
+                      (args.reward != "cost", "--reward env"),
+                      (args.divergence_penalty != "bound", f"--divergence-penalty {args.divergence_penalty}"),
+                      (getattr(args, "baseline_params", None) is not None, "--baseline-params"),
+                      (getattr(args, "no_prev_input", False), "--no-prev-input")):
         if bad:
-            raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the cost reward, one team per "
-                             f"env runner episode)")
+            raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the default fixed-time "
+                             f"baseline, the cost reward and the bound penalty, one team per env runner episode)")
     if args.tracking_weight <= 0:
         raise UsageError(f"--tracking-weight must be > 0 with --engine rllib, got {args.tracking_weight:g}")
     from baselines.tasks import require_ray
