@@ -232,13 +232,18 @@ def test_cli_bad_policy_exits_2_without_traceback(tmp_path, user_file):
 
 def test_checkpoints_run_where_their_sizes_fit(tmp_path):
     pytest.importorskip("torch")
-    ck = ROOT / "docs" / "results" / "agents" / "ppo_residual_ideal" / "best"
+    ck = ROOT / "docs" / "results" / "agents" / "ppo_residual_tuned_ideal_seed1" / "best"
     d = benchmark(str(ck), tmp_path / "o", suite_version="v0-smoke", tasks=["wmr3-paper-ideal", "wmr12-random-lossy"],
                   progress=False, plots=False)
     assert d["policy"]["kind"] == "checkpoint" and d["tasks"]["wmr3-paper-ideal"]["status"] == "scored"
     assert np.isfinite(d["tasks"]["wmr3-paper-ideal"]["score"])
     na = d["tasks"]["wmr12-random-lossy"]
     assert na["status"] == "not_applicable" and "followers 3" in na["reason"] and "12" in na["reason"]
+    # the committed v0 reference score of this agent reproduces exactly
+    full = benchmark(str(ck), tmp_path / "v0", suite_version="v0", tasks=["wmr3-paper-ideal"], progress=False, plots=False)
+    ref = json.loads((ROOT / "docs" / "results" / "benchmark" / "v0" / "ppo_residual_tuned_ideal_seed1_best"
+                      / "benchmark.json").read_text())
+    assert full["tasks"]["wmr3-paper-ideal"]["score"] == ref["tasks"]["wmr3-paper-ideal"]["score"]
 
 
 def test_docs_tables_are_the_committed_references():
