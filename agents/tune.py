@@ -224,14 +224,25 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
             optuna.delete_study(study_name=study_name(law, scenario), storage=rdb)
         except KeyError:
             pass
-    study = optuna.create_study(study_name=study_name(law, scenario), storage=rdb, direction="minimize",
-                                sampler=sampler, load_if_exists=True)
-    study.set_user_attr("search_space", space)
-    study.set_user_attr("selection_seeds", sel)
-    study.set_user_attr("env_kwargs", env_kwargs)
-    if warm_start and not study.trials:
-        study.enqueue_trial(default_sample(law), user_attrs={"warm_start": "default"})
-        study.enqueue_trial(_smooth_sample(law), user_attrs={"warm_start": "smoothed default"})
+    try:  # the worker that creates the study enqueues the warm start, exactly once
+        study = optuna.create_study(study_name=study_name(law, scenario), storage=rdb, direction="minimize",
+                                    sampler=sampler)
+        created = True
+    except optuna.exceptions.DuplicatedStudyError:
+        study = optuna.load_study(study_name=study_name(law, scenario), storage=rdb, sampler=sampler)
+        created = False
+        for key, mine in (("search_space", space), ("selection_seeds", sel)):
+            theirs = study.user_attrs.get(key)  # None while the creator has not written it yet
+            if theirs is not None and json.loads(json.dumps(theirs)) != json.loads(json.dumps(mine)):
+                raise UsageError(f"--storage: study {study.study_name} exists with another {key.replace('_', ' ')}; "
+                                 "every worker of a shared study must use the same options")
+    if created:
+        study.set_user_attr("search_space", space)
+        study.set_user_attr("selection_seeds", sel)
+        study.set_user_attr("env_kwargs", env_kwargs)
+        if warm_start:
+            study.enqueue_trial(default_sample(law), user_attrs={"warm_start": "default"})
+            study.enqueue_trial(_smooth_sample(law), user_attrs={"warm_start": "smoothed default"})
 
     def objective(trial):
         sample = _suggest(trial, space)
