@@ -88,8 +88,12 @@ class ResidualParallelEnv(ParallelEnv):
             raise TypeError(f"ResidualParallelEnv wraps a formation ParallelEnv (wmr_formation_v0.parallel_env(), "
                             f"hmas_formation_v0.parallel_env()), got {type(env).__name__}")
         if baseline is not None:
-            if getattr(baseline, "core", core) is not core:
-                raise ValueError("the baseline was built from another env: build it from the env being wrapped")
+            from ftform_env.control_spec import same_plant
+
+            spec = getattr(baseline, "spec", None)
+            if spec is not None and not same_plant(spec, env.control_spec()):
+                raise ValueError("the baseline was built for another env (its control_spec differs): build it from "
+                                 "the env being wrapped")
             if not callable(getattr(baseline, "act", None)) or not callable(getattr(baseline, "observe_applied", None)):
                 raise TypeError(f"baseline must be a policy with act(obs) and observe_applied(a), got {type(baseline).__name__}")
         self.env = env

@@ -85,6 +85,13 @@ def _reaching_term(s, reaching, linear: bool):
 MODES = ("distributed", "jacobi", "centralized")
 
 
+def _spec(env):
+    """The env's :class:`ftform_env.control_spec.ControlSpec` (what a policy may know)."""
+    from ftform_env.control_spec import control_spec_of
+
+    return control_spec_of(env)
+
+
 class _DistributedPolicy:
     """Shared machinery: obs parsing, per-agent link weights, message loop, batching."""
 
@@ -106,20 +113,18 @@ class _DistributedPolicy:
         if relaxation != 1.0 and mode != "jacobi":
             raise ValueError(f"relaxation = {relaxation:g} applies to mode='jacobi' only (got mode={mode!r})")
         self.relaxation = relaxation
-        core = getattr(env, "core", None) or getattr(getattr(env, "unwrapped", None), "core", None)
-        if core is None:
-            raise TypeError("policies are built from an ftform env (its .core batch simulation)")
-        self.core = core
+        #: what the policy knows about the plant (ftform_env.control_spec): nothing else is read
+        self.spec = spec = _spec(env)
         self.mode, self.use_observer, self.linear = mode, bool(observer), bool(linear)
-        self.n, self.dt = core.n, core.config.dt
+        self.n, self.dt = spec.n, spec.dt
         # a_ij and b_i come with each observation; H (dense N×N) only serves the centralised reference
-        self.H = np.asarray(core.topology.H, dtype=np.float64) if mode == "centralized" else None
-        self.K = core.K
-        self.layout = core.layout
-        self.message_dim = core.message_dim
-        self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
+        self.H = np.array(spec.H, dtype=np.float64) if mode == "centralized" else None
+        self.K = spec.neighbor_slots
+        self.layout = spec.layout
+        self.message_dim = spec.message_dim
+        self.input_scale = np.array(spec.input_scale, dtype=np.float64)
         self.agents = [f"follower_{i}" for i in range(self.n)]
-        if mode == "centralized" and core.schedule.switching:
+        if mode == "centralized" and spec.switching:
             raise ValueError("mode='centralized' solves with one fixed H = L + B; it is not defined for a switching graph schedule")
         need = self.required_message_dim(mode)
         if self.message_dim < need:
@@ -224,13 +229,13 @@ class _DistributedPolicy:
             self._observer.update(y, u_applied, self.dt)
         self._integrate_surfaces()
         msg = self._msg_out if self.mode == "distributed" else w  # (centralized: informative only)
-        if self.mode != "centralized" and msg is not None and np.any(np.abs(msg) > self.core.config.message_bound):
+        if self.mode != "centralized" and msg is not None and np.any(np.abs(msg) > self.spec.message_bound):
             # The env clips messages to ±message_bound; a clipped message would close
             # the protocol with wrong values, so say so instead of degrading silently.
             raise ValueError(
                 f"protocol message |{'u + d̂' if self.mode == 'jacobi' else 'leader estimate'}| = "
                 f"{np.abs(msg).max():.3g} exceeds the env's message_bound = "
-                f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
+                f"{self.spec.message_bound:g}; build the env with a larger message_bound"
             )
         out = np.zeros((B, self.n, self.input_dim + self.message_dim))
         out[..., : self.input_dim] = a
@@ -363,15 +368,18 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
 
     def __init__(self, env, params: Optional[HMASParams] = None, mode="distributed", observer=True, linear=False,
                  relaxation: float = 1.0, input_filter_tau: float = 0.0):
-        core = getattr(env, "core", None) or env.unwrapped.core
-        self.input_dim = core.dim
-        self.m, self.dim = core.m, core.dim
+        spec = _spec(env)
+        if spec.family != "hmas":
+            raise TypeError(f"{type(self).__name__} drives the HMAS env, got a {spec.family} env")
+        self.input_dim = spec.dim
+        self.m, self.dim = spec.order, spec.dim
         super().__init__(env, mode, observer, linear, relaxation, input_filter_tau)
-        self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(float(np.max(core.config.disturbance.bound(self.dim))), 1e-3))
+        k_bar = float(np.max(spec.disturbance_bound))
+        self.params = params if params is not None else HMASParams.default(m=self.m, k_bar=max(k_bar, 1e-3))
         if self.params.m != self.m:
             raise ValueError(f"params are for order m = {self.params.m}, the env has order {self.m}")
         if observer:
-            self.params.observer.check_bound(float(np.max(core.config.disturbance.bound(self.dim))))
+            self.params.observer.check_bound(k_bar)
 
     def required_message_dim(self, mode: str) -> int:
         return self.message_dim_for(self.m, self.dim, mode)
@@ -464,11 +472,13 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     def __init__(self, env, params: Union[WMRParams, str, None] = None, mode="distributed", observer=True, linear=False,
                  relaxation: float = 1.0, input_filter_tau: Optional[float] = None):
         super().__init__(env, mode, observer, linear, relaxation)
-        core = self.core
+        spec = self.spec
+        if spec.family != "wmr":
+            raise TypeError(f"{type(self).__name__} drives the WMR env, got a {spec.family} env")
         if isinstance(params, str):  # a named set: "default", "alternate", "aggressive", "tuned"
             from .presets import resolve_wmr
 
-            params, preset_tau = resolve_wmr(params, scenario=core.config.scenario,
+            params, preset_tau = resolve_wmr(params, scenario=spec.scenario,
                                              law="linear" if self.linear else "fixed-time")
             if input_filter_tau is None:
                 input_filter_tau = preset_tau
@@ -480,15 +490,14 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         from ftform_env import kernels as _kb  # light: imports no numba
 
         self.backend = _kb.get_backend()
-        ref = core.config.reference
-        if ref.omega0_min < self.params.omega0_min:
+        if spec.omega0_min < self.params.omega0_min:
             raise ValueError(
-                f"the reference's |ω0| can fall to {ref.omega0_min:g} rad/s, below omega0_min = {self.params.omega0_min:g}: "
+                f"the reference's |ω0| can fall to {spec.omega0_min:g} rad/s, below omega0_min = {self.params.omega0_min:g}: "
                 "every law of §4 divides by ω0 (transformation (19), law (26)), so the virtual leader must keep turning; "
                 "use a circle or the 'varying' reference"
             )
         if observer:
-            kb = core.config.disturbance.bound(2)
+            kb = spec.disturbance_bound
             self.params.observer_angular.check_bound(float(kb[0]))
             self.params.observer_linear.check_bound(float(kb[1]))
 
@@ -610,10 +619,10 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
             fresh[:] = False
             mx = 0.0
         self.last.update(e_attitude=e12, e_position=e345, s=s, xs=xs)
-        if self.mode == "jacobi" and mx > self.core.config.message_bound:
+        if self.mode == "jacobi" and mx > self.spec.message_bound:
             raise ValueError(
                 f"protocol message |u + d̂| = {mx:.3g} exceeds the env's message_bound = "
-                f"{self.core.config.message_bound:g}; build the env with a larger message_bound"
+                f"{self.spec.message_bound:g}; build the env with a larger message_bound"
             )
         self.last.update(u=u, u_applied=ua, d_hat=d_hat, message=w, a=a)
         return out

@@ -42,17 +42,15 @@ class UnknownBaselineError(LookupError):
     """A baseline name that is not in :data:`BASELINES`."""
 
 
-def _core(env):
-    core = getattr(env, "core", None) or getattr(getattr(env, "unwrapped", None), "core", None)
-    if core is None:
-        raise TypeError("baselines are built from an ftform env (its .core batch simulation)")
-    return core
+def _spec(env):
+    """What a baseline may know about the plant (``env.control_spec()``)."""
+    from ftform_env.control_spec import control_spec_of
+
+    return control_spec_of(env)
 
 
 def _family(env) -> str:
-    from ftform_env.hmas import HMASBatch
-
-    return "hmas" if isinstance(_core(env), HMASBatch) else "wmr"
+    return _spec(env).family
 
 
 class ZeroPolicy:
@@ -60,8 +58,8 @@ class ZeroPolicy:
     (what scores 0 in ``ftform benchmark``)."""
 
     def __init__(self, env):
-        core = _core(env)
-        self.n, self.action_dim = core.n, core.action_dim
+        spec = _spec(env)
+        self.n, self.action_dim = spec.n, spec.action_dim
         self.agents = [f"follower_{i}" for i in range(self.n)]
 
     def reset(self, seed: Optional[int] = None, ids=None) -> None:
@@ -105,7 +103,7 @@ class Baseline:
         """``(scenario, law)`` of the tuned preset this baseline loads on ``env`` (None if none)."""
         if self.params is None or not self.params.startswith("tuned"):
             return None
-        scen = self.params.split(":", 1)[1] if ":" in self.params else str(_core(env).config.scenario)
+        scen = self.params.split(":", 1)[1] if ":" in self.params else _spec(env).scenario
         return scen, self.law
 
     def __call__(self, env):

@@ -200,6 +200,12 @@ class TeamBatch:
         """Physical value of action +1 for each input component."""
         raise NotImplementedError
 
+    def control_spec(self):
+        """What a controller may know about this plant (:class:`ftform_env.control_spec.ControlSpec`)."""
+        from .control_spec import control_spec
+
+        return control_spec(self)
+
     def reset(self, ids: Optional[Sequence[int]], streams, initial_states=None) -> None:
         """Reset the teams ``ids`` (all when None) with one :class:`Streams`
         ``(init, disturbance, conditions)`` per team (see :func:`spawn_streams`), and

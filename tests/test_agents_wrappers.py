@@ -162,7 +162,9 @@ def test_default_baseline_alpha_and_other_baselines():
 def test_input_validation():
     inner = wmr()
     with pytest.raises(ValueError, match="another env"):
-        ResidualParallelEnv(inner, FixedTimeWMRPolicy(wmr()))
+        ResidualParallelEnv(inner, FixedTimeWMRPolicy(wmr(n_followers=4, topology="ring", formation="polygon")))
+    # a baseline holds no env: built from an identical env it drives this one the same
+    assert ResidualParallelEnv(inner, FixedTimeWMRPolicy(wmr())).baseline.spec.n == 3
     with pytest.raises(TypeError, match="formation ParallelEnv"):
         ResidualParallelEnv(wmr_formation_v0.vector_env(2, message_dim=2))
     with pytest.raises(TypeError, match="observe_applied"):

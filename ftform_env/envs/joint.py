@@ -49,6 +49,10 @@ class JointFormationEnv(gym.Env):
         obs, rew, term, trunc, infos = self.parallel.step_arrays(act.reshape(self._act_shape))
         return obs.reshape(-1), float(rew.mean()), term, trunc, {k: v.copy() for k, v in infos.items()}
 
+    def control_spec(self):
+        """What a controller may know about the plant (:class:`ftform_env.control_spec.ControlSpec`)."""
+        return self.parallel.control_spec()
+
     def render(self):
         return self.parallel.render()
 

@@ -254,6 +254,12 @@ class FormationParallelEnv(ParallelEnv):
             if len(self._trail) > _TRAIL:
                 self._trail.pop(0)
 
+    def control_spec(self):
+        """What a controller may know about the plant: the observation layout, dt, the input
+        scale, the declared disturbance bound, the graph as declared, the message channel
+        and the reference's limits (:class:`ftform_env.control_spec.ControlSpec`)."""
+        return self.core.control_spec()
+
     def render(self, mode: Optional[str] = None):
         """Render a frame; ``mode`` is accepted for RLlib and ignored (render_mode wins)."""
         if self.render_mode is None:

@@ -185,6 +185,10 @@ class FormationVectorEnv(VectorEnv):
         self._autoreset = term | trunc
         return obs.reshape(b, -1), reward, term, trunc, infos
 
+    def control_spec(self):
+        """What a controller may know about the plant (:class:`ftform_env.control_spec.ControlSpec`)."""
+        return self.core.control_spec()
+
     def render(self):
         raise NotImplementedError(f"{type(self).__name__} does not render; use gymnasium.make(id, render_mode='rgb_array')")
 

@@ -1,0 +1,125 @@
+"""What a controller may know about the plant: :class:`ControlSpec`.
+
+A controller (the scripted baselines, a user's policy) is built from
+``env.control_spec()`` — available on the PettingZoo envs, the Gymnasium views, the
+vector envs and the batch cores — and from the observations, never from the simulation's
+internals.  The spec is the design information a control engineer has: the
+observation layout, the sampling time, the input scale and the declared disturbance
+bound, the communication graph as declared (its pinning and adjacency; each step's
+in-neighbour weights arrive in the observation), whether it switches, the message
+channel's size and bound, and the reference's limits.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+__all__ = ["ControlSpec", "control_spec", "control_spec_of", "same_plant"]
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """The plant as a controller may know it (all read-only).
+
+    Attributes
+    ----------
+    family : {"wmr", "hmas"}
+        The robot model.
+    n : int
+        Followers N.
+    input_dim, action_dim, message_dim : int
+        Physical inputs per agent, the action size (inputs then message slots), the
+        message slots.
+    obs_dim : int
+        Observation size per agent; ``layout`` names its slices (``"own"``,
+        ``"neighbors"``, ``"reference"``, ``"pinned"``, …) and ``neighbor_size``.
+    neighbor_slots : int
+        K, the in-neighbour slots of the observation (the largest in-degree).
+    dt : float
+        Control period [s].
+    input_scale : ndarray (input_dim,)
+        Physical value of a normalised input of 1 (rad/s², m/s² for the WMR).
+    disturbance_bound : ndarray (input_dim,)
+        Declared k̄: sup |d| per input channel for every realisation.
+    H : ndarray (N, N)
+        H = L + B of the declared graph (the first of a switching schedule).
+    switching : bool
+        Whether the graph switches during an episode.
+    message_bound : float
+        The largest message the channel carries unclipped.
+    scenario : str
+        The named condition set (``"ideal"``, ``"qbot_realistic"``).
+    omega0_min : float or None
+        WMR: the smallest |ω0| of the reference (the laws divide by ω0); None for the HMAS.
+    order, dim : int or None
+        HMAS: integrator order m and spatial dimension; None for the WMR.
+    """
+
+    family: str
+    n: int
+    input_dim: int
+    action_dim: int
+    message_dim: int
+    obs_dim: int
+    layout: Dict[str, Any]
+    neighbor_slots: int
+    dt: float
+    input_scale: np.ndarray
+    disturbance_bound: np.ndarray
+    H: np.ndarray
+    switching: bool
+    message_bound: float
+    scenario: str
+    omega0_min: Optional[float] = None
+    order: Optional[int] = None
+    dim: Optional[int] = None
+
+
+def control_spec(core) -> ControlSpec:
+    """The :class:`ControlSpec` of a batch core (``WMRBatch`` / ``HMASBatch``)."""
+    from .hmas import HMASBatch
+
+    c = core.config
+    hmas = isinstance(core, HMASBatch)
+    I = int(core.input_dim)
+
+    def ro(a):
+        a = np.array(a, dtype=np.float64)
+        a.setflags(write=False)
+        return a
+
+    return ControlSpec(
+        family="hmas" if hmas else "wmr", n=int(core.n), input_dim=I, action_dim=int(core.action_dim),
+        message_dim=int(core.message_dim), obs_dim=int(core.obs_dim), layout=dict(core.layout),
+        neighbor_slots=int(core.K), dt=float(c.dt), input_scale=ro(core.input_scale()[:I]),
+        disturbance_bound=ro(c.disturbance.bound(I)), H=ro(core.topology.H), switching=bool(core.schedule.switching),
+        message_bound=float(c.message_bound), scenario=str(c.scenario),
+        omega0_min=None if hmas else float(c.reference.omega0_min),
+        order=int(core.m) if hmas else None, dim=int(core.dim) if hmas else None)
+
+
+def control_spec_of(env) -> ControlSpec:
+    """``env.control_spec()`` of anything that has it (an env, a view, a wrapper, a core),
+    looked up through ``unwrapped`` and ``.core``; ``TypeError`` otherwise."""
+    for cand in (env, getattr(env, "unwrapped", None), getattr(getattr(env, "unwrapped", None), "parallel", None),
+                 getattr(env, "parallel", None), getattr(env, "core", None)):
+        fn = getattr(cand, "control_spec", None)
+        if callable(fn):
+            return fn()
+    raise TypeError(f"{type(env).__name__} has no control_spec(): controllers are built from an ftform env")
+
+
+def same_plant(a: ControlSpec, b: ControlSpec) -> bool:
+    """Whether two specs describe the same plant (every field equal, arrays by value)."""
+    import dataclasses
+
+    for f in dataclasses.fields(ControlSpec):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not np.array_equal(np.asarray(x), np.asarray(y)):
+                return False
+        elif x != y:
+            return False
+    return True
