@@ -142,7 +142,8 @@ def aggregate_scores(per_task: Mapping[str, Sequence[float]], reps: int = 2000, 
 
 def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Sequence[str]] = None,
               overwrite: bool = False, progress: bool = True, plots: bool = True, reps: int = 2000, seed: int = 0,
-              trust: bool = False, command: Optional[List[str]] = None) -> Dict[str, Any]:
+              trust: bool = False, command: Optional[List[str]] = None, use_ray: bool = False,
+              address: Optional[str] = None, num_cpus: Optional[int] = None) -> Dict[str, Any]:
     """Score ``policy`` on a suite and write ``benchmark.json``, ``benchmark.md`` and
     ``scores.png`` into ``out``.
 
@@ -167,6 +168,10 @@ def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Seque
         Allow an SB3 zip checkpoint (its loading unpickles).
     command : list of str, optional
         The command line, recorded in the JSON.
+    use_ray, address, num_cpus : optional
+        Run each task as a Ray task (:func:`baselines.tasks.map_tasks`; local Ray with
+        ``num_cpus`` CPUs, or the cluster at ``address``); every number is the serial
+        run's, only the wall times differ.
 
     Returns
     -------
@@ -191,9 +196,19 @@ def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Seque
     run.check()  # before any work
     spec = resolve_policy(policy, trust=trust)
     results: Dict[str, Any] = {}
+    if use_ray:  # one Ray task per task of the suite, results in suite order
+        from baselines.tasks import map_tasks
+
+        outs = map_tasks(task_row, [(policy, trust, suite_version, t.id) for t in selected],
+                         [f"{t.id} (seeds {t.seeds[0]}…{t.seeds[-1]})" for t in selected], use_ray=True,
+                         address=address, num_cpus=num_cpus, desc="benchmark", progress=progress)
+        done = dict(zip([t.id for t in selected], outs))
     for k, task in enumerate(selected, 1):
-        _log(progress, f"[{k}/{len(selected)}] {task.id}: {len(task.seeds)} episodes x {task.horizon} steps …")
-        res = evaluate_task(spec, task)
+        if use_ray:
+            res = done[task.id]
+        else:
+            _log(progress, f"[{k}/{len(selected)}] {task.id}: {len(task.seeds)} episodes x {task.horizon} steps …")
+            res = evaluate_task(spec, task)
         results[task.id] = {**task.describe(), **res}
         if res["status"] == "scored":
             _log(progress, f"[{k}/{len(selected)}] {task.id}: J = {res['summary']['cost']['mean']:.4g}, "
@@ -318,14 +333,22 @@ def plot_scores(doc: Mapping[str, Any], path) -> str:
     return _save(fig, path)
 
 
+def task_row(policy: str, trust: bool, suite_version: str, task_id: str) -> Dict[str, Any]:
+    """:func:`evaluate_task` of one task, from plain arguments (one Ray task)."""
+    task = get_suite(suite_version).select([task_id])[0]
+    return evaluate_task(resolve_policy(policy, trust=trust), task)
+
+
 def _cmd_benchmark(args) -> int:
+    from baselines.cli import ray_options
+
     try:
         import rliable  # noqa: F401
     except ImportError:
         raise UsageError("ftform benchmark needs rliable for the IQM: pip install 'ftform[tune]'") from None
     doc = benchmark(args.policy, out=args.out, suite_version=args.suite, tasks=args.tasks, overwrite=args.overwrite,
                     progress=not args.no_progress, plots=not args.no_plots, reps=args.reps, seed=args.seed,
-                    trust=args.trust_checkpoint, command=["ftform", *getattr(args, "argv", [])])
+                    trust=args.trust_checkpoint, command=["ftform", *getattr(args, "argv", [])], **ray_options(args))
     print(markdown(doc))
     print(f"wrote {Path(args.out) / 'benchmark.json'}, benchmark.md" + (", scores.png" if doc["aggregate"] and
                                                                        not args.no_plots else "")
@@ -335,7 +358,7 @@ def _cmd_benchmark(args) -> int:
 
 def add_commands(sub) -> None:
     """Add ``benchmark`` to the subparsers ``sub``."""
-    from baselines.cli import add_out_flags
+    from baselines.cli import add_out_flags, add_ray_flags
     from baselines.cliargs import HelpFormatter, positive_int, seed_int
     from baselines.registry import baseline_names
     from ftform_env.benchmarks import SUITE_VERSIONS
@@ -357,4 +380,5 @@ def add_commands(sub) -> None:
                    help="allow an SB3 zip checkpoint (loading one unpickles and can run code; only files you trust)")
     s.add_argument("--no-plots", action="store_true", help="no scores.png")
     s.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    add_ray_flags(s, "tasks of the suite")
     s.set_defaults(func=_cmd_benchmark)

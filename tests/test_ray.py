@@ -152,3 +152,16 @@ def test_compare_cli_on_ray_is_the_serial_run(local_ray, rllib_run, tmp_path, ca
         docs.append(doc)
     assert "ppo residual (rllib)" in docs[0]["policies"] and len(docs[0]["policies"]) >= 3
     assert _same(docs[1], docs[0])
+
+
+def test_benchmark_on_ray_is_the_serial_run(local_ray, tmp_path):
+    from agents.benchmark import benchmark
+
+    kw = dict(suite_version="v0-smoke", tasks=["wmr3-paper-ideal", "hmas5-ring-m3"], progress=False, plots=False)
+    serial = benchmark("fixed_time", tmp_path / "s", **kw)
+    on_ray = benchmark("fixed_time", tmp_path / "r", use_ray=True, **kw)
+    for tid in kw["tasks"]:
+        a, b = serial["tasks"][tid], on_ray["tasks"][tid]
+        assert _same(a["episodes"], b["episodes"]) and a["score"] == b["score"]
+    assert _same(serial["aggregate"], on_ray["aggregate"])
+    assert serial["tasks"]["wmr3-paper-ideal"]["score"] != serial["tasks"]["hmas5-ring-m3"]["score"]

@@ -62,7 +62,8 @@ def _run(argv, capsys):
 def test_ray_flag_without_ray_exits_2_without_traceback(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
     assert not ray_installed()
-    for cmd in (["robustness", "--seeds", "1", "--duration", "1"], ["compare", "--seeds", "1", "--no-plots"]):
+    for cmd in (["robustness", "--seeds", "1", "--duration", "1"], ["compare", "--seeds", "1", "--no-plots"],
+                ["benchmark", "fixed_time", "--suite", "v0-smoke", "--no-plots"]):
         code, err = _run([*cmd, "--out", str(tmp_path / cmd[0]), "--ray"], capsys)
         assert code == 2
         assert "--ray needs Ray" in err and "ftform[ray]" in err and "Traceback" not in err
