@@ -267,6 +267,14 @@ class CostReward:
         self.ema = np.zeros((batch, n, input_dim))
         self.fresh = np.ones(batch, dtype=bool)
 
+    def step_bound(self, divergence_radius: float, input_scale) -> float:
+        """c̄: the largest per-step, per-agent cost of a team that has not diverged, for
+        any policy: w·R + λ Σ_c s_c² + κ · mean_c (2 s_c)² with ‖P_i‖ ≤ R and the
+        normalised command in [−1, 1] (|u_c| ≤ s_c; |u − ū| ≤ 2 s_c)."""
+        s = np.asarray(input_scale, dtype=np.float64).reshape(-1)
+        return float(self.tracking_weight * float(divergence_radius) + LAMBDA_ENERGY * np.sum(s**2)
+                     + self.kappa * np.mean((2 * s) ** 2))
+
     def reset(self, ids=None):
         if ids is None:
             self.fresh[:] = True

@@ -106,7 +106,7 @@ class CostShapedResidualEnv:
     def __init__(self, env_kwargs: Mapping[str, Any], env: str = "wmr", alpha=DEFAULT_ALPHA, tracking_weight: float = 1.0):
         from ftform_env import hmas_formation_v0, wmr_formation_v0
 
-        from .metrics import LAMBDA_ENERGY, CostReward
+        from .metrics import CostReward
         from .wrappers import ResidualParallelEnv
 
         module = wmr_formation_v0 if env == "wmr" else hmas_formation_v0
@@ -121,9 +121,7 @@ class CostShapedResidualEnv:
         self.render_mode = None
         self._scale = np.asarray(self.par.controller.input_scale, dtype=np.float64).reshape(-1)[: core.input_dim]
         self._cost = CostReward(1, core.n, core.input_dim, core.config.dt, core.horizon, tracking_weight=tracking_weight)
-        R = float(core.config.divergence_radius)
-        s = self._scale
-        self.step_cost_bound = float(tracking_weight * R + LAMBDA_ENERGY * np.sum(s**2) + self._cost.kappa * np.mean((2 * s) ** 2))
+        self.step_cost_bound = self._cost.step_bound(core.config.divergence_radius, self._scale)
         self.max_cycles = int(core.config.max_cycles)
         self._obs = None
         self._steps = 0

@@ -186,9 +186,7 @@ class FormationVecEnv(VecEnv):
         R = float(cfg.divergence_radius)
         s = np.asarray(self.controller.input_scale, dtype=np.float64).reshape(-1)[: self.core.input_dim]
         if self.reward_mode == "cost":
-            from .metrics import LAMBDA_ENERGY
-
-            return float(self._cost.tracking_weight * R + LAMBDA_ENERGY * np.sum(s**2) + self._cost.kappa * np.mean((2 * s) ** 2))
+            return self._cost.step_bound(R, s)
         if self.env_family == "wmr":
             return float(cfg.w_position * R + cfg.w_heading * np.pi + cfg.w_effort * self.core.input_dim)
         raise ValueError(f"no per-step cost bound of the {self.env_family} env reward; use reward='cost' or "
