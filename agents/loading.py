@@ -43,7 +43,7 @@ from baselines.io import UsageError, default_mode, dumps_strict
 from .common import POLICY_NEUTRAL_OPTIONS, config_differences, core_env, core_of, family, make_core
 
 __all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent",
-           "read_metadata", "validate_manifest", "load_agent", "load_policy", "load_model", "convert_checkpoint",
+           "read_metadata", "validate_manifest", "load_agent", "load_policy", "build_policy", "load_model", "convert_checkpoint",
            "is_checkpoint", "predictor"]
 
 MANIFEST = "ftform_agent.json"
@@ -293,7 +293,7 @@ def _activation(name: str):
     return {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[name]
 
 
-def _build_policy(meta: Mapping[str, Any]):
+def build_policy(meta: Mapping[str, Any]):
     """The untrained SB3 policy the manifest describes (spaces from the sizes)."""
     from gymnasium import spaces
 
@@ -330,7 +330,7 @@ def load_policy(path, meta: Optional[Mapping[str, Any]] = None, device: str = "c
         state = load_file(os.fspath(wpath), device=device)
     except (SafetensorError, OSError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{d}: {WEIGHTS} cannot be read ({e})") from None
-    policy = _build_policy(meta)
+    policy = build_policy(meta)
     expected = policy.state_dict()
     missing = sorted(set(expected) - set(state))
     extra = sorted(set(state) - set(expected))

@@ -286,14 +286,14 @@ def sb3_policy(state: Mapping[str, np.ndarray], obs_dim: int, input_dim: int, ne
     """An SB3 ``ActorCriticPolicy`` holding the RLlib module's weights, and its kwargs."""
     import torch
 
-    from .loading import _build_policy
+    from .loading import build_policy
 
     kwargs = {"net_arch": {"pi": list(net_arch), "vf": list(net_arch)}, "activation_fn": torch.nn.Tanh,
               "log_std_init": float(log_std_init)}
     spec = {"algo": "ppo", "residual_obs_dim": int(obs_dim), "input_dim": int(input_dim),
             "policy": {"class": "ActorCriticPolicy", "net_arch": kwargs["net_arch"], "activation": "tanh",
                        "log_std_init": float(log_std_init)}}
-    policy = _build_policy(spec)
+    policy = build_policy(spec)
     tensors = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in sb3_state_dict(state, len(net_arch)).items()}
     policy.load_state_dict(tensors, strict=True)
     policy.set_training_mode(False)
