@@ -29,7 +29,7 @@ MODULES=(
   "residual|agents/residual.py||tests/test_agents_residual.py tests/test_agents_adapter.py"
   "vec_adapter|agents/vec_adapter.py||tests/test_agents_adapter.py tests/test_agents_residual.py"
   "conditions|ftform_env/conditions.py||tests/test_conditions.py tests/test_stream_independence.py"
-  "channels|ftform_env/channels.py||tests/test_conditions.py tests/test_locality_exhaustive.py tests/test_stream_independence.py tests/test_envs_behaviour.py"
+  "channels|ftform_env/channels.py||tests/test_channels_behaviour.py tests/test_conditions.py tests/test_locality_exhaustive.py tests/test_stream_independence.py tests/test_envs_behaviour.py"
   "reward_wmr|ftform_env/wmr.py|ftform_env.wmr.xǁWMRBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
   "reward_hmas|ftform_env/hmas.py|ftform_env.hmas.xǁHMASBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
   "fixed_time|baselines/fixed_time.py||tests/test_fixed_time.py tests/test_fixed_time_formulas.py"
