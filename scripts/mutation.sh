@@ -25,7 +25,7 @@ mkdir -p "$WORK"
 
 # module key | file to mutate | mutant-name filter (empty: all of the file) | test files
 MODULES=(
-  "metrics|agents/metrics.py||tests/test_reference_metrics.py tests/test_agents_adapter.py"
+  "metrics|agents/metrics.py||tests/test_metrics_extra.py tests/test_reference_metrics.py tests/test_agents_adapter.py"
   "residual|agents/residual.py||tests/test_agents_residual.py tests/test_agents_adapter.py"
   "vec_adapter|agents/vec_adapter.py||tests/test_agents_adapter.py tests/test_agents_residual.py"
   "conditions|ftform_env/conditions.py||tests/test_conditions.py tests/test_stream_independence.py"
