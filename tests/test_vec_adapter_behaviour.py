@@ -231,3 +231,19 @@ def test_snapshot_copies_the_state_and_shares_the_rest():
     np.testing.assert_array_equal(a, np.arange(3.0))
     for k, b in before.items():
         np.testing.assert_array_equal(getattr(snap.baseline, k), b, err_msg=k)
+
+
+def test_centralized_reset_seeds_the_gymnasium_generator():
+    """Gymnasium's contract: ``reset(seed=s)`` reseeds ``np_random``, so the same seed
+    gives the same generator state (and the same first observation)."""
+    from agents.vec_adapter import CentralizedResidualEnv
+
+    env = CentralizedResidualEnv(env_kwargs=dict(DEFAULT_ENV, max_cycles=10))
+    r1, _ = env.reset(seed=4)
+    a = env.np_random.random()
+    r2, _ = env.reset(seed=4)
+    b = env.np_random.random()
+    assert a == b
+    np.testing.assert_array_equal(r1, r2)
+    env.reset(seed=5)
+    assert env.np_random.random() != a
