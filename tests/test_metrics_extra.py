@@ -55,7 +55,7 @@ def test_applied_energy_chattering_and_cost_by_hand():
     assert m0["chattering_applied"] == pytest.approx(np.mean(4 * amps / 3), rel=1e-9)
     assert m1["energy_applied"] == pytest.approx(3.0 * T * DT, rel=1e-12)
     assert m1["chattering_applied"] == pytest.approx(0.0, abs=1e-12)
-    # the commanded chattering of episode 1 (the constant plus ±A: its centred mean is 1 + A/3·(−1)^k … )
+    # commanded chattering of episode 1: 1 + A(−1)^k has the centred mean 1 − (A/3)(−1)^k, so u − mean = (4A/3)(−1)^k
     assert m1["chattering"] == pytest.approx(np.mean(4 * amps / 3), rel=1e-9)
     for m in (m0, m1):
         assert m["cost_applied"] == pytest.approx(iae + 0.13 * m["energy_applied"] + 3.8 * m["chattering_applied"], rel=1e-12)
