@@ -359,3 +359,28 @@ def test_random_dwell_schedule_statistics():
     a2, s2 = s.draw(np.random.default_rng(9), 50)
     np.testing.assert_array_equal(a1, a2)
     np.testing.assert_array_equal(s1, s2)
+
+
+def test_schedule_keeps_fractional_weights_leaves_sparse_input_alone_and_sizes_slots():
+    import scipy.sparse as sp
+
+    # a sparse input with a negative entry: the schedule drops it, the caller's matrix keeps it
+    A = sp.csr_matrix(np.array([[0.0, -1.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.25, 0.0]]))
+    s = GraphSchedule([(A, np.array([1.0, 0.0, 0.0]))])
+    assert A.data.tolist() == [-1.0, 0.5, 0.25] and A.nnz == 3
+    assert s.src.tolist() == [0, 1] and s.dst.tolist() == [1, 2]
+    # every in-degree at most 1 (in each graph): one slot per agent
+    assert s.K == 1 and s.slot_edge.shape == (1, 3, 1)
+    chain, ring = Topology.chain(3), Topology.ring(3)
+    two = GraphSchedule([(chain.A, chain.b), (ring.A, ring.b)], dwell_steps=2)
+    assert two.K == 1 and two.slot_edge.shape == (2, 3, 1)
+    assert GraphSchedule.single(chain).graphs is None  # only the multi-graph constructor keeps them
+    # weights below 1 are valid weights (from a pair under "joint" and under "each")
+    A_half = np.zeros((3, 3))
+    A_half[1, 0], A_half[2, 1] = 0.5, 0.25
+    b = np.array([0.75, 0.0, 0.0])
+    for conn in ("joint", "each"):
+        sw = GraphSchedule.from_config(SwitchingConfig(topologies=((A_half, b), (A_half, b)), dwell=0.1, connectivity=conn),
+                                       3, lambda spec: spec, 0.01)
+        np.testing.assert_array_equal(sw.slot_weight[:, :, 0], [[0, 0.5, 0.25]] * 2)
+        np.testing.assert_array_equal(sw.b, [b, b])
