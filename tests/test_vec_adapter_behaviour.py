@@ -138,6 +138,7 @@ class _JointRefusal(FixedTimeWMRPolicy):
 
     __module__ = "baselines.policies"
     far = 30.0
+    needs = 2
     declares_messages = True
 
     @property
@@ -146,15 +147,16 @@ class _JointRefusal(FixedTimeWMRPolicy):
 
     def act(self, obs):
         out = super().act(obs)
-        if (np.abs(obs).max(axis=(1, 2)) > self.far).sum() >= 2:
+        if (np.abs(obs).max(axis=(1, 2)) > self.far).sum() >= self.needs:
             raise ValueError("protocol message |u + d̂| = 9 exceeds the env's message_bound = 1")
         return out
 
 
-def _joint(declares=True):
-    v = FormationVecEnv(FAR, teams=3)
+def _joint(declares=True, needs=2, env=FAR, teams=3):
+    v = FormationVecEnv(env, teams=teams)
     v.controller.baseline = _JointRefusal(core_env(v.core))
     v.controller.baseline.declares_messages = declares
+    v.controller.baseline.needs = needs
     v.seed(0)
     return v, v.reset()
 
@@ -204,6 +206,10 @@ def test_snapshot_copies_the_state_and_shares_the_rest():
     c.extra = {"d": inner, "again": inner, "l": [shared, (shared, 1.5, "x")], "t": (np.zeros(2), [shared]),
                "foreign": foreign, "cls": FixedTimeWMRPolicy}
     c.extra["self"] = c.extra  # a cycle
+    lst = [shared]
+    lst.append(lst)  # a list holding itself
+    c.extra["l2"], c.extra["l3"] = lst, lst
+    c.extra["base"] = c.baseline  # a project object reached twice
     snap = _snapshot(c)
     e = snap.extra
     assert snap is not c and snap.baseline is not c.baseline and type(snap.baseline) is type(c.baseline)
@@ -217,6 +223,8 @@ def test_snapshot_copies_the_state_and_shares_the_rest():
     assert a is not shared and e["l"][0] is a and e["l"][1][0] is a and e["t"][1][0] is a
     assert isinstance(e["l"], list) and isinstance(e["l"][1], tuple) and e["l"][1][1:] == (1.5, "x")
     assert isinstance(e["t"], tuple) and isinstance(e["t"][1], list)
+    assert e["l2"] is e["l3"] and e["l2"] is not lst and e["l2"][1] is e["l2"] and e["l2"][0] is a
+    assert e["base"] is snap.baseline
     # the copy observes like the original: the same residual observation from the same state
     o = v.core.observe()
     np.testing.assert_array_equal(_snapshot(c).observe(o), _snapshot(c).observe(o))
@@ -247,3 +255,55 @@ def test_centralized_reset_seeds_the_gymnasium_generator():
     np.testing.assert_array_equal(r1, r2)
     env.reset(seed=5)
     assert env.np_random.random() != a
+
+
+def test_a_divergence_and_a_refusal_in_the_same_step():
+    """Team 0 leaves a 5 m radius (a divergence: the baseline accepts its observation)
+    while team 1, inside the radius at 40 m/s, is refused: both end as terminals with the
+    penalty; team
+    0's terminal observation is the one a run without team 1's trouble ends with, team
+    1's the last one returned; team 2 goes on."""
+    env = dict(FAR, divergence_radius=5.0)
+    v, r0 = _joint(needs=1, env=env)
+    ref, _ = _joint(needs=1, env=env)
+    for w in (v, ref):
+        w.core.x[0, :, :2] += 10.0
+    v.core.x[1, :, 4] = 40.0  # linear speed: the observation shows it, the radius does not
+    _, rew, done, infos = v.step(zeros(v))
+    _, rew_ref, done_ref, infos_ref = ref.step(zeros(ref))
+    assert done.tolist() == [True] * 6 + [False] * 3 and done_ref.tolist() == [True] * 3 + [False] * 6
+    assert v.protocol_overflows == 1
+    c = v.step_cost_bound()
+    for i in range(3):
+        d, o = infos[i], infos[3 + i]
+        assert d["diverged"] is True and d["protocol_overflow"] is False and d["TimeLimit.truncated"] is False
+        assert o["diverged"] is True and o["protocol_overflow"] is True and o["TimeLimit.truncated"] is False
+        np.testing.assert_array_equal(d["terminal_observation"], infos_ref[i]["terminal_observation"])
+        np.testing.assert_array_equal(o["terminal_observation"], r0[3 + i])
+    np.testing.assert_allclose(rew[:3], rew_ref[:3], rtol=1e-6)  # both paid −c̄·49 for team 0
+    assert np.all(rew[3:6] < -c * 49 * 0.999)
+    np.testing.assert_array_equal(rew[6:], rew_ref[6:])
+    assert v.core.steps.tolist() == [0, 0, 1]
+
+
+def test_a_refusal_while_other_teams_run_out_of_time():
+    """max_cycles = 5: team 0 is refused at step 1 and restarts; at the fifth step teams
+    1 and 2 reach the time limit while team 0 (at its step 4) is refused again.  Teams 1
+    and 2 end by the time limit, team 0 as a terminal."""
+    v, _ = _joint(needs=1, env=dict(FAR, max_cycles=5))
+    v.core.x[0, :, :2] += 60.0
+    _, _, done, _ = v.step(zeros(v))
+    assert done.tolist() == [True] * 3 + [False] * 6
+    for _ in range(3):
+        _, _, done, _ = v.step(zeros(v))
+        assert not done.any()
+    v.core.x[0, :, :2] += 60.0
+    _, rew, done, infos = v.step(zeros(v))
+    assert done.all() and v.protocol_overflows == 2
+    for i in range(3):
+        assert infos[i]["protocol_overflow"] is True and infos[i]["TimeLimit.truncated"] is False
+        for k in (1, 2):
+            inf = infos[3 * k + i]
+            assert inf["TimeLimit.truncated"] is True and inf["diverged"] is False and inf["protocol_overflow"] is False
+    # team 0 pays for its 5 − 4 = 1 step left, the truncated teams nothing
+    assert np.all(rew[:3] < -v.step_cost_bound() * 0.999) and np.all(rew[3:] > -10.0)
