@@ -307,3 +307,14 @@ def test_a_refusal_while_other_teams_run_out_of_time():
             assert inf["TimeLimit.truncated"] is True and inf["diverged"] is False and inf["protocol_overflow"] is False
     # team 0 pays for its 5 − 4 = 1 step left, the truncated teams nothing
     assert np.all(rew[:3] < -v.step_cost_bound() * 0.999) and np.all(rew[3:] > -10.0)
+
+
+def test_a_refusal_in_a_single_team_adapter():
+    v, r0 = _joint(needs=1, teams=1)
+    v.core.x[0, :, :2] += 60.0
+    obs, _, done, infos = v.step(zeros(v))
+    assert done.all() and v.protocol_overflows == 1 and v.core.steps.tolist() == [0]
+    for i in range(3):
+        assert infos[i]["protocol_overflow"] is True
+        np.testing.assert_array_equal(infos[i]["terminal_observation"], r0[i])
+    assert np.all(np.isfinite(obs))
