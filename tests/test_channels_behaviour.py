@@ -126,15 +126,15 @@ def test_constant_delay_by_hand():
 def test_random_delays_cover_the_range_evenly():
     """Delay uniform on {1, 2, 3}, nothing lost: the held generation at step t is the
     newest produced so far, max(0, max_{s ≤ t} (s − d_s)), so the age is t minus that;
-    each d is drawn about a third of the time (measured from the stream: within 0.01 of
-    1/3 over 4800 draws; the test allows 0.03)."""
+    each d is drawn about a third of the time (measured over these 4800 draws: at most
+    0.0031 from 1/3; the test allows 0.015)."""
     cfg = LinkConfig(delay=1, max_delay=3)
     steps = 400
     _, held, age, _ = _run(cfg, steps=steps)
     # the delay drawn per message: d = 1 + min(⌊3u⌋, 2) on lanes [0, E)
     u = np.stack([counter_rng.uniform(KEYS, np.full(3, s), 12)[:, :4] for s in range(steps)])
     d = 1 + np.minimum(np.floor(3 * u), 2)
-    np.testing.assert_allclose([(d == k).mean() for k in (1, 2, 3)], 1 / 3, atol=0.03)
+    np.testing.assert_allclose([(d == k).mean() for k in (1, 2, 3)], 1 / 3, atol=0.015)
     t = np.arange(steps)[:, None, None]
     newest = np.maximum(np.maximum.accumulate(t - d, axis=0), 0)
     np.testing.assert_array_equal(age, t - newest)
@@ -336,7 +336,8 @@ def test_schedule_from_config_of_pairs_and_presets():
 
 def test_random_dwell_schedule_statistics():
     """Dwell times uniform on {lo … hi} steps and the next graph uniform among the other
-    T − 1 (measured over 3000 switches: each frequency within 0.03 of its expectation)."""
+    T − 1 (measured over these 3400 switches: the dwell frequencies at most 0.017 from
+    1/4, the jump frequencies at most 0.0069 from 1/3; the test allows 0.03 and 0.02)."""
     g = (Topology.paper().A, Topology.paper().b)
     s = GraphSchedule([g, g, g, g], dwell_range_steps=(3, 6))
     assert s.max_switches(100) == 100 // 3 + 1
@@ -353,7 +354,7 @@ def test_random_dwell_schedule_statistics():
     assert dwell.min() == 3 and dwell.max() == 6
     np.testing.assert_allclose([(dwell == k).mean() for k in range(3, 7)], 0.25, atol=0.03)
     assert jumps.min() == 1  # never the same graph again
-    np.testing.assert_allclose([(jumps == k).mean() for k in (1, 2, 3)], 1 / 3, atol=0.03)
+    np.testing.assert_allclose([(jumps == k).mean() for k in (1, 2, 3)], 1 / 3, atol=0.02)
     # the same generator state gives the same schedule
     a1, s1 = s.draw(np.random.default_rng(9), 50)
     a2, s2 = s.draw(np.random.default_rng(9), 50)
