@@ -54,7 +54,7 @@ def test_default_penalty_follows_the_reward_and_the_wmr_env_bound_by_hand():
     with pytest.raises(ValueError, match=r"^no per-step cost bound of the hmas env reward; use reward='cost' or "
                                          r"divergence_penalty='none'$"):
         FormationVecEnv(HMAS, teams=1, env="hmas", divergence_penalty="bound")
-    with pytest.raises(ValueError, match=r"^divergence_penalty must be one of \('bound', 'none'\) or None, got 'x'$"):
+    with pytest.raises(ValueError, match=r"^divergence_penalty must be one of \('bound', 'hold', 'none'\) or None, got 'x'$"):
         FormationVecEnv(HMAS, teams=1, env="hmas", divergence_penalty="x")
 
 
