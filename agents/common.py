@@ -4,7 +4,7 @@ stays as cheap as ``import baselines``).
 
 Env options always travel as a plain dict (``env_kwargs``) from the command line to the
 batch core, the PettingZoo env and the checkpoint, so options the env gains later
-(``scenario=…`` of the non-ideal-conditions issue, …) need no change here.
+(``scenario=…``, …) need no change here.
 """
 from __future__ import annotations
 

@@ -548,7 +548,7 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
     net = load_model(p, meta, device=device, trust=True) if legacy else load_policy(p, meta, device=device)
     alpha = meta["alpha"]
     if meta["mode"] == "pure" and not meta.get("pure_action_scale", False):
-        alpha = 1.0  # written before pure RL's action was scaled by α: it was the whole input range
+        alpha = 1.0  # a manifest without the flag: its pure action is the whole input range
     try:
         return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=alpha, metadata=meta,
                              observer_sees_residual=bool(meta.get("observer_sees_residual", True)),

@@ -167,8 +167,8 @@ class _DistributedPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(B, N, O) observations → (B, N, A) actions (normalised inputs, then messages).
 
-        The law runs in float64 whatever the observations' dtype (the env's are float32:
-        NumPy would otherwise keep parts of the reference path in float32)."""
+        The law runs in float64 whatever the observations' dtype (the env's are float32,
+        and NumPy keeps float32 operands in float32)."""
         out = self._act_unfiltered(np.asarray(obs, dtype=np.float64))
         if self.input_filter_tau > 0:
             out = self._filter_input(out)

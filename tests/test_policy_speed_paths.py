@@ -219,8 +219,8 @@ def test_paper_printed_params_match_reference():
 @pytest.mark.parametrize("cls,ekw", [(FixedTimeWMRPolicy, dict(message_dim=2, reference="varying")),
                                      (FixedTimeHMASPolicy, dict(order=3, message_dim=9))], ids=["wmr", "hmas"])
 def test_float32_observations_run_the_law_in_float64_on_both_paths(cls, ekw):
-    """The env's observations are float32; both paths compute in float64 from them (the
-    reference path used to keep float32 intermediates: ~1e-8 apart)."""
+    """The env's observations are float32; both paths compute in float64 from them
+    (float32 intermediates would put them ~1e-8 apart)."""
     mod = wmr_formation_v0 if cls is FixedTimeWMRPolicy else hmas_formation_v0
     env = mod.vector_env(8, max_cycles=50, **ekw)
     obs, _ = env.reset(seed=5)
