@@ -26,8 +26,8 @@ mkdir -p "$WORK"
 # module key | file to mutate | mutant-name filter (empty: all of the file) | test files
 MODULES=(
   "metrics|agents/metrics.py||tests/test_metrics_extra.py tests/test_reference_metrics.py tests/test_agents_adapter.py"
-  "residual|agents/residual.py||tests/test_agents_residual.py tests/test_agents_adapter.py"
-  "vec_adapter|agents/vec_adapter.py||tests/test_vec_adapter_behaviour.py tests/test_adapter_overflow.py tests/test_divergence_penalty.py tests/test_agents_adapter.py tests/test_agents_residual.py"
+  "residual|agents/residual.py||tests/test_agents_residual.py tests/test_agents_adapter.py tests/test_residual_baseline_params.py"
+  "vec_adapter|agents/vec_adapter.py||tests/test_vec_adapter_behaviour.py tests/test_adapter_overflow.py tests/test_divergence_penalty.py tests/test_agents_adapter.py tests/test_agents_residual.py tests/test_residual_baseline_params.py"
   "conditions|ftform_env/conditions.py||tests/test_conditions.py tests/test_stream_independence.py"
   "channels|ftform_env/channels.py||tests/test_channels_behaviour.py tests/test_conditions.py tests/test_locality_exhaustive.py tests/test_stream_independence.py tests/test_envs_behaviour.py"
   "reward_wmr|ftform_env/wmr.py|ftform_env.wmr.xǁWMRBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
