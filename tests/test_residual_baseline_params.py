@@ -170,3 +170,24 @@ def test_without_the_previous_input_feature(tmp_path):
     man.write_text(json.dumps(meta))
     with pytest.raises(CheckpointError, match="residual_obs_dim"):
         load_agent(out / "last")
+
+
+def test_baseline_record_checks_by_name():
+    core = make_core(dict(DEFAULT_ENV), 1)
+    spec = baseline_spec(core, "tuned:ideal")
+    unnamed = {k: v for k, v in spec.items() if k != "params_name"}
+    assert baseline_spec(core, unnamed)["params_name"] == "custom"
+    with pytest.raises(ValueError, match=r"^baseline record lacks mode, input_filter_tau: "):
+        baseline_spec(core, {k: v for k, v in spec.items() if k not in ("mode", "input_filter_tau")})
+    for tau in (-0.01, float("inf")):
+        with pytest.raises(ValueError, match=r"^baseline record: input_filter_tau = .* must be finite and >= 0$"):
+            baseline_spec(core, dict(spec, input_filter_tau=tau))
+    with pytest.raises(ValueError, match=r"^give a baseline object or baseline_params, not both$"):
+        ResidualController(core_env(core), baseline=FixedTimeWMRPolicy(core_env(core)), baseline_params="tuned")
+    with pytest.raises(ValueError, match=r"^baseline_params applies to the residual mode only \(pure RL has no baseline\)$"):
+        ResidualController(core_env(core), mode="pure", baseline_params="default")
+    # the family is read from the core when not given
+    hcore = make_core(make_env_kwargs("ideal", "hmas"), 1, "hmas")
+    assert baseline_spec(hcore, "default") is None
+    with pytest.raises(ValueError, match=r"^baseline_params: the hmas baseline has only its default parameter set"):
+        baseline_spec(hcore, "tuned")
