@@ -106,5 +106,5 @@ def test_hold_penalty_is_the_last_error_held_for_the_steps_left():
     assert last_err.max() > 0.1
     np.testing.assert_allclose(rh[:N] - rf[:N], -0.5 * 2.0 * last_err * steps_left, rtol=1e-5)
     np.testing.assert_array_equal(rh[N:], rf[N:])  # the team still running is untouched
-    with pytest.raises(ValueError, match="needs reward='cost'"):
+    with pytest.raises(ValueError, match=r"^divergence_penalty='hold' holds the comparison cost's error term: it needs reward='cost'$"):
         FormationVecEnv(env_kwargs, teams=1, mode="pure", reward="env", divergence_penalty="hold")
