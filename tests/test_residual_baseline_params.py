@@ -191,3 +191,17 @@ def test_baseline_record_checks_by_name():
     assert baseline_spec(hcore, "default") is None
     with pytest.raises(ValueError, match=r"^baseline_params: the hmas baseline has only its default parameter set"):
         baseline_spec(hcore, "tuned")
+
+
+def test_without_the_observer_correction_the_filter_still_continues_from_the_input_sent():
+    from ftform_env.simulation import spawn_streams
+
+    core = make_core(REALISTIC, 2)
+    core.reset(None, [spawn_streams(s) for s in (8, 9)])
+    agent = ResidualAgent(core_env(core), residual_fn=lambda r: np.full((r.shape[0], 2), 0.5), alpha=0.3,
+                          baseline_params="tuned", observer_sees_residual=False)
+    obs = core.observe()
+    for _ in range(5):
+        act = agent.act(obs)
+        np.testing.assert_array_equal(agent.baseline._filt, act[..., :2])
+        obs = core.step(act)[0]
