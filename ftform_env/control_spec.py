@@ -43,8 +43,9 @@ class ControlSpec:
         Physical value of a normalised input of 1 (rad/s², m/s² for the WMR).
     disturbance_bound : ndarray (input_dim,)
         Declared k̄: sup |d| per input channel for every realisation.
-    H : ndarray (N, N)
-        H = L + B of the declared graph (the first of a switching schedule).
+    graph : Topology
+        The declared graph (the first of a switching schedule), stored sparse;
+        :attr:`H` is its dense H = L + B, built on access (O(N²)).
     switching : bool
         Whether the graph switches during an episode.
     message_bound : float
@@ -68,13 +69,18 @@ class ControlSpec:
     dt: float
     input_scale: np.ndarray
     disturbance_bound: np.ndarray
-    H: np.ndarray
+    graph: Any
     switching: bool
     message_bound: float
     scenario: str
     omega0_min: Optional[float] = None
     order: Optional[int] = None
     dim: Optional[int] = None
+
+    @property
+    def H(self) -> np.ndarray:
+        """Dense ``H = L + B`` of :attr:`graph` (built on each access)."""
+        return self.graph.H
 
 
 def control_spec(core) -> ControlSpec:
@@ -94,7 +100,7 @@ def control_spec(core) -> ControlSpec:
         family="hmas" if hmas else "wmr", n=int(core.n), input_dim=I, action_dim=int(core.action_dim),
         message_dim=int(core.message_dim), obs_dim=int(core.obs_dim), layout=dict(core.layout),
         neighbor_slots=int(core.K), dt=float(c.dt), input_scale=ro(core.input_scale()[:I]),
-        disturbance_bound=ro(c.disturbance.bound(I)), H=ro(core.topology.H), switching=bool(core.schedule.switching),
+        disturbance_bound=ro(c.disturbance.bound(I)), graph=core.topology, switching=bool(core.schedule.switching),
         message_bound=float(c.message_bound), scenario=str(c.scenario),
         omega0_min=None if hmas else float(c.reference.omega0_min),
         order=int(core.m) if hmas else None, dim=int(core.dim) if hmas else None)
@@ -117,7 +123,11 @@ def same_plant(a: ControlSpec, b: ControlSpec) -> bool:
 
     for f in dataclasses.fields(ControlSpec):
         x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        if f.name == "graph":  # compared in its sparse form
+            if x.n != y.n or not np.array_equal(x.b, y.b) or not all(
+                    np.array_equal(u, v) for u, v in zip(x.csr, y.csr)):
+                return False
+        elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             if not np.array_equal(np.asarray(x), np.asarray(y)):
                 return False
         elif x != y:

@@ -56,3 +56,19 @@ def test_a_policy_needs_only_the_spec(cls, mod, kw):
         obs = env.step(a)[0]
     with pytest.raises(TypeError, match="drives the"):
         (FixedTimeHMASPolicy if cls is FixedTimeWMRPolicy else FixedTimeWMRPolicy)(env)
+
+
+def test_the_spec_and_a_distributed_policy_stay_sparse_on_a_large_team():
+    """The dense H of N = 2000 would take 32 MB; building the spec and a distributed
+    policy allocates far less (measured 0.3 MiB at N = 3000)."""
+    import tracemalloc
+
+    env = wmr_formation_v0.parallel_env(n_followers=2000, topology="random", formation="polygon", message_dim=2)
+    tracemalloc.start()
+    try:
+        FixedTimeWMRPolicy(env)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 * 2**20
+    assert env.control_spec().H.shape == (2000, 2000)  # on request only
