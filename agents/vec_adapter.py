@@ -61,7 +61,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from .common import DEFAULT_ENV, check_json_kwargs, core_env, episode_streams, make_core
 from .metrics import CostReward, position_error
-from .residual import DEFAULT_ALPHA, ResidualController
+from .residual import ResidualController
 
 __all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
 

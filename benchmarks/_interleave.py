@@ -193,6 +193,15 @@ def timed_rate(fn: Callable[[], None], count: float) -> float:
     return count / (time.perf_counter() - t0)
 
 
+def step_rate(step: Callable[[], None], steps: int, agent_steps_per_step: float) -> float:
+    """Agent-steps per second of ``steps`` calls of ``step``."""
+    def loop():
+        for _ in range(steps):
+            step()
+
+    return timed_rate(loop, steps * agent_steps_per_step)
+
+
 def core_step_timer(core, steps: int) -> Callable[[], float]:
     """A ``measure()`` for a batch core: reset every team to fresh seeds, then return
     µs per agent-step over ``steps`` zero-action steps."""

@@ -13,22 +13,13 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, timed_rate, run, single_thread, vmas_simple_spread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, step_rate, run, single_thread, vmas_simple_spread  # noqa: E402
 
 single_thread()
 
 import numpy as np  # noqa: E402
 
 N = 3
-
-
-def _rate(step, steps, agent_steps_per_step):
-    """Agent-steps per second of ``steps`` calls of ``step``."""
-    def loop():
-        for _ in range(steps):
-            step()
-
-    return timed_rate(loop, steps * agent_steps_per_step)
 
 
 def core_case(B, steps):
@@ -40,7 +31,7 @@ def core_case(B, steps):
         core = WMRBatch(WMRConfig.from_options(), batch=B)
         core.reset(None, [spawn_streams(s) for s in range(B)])
         a = np.zeros((B, core.n, core.action_dim))
-        return lambda: _rate(lambda: core.step(a), steps, B * core.n)
+        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
 
     return Case(f"ours: WMRBatch.step B={B}", setup, "agent-steps/s")
 
@@ -55,7 +46,7 @@ def vector_case(B, steps):
         env.reset(seed=0)
         a = np.zeros(env.action_space.shape, np.float32)
         n = env.unwrapped.core.n
-        return lambda: _rate(lambda: env.step(a), steps, B * n)
+        return lambda: step_rate(lambda: env.step(a), steps, B * n)
 
     return Case(f"ours: VectorEnv.step B={B}", setup, "agent-steps/s")
 
@@ -63,7 +54,7 @@ def vector_case(B, steps):
 def vmas_case(B, steps):
     def setup():
         env, acts = vmas_simple_spread(B, N)
-        return lambda: _rate(lambda: env.step(acts), steps, B * N)
+        return lambda: step_rate(lambda: env.step(acts), steps, B * N)
 
     return Case(f"VMAS simple_spread B={B} (cpu, 1 thread)", setup, "agent-steps/s")
 

@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, timed_rate, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, step_rate, peer_import, run, single_thread  # noqa: E402
 
 single_thread()
 
@@ -23,15 +23,6 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 N = 3
-
-
-def _rate(step, steps, agent_steps_per_step):
-    """Agent-steps per second of ``steps`` calls of ``step``."""
-    def loop():
-        for _ in range(steps):
-            step()
-
-    return timed_rate(loop, steps * agent_steps_per_step)
 
 
 def core_case(B, threads, steps):
@@ -45,7 +36,7 @@ def core_case(B, threads, steps):
             raise RuntimeError(f"B={B} runs on {core.num_threads} threads, not {threads}")
         core.reset(None, [spawn_streams(s) for s in range(B)])
         a = np.zeros((B, core.n, core.action_dim))
-        return lambda: _rate(lambda: core.step(a), steps, B * core.n)
+        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
 
     return Case(f"ours: WMRBatch.step B={B}, {threads} thread{'s' * (threads > 1)}", setup, "agent-steps/s")
 
@@ -118,7 +109,7 @@ def vmas_case(B, threads, steps):
 
         def measure():
             torch.set_num_threads(threads)  # process-wide: set before each run of this case
-            return _rate(lambda: env.step(acts), steps, B * N)
+            return step_rate(lambda: env.step(acts), steps, B * N)
 
         return measure
 

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("rliable")
 
-from agents.aggregate import (aggregate_compare, aggregate_costs, config_of, iqm,  # noqa: E402
+from agents.aggregate import (aggregate_costs, config_of, iqm,  # noqa: E402
                               probability_of_improvement, stratified_bootstrap_ci)
 from agents.cli import main  # noqa: E402
 

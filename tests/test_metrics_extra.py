@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from agents.metrics import APPLIED_KEYS, METRIC_KEYS, episode_metrics, rollout, summarize
+from tests.constant_policy import ConstantPolicy
 
 DT = 0.2 / 3  # a 3-sample window: ramp + A(−1)^k minus its centred mean is (4A/3)(−1)^k
 T = 30
@@ -108,25 +109,12 @@ def test_summary_includes_the_applied_keys_only_when_every_row_has_them():
     assert tuple(empty) == METRIC_KEYS and empty["cost"]["n"] == 0 and math.isnan(empty["cost"]["mean"])
 
 
-class _Const:
-    def __init__(self, env, value):
-        self.core, self.value = env.core, np.asarray(value, dtype=float)
-
-    def reset(self, ids=None):
-        pass
-
-    def act(self, obs):
-        a = np.zeros(obs.shape[:2] + (self.core.action_dim,))
-        a[..., :2] = self.value
-        return a
-
-
 def test_rollout_records_the_saturated_applied_input():
     """Command (−0.2, 1) of the scales (10, 5): u = (−2, 5); saturation 1.5 on each
     component gives the applied (−1.5, 1.5).  Team 0 drives out of a small radius; after
     its divergence both its records are zero."""
     kw = dict(divergence_radius=0.5, max_cycles=80, actuators=dict(saturation=1.5))
-    r = rollout(lambda e: _Const(e, [-0.2, 1.0]), kw, [3, 4], steps=80)
+    r = rollout(lambda e: ConstantPolicy(e, [-0.2, 1.0]), kw, [3, 4], steps=80)
     stop = int(r["diverged_step"][0])
     assert r["diverged"][0] and 0 < stop < 80
     np.testing.assert_allclose(r["u"][0, :stop], np.tile([-2.0, 5.0], (stop, 3, 1)), rtol=1e-12)
@@ -142,7 +130,7 @@ def test_rollout_applied_input_of_a_first_order_lag():
     """lag τ = 0.05 s, a constant command c from rest: the exact discretisation gives
     u_a(k) = c·(1 − e^{−(k+1)·dt/τ}) after step k (dt = 0.01 s)."""
     kw = dict(max_cycles=20, actuators=dict(lag=0.05))
-    r = rollout(lambda e: _Const(e, [0.1, -0.2]), kw, [1], steps=20)
+    r = rollout(lambda e: ConstantPolicy(e, [0.1, -0.2]), kw, [1], steps=20)
     c = np.array([1.0, -1.0])  # (0.1, −0.2) · (10, 5)
     k = np.arange(20)
     want = c * (1 - np.exp(-(k + 1) * 0.01 / 0.05))[:, None]

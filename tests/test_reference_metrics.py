@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from agents.metrics import CostReward, episode_metrics, position_error, rollout, summarize, t_interval
+from tests.constant_policy import ConstantPolicy
 
 DT = 0.2 / 3  # the 0.2 s window is exactly 3 samples: m_k = (u_{k−1} + u_k + u_{k+1}) / 3
 T = 30
@@ -146,28 +147,13 @@ def test_cost_reward_by_hand_over_three_steps():
     assert rew(np.array([[0.0]]), u[None, None])[0, 0] == pytest.approx(-0.13 * 0.5, rel=1e-12)
 
 
-class _Const:
-    """A policy with a constant action (inputs beyond ±1 are clipped by the env)."""
-
-    def __init__(self, env, value):
-        self.core, self.value = env.core, value
-
-    def reset(self, ids=None):
-        pass
-
-    def act(self, obs):
-        a = np.zeros(obs.shape[:2] + (self.core.action_dim,))
-        a[..., :2] = self.value
-        return a
-
-
 def test_rollout_records_errors_and_inputs_and_holds_a_diverged_team():
     from ftform_env.config import WMRConfig
     from ftform_env.simulation import spawn_streams
     from ftform_env.wmr import WMRBatch
 
     kw = dict(divergence_radius=0.5, max_cycles=80)
-    r = rollout(lambda e: _Const(e, np.array([0.0, 1.7])), kw, [3, 4], steps=80)
+    r = rollout(lambda e: ConstantPolicy(e, np.array([0.0, 1.7])), kw, [3, 4], steps=80)
     # replay seed 3 by hand on a fresh core
     core = WMRBatch(WMRConfig.from_options(**kw), batch=1)
     core.reset(None, [spawn_streams(3)])
@@ -279,7 +265,7 @@ def test_rollout_trajectories_steps_and_a_divergence_that_leaves_the_others_alon
     for team in (None, 2, -1):
         assert "xy" not in rollout(_Counter, kw, [5, 6], steps=5, trajectory_team=team)
     assert rr["pos_err"].shape == (1, 21, 3)
-    hm = rollout(lambda e: _Const(e, 0.0), dict(max_cycles=10), [0], env="hmas", steps=5)
+    hm = rollout(lambda e: ConstantPolicy(e, 0.0), dict(max_cycles=10), [0], env="hmas", steps=5)
     assert "xy" not in hm and "slots" not in hm
     for bad in (0, 121):
         with pytest.raises(ValueError, match="steps must be in 1"):

@@ -16,7 +16,7 @@ from agents.common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, core_env, make_core
 from agents.tune import default_sample, params_from_sample, search_space, study_name  # noqa: E402
 from baselines.params import WMRParams  # noqa: E402
 from baselines.policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy  # noqa: E402
-from baselines.presets import (LAWS, UnknownPresetError, load_preset, preset_path, resolve_wmr,  # noqa: E402
+from baselines.presets import (LAWS, UnknownPresetError, load_preset, resolve_wmr,  # noqa: E402
                                wmr_params_from_dict, wmr_params_to_dict)
 from ftform_env.simulation import spawn_streams  # noqa: E402
 
