@@ -34,6 +34,17 @@ def test_paper_smoke(tmp_path):
         assert (tmp_path / name).stat().st_size > 1000
 
 
+def test_paper_with_a_tuned_gain_set_runs_its_input_filter(tmp_path):
+    assert main(["paper", "--duration", "1", "--no-gif", "--no-progress", "--gain-set", "tuned:qbot_realistic",
+                 "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    from baselines.presets import load_preset
+
+    tau = load_preset("qbot_realistic", "fixed-time")["input_filter_tau"]
+    assert m["gain_set"] == "tuned:qbot_realistic" and m["input_filter_tau_s"] == tau > 0
+    assert m["box_corners"]["input_filter_tau_s"] == tau and "peak_applied_linear_accel_m_s2" in m["box_corners"]
+
+
 def test_fixed_time_smoke(tmp_path):
     # distributed mode (the default), one exchange per step, at scales 1e3 and 1e4, where
     # the one-round Jacobi closure diverges; measured settling 7.0 and 7.6 s
