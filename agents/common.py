@@ -61,17 +61,19 @@ class Family:
 
 
 def family(name: str = "wmr") -> Family:
-    """``"wmr"`` (``ftform/WMRFormation-v0``) or ``"hmas"`` (``ftform/HMASFormation-v0``)."""
-    from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
-    from ftform_env.config import HMASConfig, WMRConfig
-    from ftform_env.hmas import HMASBatch
-    from ftform_env.wmr import WMRBatch
+    """``"wmr"`` (``ftform/WMRFormation-v0``) or ``"hmas"`` (``ftform/HMASFormation-v0``):
+    the registered robot model's configuration and core, and its two scripted baselines."""
+    import functools
 
-    if name == "wmr":
-        return Family("wmr", WMRConfig, WMRBatch, FixedTimeWMRPolicy, LinearConsensusWMRPolicy)
-    if name == "hmas":
-        return Family("hmas", HMASConfig, HMASBatch, FixedTimeHMASPolicy, LinearConsensusPolicy)
-    raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
+    from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
+    from ftform_env.model_registry import get_model
+    from ftform_env.simulation import TeamBatch
+
+    laws = {"wmr": (FixedTimeWMRPolicy, LinearConsensusWMRPolicy), "hmas": (FixedTimeHMASPolicy, LinearConsensusPolicy)}
+    if name not in laws:
+        raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
+    model = get_model(name)
+    return Family(name, model.config_cls, functools.partial(TeamBatch, model), *laws[name])
 
 
 def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
@@ -111,7 +113,7 @@ def check_json_kwargs(kw: Mapping[str, Any]) -> None:
 
 
 def make_core(env_kwargs: Mapping[str, Any], batch: int, env: str = "wmr"):
-    """One batch core ``WMRBatch(config, batch)`` / ``HMASBatch`` from env options."""
+    """One batch core ``TeamBatch(model, config, batch)`` of the family from env options."""
     fam = family(env)
     config = fam.config_cls.from_options(**dict(env_kwargs))
     return fam.batch_cls(config, batch=int(batch))

@@ -126,10 +126,10 @@ def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any],
         return position_error(core.formation_error())
 
     def snap():
-        if traj and hasattr(core, "x"):
-            b = int(trajectory_team)
-            xy.append(core.x[b, :, :2].copy())
-            slots.append(core.leader[b, :2] + core.offsets)
+        if traj:
+            g = core.model.render_geometry(core, int(trajectory_team))
+            xy.append(np.array(g["positions"], dtype=np.float64))
+            slots.append(np.array(g["slots"], dtype=np.float64))
 
     pos[:, 0] = perr()
     snap()

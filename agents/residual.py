@@ -139,7 +139,7 @@ def observation_scale(core) -> np.ndarray:
     m = int(core.message_dim)
     own_sl = L.get("own")
     own_size = own_sl.stop - own_sl.start if isinstance(own_sl, slice) else 0
-    if hasattr(core, "x") and own_size == 5:  # WMR: own block [P_x, P_y, θ−θ0, ω, v]
+    if core.model.name == "wmr" and own_size == 5:  # WMR: own block [P_x, P_y, θ−θ0, ω, v]
         own = np.array([0.25, 0.25, 0.6, 1.0, 0.5])
         ref_vals = {"reference": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])}
     else:  # HMAS: positions and derivatives, O(1) by construction (init_spread = 1)
@@ -202,7 +202,7 @@ def baseline_spec(core, params: Union[str, Mapping[str, Any], None] = None,
         ``{"law": "fixed-time", "mode", "params_name", "params", "input_filter_tau"}``
         for the WMR; None for the HMAS, whose baseline has one parameter set.
     """
-    fam = env_family or ("wmr" if hasattr(core, "x") else "hmas")
+    fam = env_family or core.model.name
     if fam != "wmr":
         if params not in (None, "default"):
             raise ValueError(f"baseline_params: the {fam} baseline has only its default parameter set, got {params!r}")
@@ -259,7 +259,7 @@ class ResidualController:
         # None: DEFAULT_ALPHA on the residual, PURE_ALPHA (the whole range) for pure RL
         self.alpha = alpha_vector((PURE_ALPHA if mode == "pure" else DEFAULT_ALPHA) if alpha is None else alpha, self.input_dim)
         self.input_scale = np.asarray(core.input_scale(), dtype=np.float64)
-        self.env_family = env_family or ("wmr" if hasattr(core, "x") else "hmas")
+        self.env_family = env_family or core.model.name
         self.observer_sees_residual = bool(observer_sees_residual)
         self.baseline_spec: Optional[Dict[str, Any]] = None
         if mode == "residual":

@@ -287,7 +287,8 @@ def _symmetric_closure(topology):
     return Topology(S.maximum(S.T).tocsr(), topology.b)
 
 
-def _preset(scenario: str, model: str, topology, m: int = 1):
+def _preset(scenario: str, model, config):
+    """The condition fields of ``scenario`` for a ``model`` (a RobotModel) and its config."""
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
     if scenario == "ideal":
@@ -295,16 +296,11 @@ def _preset(scenario: str, model: str, topology, m: int = 1):
                     sensing=SensingConfig(), mismatch=MismatchConfig())
     q = QBOT_2E
     links = LinkConfig(delay=q["delay"], max_delay=q["max_delay"], loss=q["loss"], burst_enter=q["burst_enter"], burst_exit=q["burst_exit"])
+    topology = config.topology
     closure = _symmetric_closure(topology)
     switching = None if closure == topology else SwitchingConfig(topologies=(topology, closure), dwell_range=q["dwell_range"])
-    if model == "wmr":
-        actuators = ActuatorConfig(lag=q["lag"], saturation=q["saturation"], max_wheel_speed=q["max_wheel_speed"], wheel_base=q["wheel_base"])
-        sensing = SensingConfig(noise_std=q["noise_std"], bias_std=q["bias_std"])
-    else:
-        # HMAS units are abstract: noise of 0.2 % of the sinusoid amplitude on q, ×5 per order.
-        actuators = ActuatorConfig(lag=q["lag"], saturation=20.0)
-        sensing = SensingConfig(noise_std=tuple(2e-3 * 5.0**k for k in range(m)), bias_std=0.0)
-    return dict(links=links, leader_link=None, switching=switching, actuators=actuators, sensing=sensing,
+    plant = model.realistic_plant(config, q)
+    return dict(links=links, leader_link=None, switching=switching, actuators=plant["actuators"], sensing=plant["sensing"],
                 mismatch=MismatchConfig(gain_error=q["gain_error"], disturbance_scale=q["disturbance_scale"]))
 
 
@@ -325,17 +321,16 @@ def _merge(name: str, base, override):
     raise TypeError(f"{name} must be a {cls.__name__}, a dict of its fields or None, got {type(override).__name__}")
 
 
-def resolve_conditions(config, model: str, m: int = 1):
-    """Fill ``config.links`` … ``config.mismatch`` from ``config.scenario`` and the
-    explicit overrides; resolve the switching schedule; warn about limits below what
-    the reference itself needs."""
-    preset = _preset(config.scenario, model, config.topology, m)
+def resolve_conditions(config, model) -> None:
+    """Fill ``config.links`` … ``config.mismatch`` from ``config.scenario`` (as the robot
+    ``model`` sets its realistic plant) and the explicit overrides."""
+    preset = _preset(config.scenario, model, config)
     for name in _TYPES:
         setattr(config, name, _merge(name, preset[name], getattr(config, name)))
     if config.leader_link is None:
         config.leader_link = config.links
-    if model != "wmr" and config.actuators.max_wheel_speed is not None:
-        raise ValueError("actuators.max_wheel_speed applies to the WMR env only")
+    if not model.wheeled and config.actuators.max_wheel_speed is not None:
+        raise ValueError(f"actuators.max_wheel_speed applies to wheeled robot models (the WMR env) only, not {model.name!r}")
 
 
 def check_reference_feasible(config, reference, input_dim: int) -> None:

@@ -20,7 +20,7 @@ from .threads import check_num_threads
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
 
-__all__ = ["WMRConfig", "HMASConfig", "make_topology", "LIMITS"]
+__all__ = ["TeamConfig", "WMRConfig", "HMASConfig", "make_topology", "LIMITS"]
 
 #: Upper bounds of the numeric options (inclusive).  They keep what an option puts into
 #: an observation (weights, messages, positions up to the divergence radius) inside the
@@ -79,7 +79,13 @@ def make_topology(spec, n: Optional[int], seed: int = 0) -> Topology:
 
 
 @dataclass
-class _Common:
+class TeamConfig:
+    """Options every robot model shares (a model's configuration subclasses it and
+    calls ``_validate_common`` in ``__post_init__``).  ``model_name`` names the
+    registered robot model the configuration belongs to."""
+
+    model_name = ""  # class attribute, not a field
+
     topology: Union[str, Topology] = "paper"
     n_followers: Optional[int] = None
     graph_seed: int = 0
@@ -101,7 +107,7 @@ class _Common:
     mismatch: Union[None, dict, MismatchConfig] = None
     num_threads: Optional[int] = None
 
-    def _validate_common(self, dim: int, model: str, order: int = 1):
+    def _validate_common(self, dim: int):
         self.graph_seed = check_seed("graph_seed", self.graph_seed, allow_none=False)
         self.num_threads = check_num_threads(self.num_threads)
         self.topology = make_topology(self.topology, self.n_followers, self.graph_seed)
@@ -120,7 +126,9 @@ class _Common:
         self.offsets = formation_offsets(self.formation, self.topology.n, self.formation_scale, dim)
         if self.render_mode is not None and (not isinstance(self.render_mode, str) or self.render_mode not in ("rgb_array", "human")):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {self.render_mode!r}")
-        resolve_conditions(self, model, order)
+        from .model_registry import get_model
+
+        resolve_conditions(self, get_model(self.model_name))
         if self.switching is None:
             self.schedule = GraphSchedule.single(self.topology)
         else:
@@ -134,8 +142,10 @@ class _Common:
 
 
 @dataclass
-class WMRConfig(_Common):
+class WMRConfig(TeamConfig):
     """Options of ``wmr_formation_v0`` (see the env docstring for their meaning)."""
+
+    model_name = "wmr"
 
     reference: Union[str, WMRReference] = "circle"
     disturbance: Union[str, Disturbance] = "multisine"
@@ -149,7 +159,7 @@ class WMRConfig(_Common):
     divergence_radius: float = 5.0
 
     def __post_init__(self):
-        self._validate_common(2, "wmr")
+        self._validate_common(2)
         self.reference = make_wmr_reference(self.reference)
         self.disturbance = make_disturbance(self.disturbance)
         for f in ("max_angular_accel", "max_linear_accel", "divergence_radius"):
@@ -162,8 +172,10 @@ class WMRConfig(_Common):
 
 
 @dataclass
-class HMASConfig(_Common):
+class HMASConfig(TeamConfig):
     """Options of ``hmas_formation_v0`` (see the env docstring for their meaning)."""
+
+    model_name = "hmas"
 
     order: int = 3
     dim: int = 2
@@ -180,7 +192,7 @@ class HMASConfig(_Common):
     def __post_init__(self):
         self.order = positive_int("order", self.order, maximum=LIMITS["order"])
         self.dim = positive_int("dim", self.dim, maximum=LIMITS["dim"])
-        self._validate_common(self.dim, "hmas", self.order)
+        self._validate_common(self.dim)
         self.reference = make_hmas_reference(self.reference)
         self.disturbance_amplitude = positive("disturbance_amplitude", self.disturbance_amplitude, allow_zero=True, maximum=LIMITS["disturbance_amplitude"])
         self.disturbance = make_disturbance(self.disturbance, default_amplitude=self.disturbance_amplitude)

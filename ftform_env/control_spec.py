@@ -25,8 +25,8 @@ class ControlSpec:
 
     Attributes
     ----------
-    family : {"wmr", "hmas"}
-        The robot model.
+    family : str
+        The robot model's registered name (``"wmr"``, ``"hmas"``, …).
     n : int
         Followers N.
     input_dim, action_dim, message_dim : int
@@ -53,9 +53,9 @@ class ControlSpec:
     scenario : str
         The named condition set (``"ideal"``, ``"qbot_realistic"``).
     omega0_min : float or None
-        WMR: the smallest |ω0| of the reference (the laws divide by ω0); None for the HMAS.
+        WMR: the smallest |ω0| of the reference (the laws divide by ω0); None for other models.
     order, dim : int or None
-        HMAS: integrator order m and spatial dimension; None for the WMR.
+        HMAS: integrator order m and spatial dimension; None for other models.
     """
 
     family: str
@@ -84,11 +84,8 @@ class ControlSpec:
 
 
 def control_spec(core) -> ControlSpec:
-    """The :class:`ControlSpec` of a batch core (``WMRBatch`` / ``HMASBatch``)."""
-    from .hmas import HMASBatch
-
+    """The :class:`ControlSpec` of a batch core (a ``TeamBatch`` of any robot model)."""
     c = core.config
-    hmas = isinstance(core, HMASBatch)
     I = int(core.input_dim)
 
     def ro(a):
@@ -96,14 +93,14 @@ def control_spec(core) -> ControlSpec:
         a.setflags(write=False)
         return a
 
+    extra = dict(omega0_min=None, order=None, dim=None)
+    extra.update(core.model.control_spec_fields(core))
     return ControlSpec(
-        family="hmas" if hmas else "wmr", n=int(core.n), input_dim=I, action_dim=int(core.action_dim),
+        family=core.model.name, n=int(core.n), input_dim=I, action_dim=int(core.action_dim),
         message_dim=int(core.message_dim), obs_dim=int(core.obs_dim), layout=dict(core.layout),
         neighbor_slots=int(core.K), dt=float(c.dt), input_scale=ro(core.input_scale()[:I]),
         disturbance_bound=ro(c.disturbance.bound(I)), graph=core.topology, switching=bool(core.schedule.switching),
-        message_bound=float(c.message_bound), scenario=str(c.scenario),
-        omega0_min=None if hmas else float(c.reference.omega0_min),
-        order=int(core.m) if hmas else None, dim=int(core.dim) if hmas else None)
+        message_bound=float(c.message_bound), scenario=str(c.scenario), **extra)
 
 
 def control_spec_of(env) -> ControlSpec:

@@ -1,4 +1,4 @@
-"""Batch-first simulation of the high-order multi-agent system (§2.3, eq 1–2).
+"""The HMAS robot model: the high-order multi-agent system (§2.3, eq 1–2).
 
 Each follower is an m-th order integrator chain per planar axis: ``q`` has shape
 ``(B, N, m, dim)`` with q[..., k, a] the k-th derivative (0-based) of axis a.  The
@@ -15,9 +15,89 @@ import numpy as np
 from . import kernels as _kernels
 from .config import HMASConfig
 from .dynamics import hmas_rhs, rk4
+from .kernels import CompiledStep
+from .robot_model import RobotModel
 from .simulation import TeamBatch
 
-__all__ = ["HMASBatch", "hmas_observation_layout"]
+__all__ = ["HMAS", "HMASModel", "HMASBatch", "hmas_observation_layout"]
+
+
+#: the env class docstring (Gymnasium-style), given to the generated env class
+ENV_DOC = r"""
+## Description
+
+N followers, each an m-th order integrator chain per axis (eq 1), track a leader
+chain (eq 2) in formation over a directed graph.  Only pinned followers (b_i = 1)
+observe the leader's state q0 and input u0 (Assumption 3 calls u0 unknown, yet the
+protocol (9) uses b_i·u0: pinned followers must know it).  Bounded disturbances d_i
+(Assumption 2) act on the last derivative.
+
+## Action space
+
+``Box(-1, 1, (dim + message_dim,), float32)``: u_i per axis scaled by ``max_input``
+(50), then a message to out-neighbours (see the WMR env).
+
+## Observation space
+
+``Box(-inf, inf, (2·m·dim + dim + 2 + K·(m·dim + message_dim + 2),), float32)``.
+
+| Slice        | Component                                              |
+|--------------|--------------------------------------------------------|
+| own          | measured q̃_i = q_i − [δ_i, 0, …]: m derivatives × dim axes (row-major (m, dim)) |
+| leader       | q0 (m × dim) as last received, times b_i (zero for unpinned followers) |
+| leader_input | u0 (dim), times b_i                                    |
+| pinned       | b_i of the current graph                               |
+| leader_age   | age of the held leader message in steps (0 if unpinned) |
+| neighbor k   | in-neighbour j's q̃_j (m·dim), its last message, a_ij, age (steps) |
+
+Non-ideal conditions (``scenario``, ``links``, ``leader_link``, ``switching``,
+``actuators``, ``sensing``, ``mismatch``) work as in the WMR env (no wheel limit;
+``sensing`` gives one σ per derivative order); ``scenario="qbot_realistic"`` is
+also the id ``ftform/HMASFormationRealistic-v0``.  See ``docs/conditions.md``.
+
+## Rewards
+
+r_i = −(w_position·‖q̃_i,1 − q0,1‖ + w_derivatives·‖q̃_i,2..m − q0,2..m‖ + w_effort·‖a_i‖²).
+
+## Starting state
+
+q_i,1 = q0,1(0) + δ_i + U(±init_spread) per axis, higher derivatives zero;
+``reset(options={"initial_state": (N, m, dim)})`` sets it explicitly.
+
+## Episode end
+
+Truncation after ``max_cycles``; termination (``diverged``) if the state is
+non-finite or a position error exceeds ``divergence_radius`` (1e9).
+
+## Arguments
+
+``order`` m (3), ``dim`` (2), ``reference`` ("sinusoid" | "static" | HMASReference),
+``disturbance`` (as the WMR env, amplitude ``disturbance_amplitude`` 0.5),
+``max_input`` (50), ``init_spread`` (1), weights ``w_position``, ``w_derivatives``,
+``w_effort``, and the common ``topology``, ``n_followers``, ``graph_seed``,
+``formation``, ``formation_scale``, ``dt``, ``substeps``, ``max_cycles``,
+``message_dim``, ``message_bound``, ``team_reward``, ``divergence_radius``,
+``render_mode``, ``num_threads`` and the condition options above.  Unknown arguments
+raise ``TypeError``; numeric arguments are bounded as in the WMR env
+(``ftform_env.config.LIMITS``).
+
+## Threads
+
+``num_threads`` (None | integer 1 … 256, default None): threads of the compiled
+step, as in the WMR env (None: ``FTFORM_NUM_THREADS``, else ``auto`` = every CPU
+from 2048 agents B·N on, serial below; results bit-identical for every count).
+
+## Reset and step
+
+As the WMR env: ``reset(seed=None | int >= 0, options=None | dict)`` warns once about
+an unknown reset option and ignores it; ``reset(options={"initial_state": (N, m,
+dim)})`` and ``{"disturbance_seed": s}`` are checked; actions must be real numbers.
+
+## Rendering
+
+As the WMR env, in the plane of the first two position axes (a one-dimensional team
+is drawn on the x axis) and with the leader as a disk.
+"""
 
 
 def hmas_observation_layout(order: int, dim: int, max_in_degree: int, message_dim: int) -> Dict[str, slice]:
@@ -33,129 +113,170 @@ def hmas_observation_layout(order: int, dim: int, max_in_degree: int, message_di
     return layout
 
 
-class HMASBatch(TeamBatch):
-    def __init__(self, config: HMASConfig, batch: int = 1):
-        self.input_dim = config.dim
-        super().__init__(config, batch)
-        self.m, self.dim = config.order, config.dim
-        self.reference = config.reference
-        self.disturbance = config.disturbance
-        self.shift = np.zeros((self.n, self.m, self.dim))
-        self.shift[:, 0, :] = config.offsets
-        self.layout = hmas_observation_layout(self.m, self.dim, self.K, self.message_dim)
-        self.obs_dim = self.layout["size"]
-        self.q = np.zeros((self.batch, self.n, self.m, self.dim))
-        self._dist = None
-        self.packet_dim = self.m * self.dim + self.message_dim
-        self.leader_packet_dim = self.m * self.dim + self.dim
-        self.measured_components = self.m * self.dim
-        self._own_dim = self.m * self.dim
-        self._dist_channels = self.dim
-        self._setup_conditions()
+class HMASModel(RobotModel):
+    """The paper's high-order integrator MAS (eq 1) behind an analytic leader (eq 2).
 
-    def _sensing_vectors(self):
-        noise, bias = self.config.sensing.vectors(self.m)  # per derivative order
-        return np.repeat(noise, self.dim), np.repeat(bias, self.dim)
+    State on the core: ``q`` (B, N, m, dim); ``shift`` (N, m, dim) holds the slots δ_i in
+    its first derivative.  The input u (dim,) drives the m-th derivative.
+    """
 
-    def input_scale(self):
-        return np.full(self.dim, self.config.max_input)
+    name = "hmas"
+    title = "HMAS"
+    config_cls = HMASConfig
+    summary = "high-order integrator chains (eq 1-2) tracking a leader in formation over a directed graph"
+    realistic_summary = ("the HMAS team with scenario='qbot_realistic': delayed lossy links, switching graph, "
+                         "lag, saturation, noise, mismatch")
+    core_methods = ("leader_state", "formation_error")
+    env_doc = ENV_DOC
+    compiled = CompiledStep("hmas_step", "hmas_observe", ("q",))
 
-    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+    def input_dim(self, config) -> int:
+        return int(config.dim)
+
+    def setup(self, core) -> None:
+        c = core.config
+        core.m, core.dim = c.order, c.dim
+        core.reference = c.reference
+        core.disturbance = c.disturbance
+        core.shift = np.zeros((core.n, core.m, core.dim))
+        core.shift[:, 0, :] = c.offsets
+        core.layout = hmas_observation_layout(core.m, core.dim, core.K, core.message_dim)
+        core.obs_dim = core.layout["size"]
+        core.q = np.zeros((core.batch, core.n, core.m, core.dim))
+        core.packet_dim = core.m * core.dim + core.message_dim
+        core.leader_packet_dim = core.m * core.dim + core.dim
+        core.measured_components = core.m * core.dim
+        core.own_dim = core.m * core.dim
+        core.dist_channels = core.dim
+
+    def sensing_vectors(self, core):
+        noise, bias = core.config.sensing.vectors(core.m)  # per derivative order
+        return np.repeat(noise, core.dim), np.repeat(bias, core.dim)
+
+    def input_scale(self, core):
+        return np.full(core.dim, core.config.max_input)
+
+    def realistic_plant(self, config, qbot):
+        from .conditions import ActuatorConfig, SensingConfig
+
+        # HMAS units are abstract: noise of 0.2 % of the sinusoid amplitude on q, ×5 per order.
+        return dict(actuators=ActuatorConfig(lag=qbot["lag"], saturation=20.0),
+                    sensing=SensingConfig(noise_std=tuple(2e-3 * 5.0**k for k in range(config.order)), bias_std=0.0))
+
+    def initial_state(self, core, rng: np.random.Generator) -> np.ndarray:
         """q_i,1 = q0,1(0) + δ_i + U(±init_spread) per axis; higher derivatives at rest."""
-        q0, _ = self.reference.evaluate(np.zeros(1), self.m, self.dim)
-        q = np.zeros((self.n, self.m, self.dim))
-        q[:, 0, :] = q0[0, 0] + self.shift[:, 0, :] + rng.uniform(-1, 1, size=(self.n, self.dim)) * self.config.init_spread
+        q0, _ = core.reference.evaluate(np.zeros(1), core.m, core.dim)
+        q = np.zeros((core.n, core.m, core.dim))
+        q[:, 0, :] = q0[0, 0] + core.shift[:, 0, :] + rng.uniform(-1, 1, size=(core.n, core.dim)) * core.config.init_spread
         return q
 
-    def _reset_model(self, ids, streams, initial_states):
+    def reset(self, core, ids, streams, initial_states):
         for j, (b, st) in enumerate(zip(ids, streams)):
-            s = self.initial_state(st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
-            self.q[b] = np.asarray(s, dtype=np.float64).reshape(self.n, self.m, self.dim)
-            self._draw_disturbance(b, st.disturbance, self.dim)
+            s = self.initial_state(core, st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
+            core.q[b] = np.asarray(s, dtype=np.float64).reshape(core.n, core.m, core.dim)
+            core.draw_disturbance(b, st.disturbance, core.dim)
 
-    def leader_state(self, t=None):
-        return self.reference.evaluate(self.t if t is None else t, self.m, self.dim)
+    def leader_state(self, core, t=None):
+        """The leader's chain q0 (B, m, dim) and input u0 (B, dim) at ``t`` (default: now)."""
+        return core.reference.evaluate(core.t if t is None else t, core.m, core.dim)
 
-    def _rhs(self, t, y):
-        return (hmas_rhs(y[0], self._u, self.disturbance_at(t)),)
+    def integrate(self, core, u):
+        def rhs(t, y):
+            return (hmas_rhs(y[0], u, core.disturbance_at(t)),)
 
-    def _integrate(self, u):
-        self._u = u
-        h = self.config.dt / self.config.substeps
-        (q,) = rk4(self._rhs, self.t, (self.q,), h, self.config.substeps)
-        q0, _ = self.leader_state(self.t + self.config.dt)
-        err = (q - self.shift)[:, :, 0, :] - q0[:, None, 0, :]
+        h = core.config.dt / core.config.substeps
+        (q,) = rk4(rhs, core.t, (core.q,), h, core.config.substeps)
+        q0, _ = self.leader_state(core, core.t + core.config.dt)
+        err = (q - core.shift)[:, :, 0, :] - q0[:, None, 0, :]
         bad = ~np.isfinite(q).all(axis=(1, 2, 3))
-        bad |= (np.einsum("bna,bna->bn", err, err) > self.config.divergence_radius**2).any(axis=1)
+        bad |= (np.einsum("bna,bna->bn", err, err) > core.config.divergence_radius**2).any(axis=1)
         keep = ~bad
-        self.q[keep] = q[keep]
+        core.q[keep] = q[keep]
         return bad
 
-    def formation_error(self) -> np.ndarray:
+    def formation_error(self, core) -> np.ndarray:
         """q̃_i − q0, (B, N, m, dim)."""
-        q0, _ = self.leader_state()
-        return self.q - self.shift - q0[:, None]
+        q0, _ = self.leader_state(core)
+        return core.q - core.shift - q0[:, None]
 
-    def _cost(self, u_norm):
-        c = self.config
-        e = self.formation_error()
+    def cost(self, core, u_norm):
+        c = core.config
+        e = self.formation_error(core)
         pos = np.linalg.norm(e[:, :, 0, :], axis=-1)
-        der = np.linalg.norm(e[:, :, 1:, :].reshape(self.batch, self.n, -1), axis=-1)
+        der = np.linalg.norm(e[:, :, 1:, :].reshape(core.batch, core.n, -1), axis=-1)
         return c.w_position * pos + c.w_derivatives * der + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
 
-    def leader_packet(self) -> np.ndarray:
+    def leader_packet(self, core) -> np.ndarray:
         """The leader's broadcast [q0 (m·dim), u0 (dim)], (B, 1, ·)."""
-        q0, u0 = self.leader_state()
-        return np.concatenate([q0.reshape(self.batch, -1), u0], axis=-1)[:, None, :]
+        q0, u0 = self.leader_state(core)
+        return np.concatenate([q0.reshape(core.batch, -1), u0], axis=-1)[:, None, :]
 
-    def own_block(self, leader_received):
+    def own_block(self, core, leader_received):
         """Measured q̃_i = q_i − [δ_i, 0, …], flattened (B, N, m·dim)."""
-        b, n = self.batch, self.n
-        return self.measure((self.q - self.shift).reshape(b, n, -1))
+        b, n = core.batch, core.n
+        return core.measure((core.q - core.shift).reshape(b, n, -1))
 
-    def _observe(self):
-        b, n = self.batch, self.n
-        _, _, _, pin = self.current_graph()
-        lead = self.leader_received * pin[..., None]  # only pinned followers hear the leader
-        age = self.leader_channel.age * (pin > 0)
-        nb = self.neighbor_slots().reshape(b, n, -1)
-        return np.concatenate([self._own, lead, pin[..., None], age[..., None], nb], axis=-1)
+    def observe(self, core):
+        b, n = core.batch, core.n
+        _, _, _, pin = core.current_graph()
+        lead = core.leader_received * pin[..., None]  # only pinned followers hear the leader
+        age = core.leader_channel.age * (pin > 0)
+        nb = core.neighbor_slots().reshape(b, n, -1)
+        return np.concatenate([core._own, lead, pin[..., None], age[..., None], nb], axis=-1)
 
-    def infos(self, diverged, rewards):
-        b = self.batch
-        e = self.formation_error()
+    def infos(self, core, diverged, rewards):
+        b = core.batch
+        e = self.formation_error(core)
         return {
             "tracking_error": e[:, :, 0, :].copy(),
-            "formation_error": e.reshape(b, self.n, -1),
-            "disturbance": self.disturbance_at(self.t),
-            "commanded_input": self.commanded.copy(),
-            "applied_input": self.applied.copy(),
-            "diverged": np.broadcast_to(diverged[:, None], (b, self.n)).astype(np.float64),
-            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, self.n)).copy(),
+            "formation_error": e.reshape(b, core.n, -1),
+            "disturbance": core.disturbance_at(core.t),
+            "commanded_input": core.commanded.copy(),
+            "applied_input": core.applied.copy(),
+            "diverged": np.broadcast_to(diverged[:, None], (b, core.n)).astype(np.float64),
+            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, core.n)).copy(),
         }
 
+    def state(self, core):
+        q0, u0 = self.leader_state(core)
+        b = core.batch
+        return np.concatenate([core.q.reshape(b, -1), q0.reshape(b, -1), u0, core.t[:, None]], axis=1)
+
+    def render_geometry(self, core, team=0):
+        # the plane of the first two position axes (a one-dimensional team on the x axis)
+        def plane(a):
+            out = np.zeros(a.shape[:-1] + (2,))
+            k = min(2, a.shape[-1])
+            out[..., :k] = a[..., :k]
+            return out
+
+        q0, _ = self.leader_state(core)
+        b = int(team)
+        lead = plane(q0[b, 0, :])
+        return dict(positions=plane(core.q[b, :, 0, :]), headings=None, leader=lead, leader_heading=None,
+                    slots=lead[None] + plane(core.shift[:, 0, :]))
+
+    def control_spec_fields(self, core):
+        return dict(order=int(core.m), dim=int(core.dim))
+
     # ------------------------------------------------------------------ compiled path
-    _kernel_names = ("hmas_step", "hmas_observe")
+    def info_widths(self, core):
+        return (core.dim, core.m * core.dim, core.dim, core.dim, core.dim, 0, 0)
 
-    _kernel_state_names = ("q",)
+    def generic_reference_width(self, core):
+        return (core.m + 1) * core.dim
 
-    def _info_widths(self):
-        return (self.dim, self.m * self.dim, self.dim, self.dim, self.dim, 0, 0)
-
-    def _generic_reference_width(self):
-        return (self.m + 1) * self.dim
-
-    def _kernel_model_params(self, fp, ip):
+    def kernel_params(self, core, fp, ip):
         from .references import SinusoidReference, StaticReference
 
-        K, c = _kernels, self.config
-        m, dim = self.m, self.dim
+        K, c = _kernels, core.config
+        m, dim = core.m, core.dim
         fp[K.FP_W0], fp[K.FP_W1], fp[K.FP_W2] = c.w_position, c.w_derivatives, c.w_effort
         ip[K.IP_ORDER], ip[K.IP_DIM] = m, dim
         ip[K.IP_OFF_OFFS] = len(fp)
-        fp += self.shift.reshape(-1).tolist()
+        fp += core.shift.reshape(-1).tolist()
         ip[K.IP_OFF_REF] = len(fp)
-        ref, kind = self.reference, type(self.reference)
+        ref, kind = core.reference, type(core.reference)
         if kind is SinusoidReference:
             # the factors of SinusoidReference.evaluate, formed as it forms them
             w = ref.frequency
@@ -168,13 +289,17 @@ class HMASBatch(TeamBatch):
         else:
             ip[K.IP_REF] = K.REF_GENERIC
 
-    def _fill_generic_reference(self, times, t_new):
-        q0, u0 = self.reference.evaluate(t_new, self.m, self.dim)
-        md = self.m * self.dim
-        self._krpar[:, :md] = q0.reshape(self.batch, md)
-        self._krpar[:, md:] = u0
+    def fill_generic_reference(self, core, times, t_new):
+        q0, u0 = core.reference.evaluate(t_new, core.m, core.dim)
+        md = core.m * core.dim
+        core._krpar[:, :md] = q0.reshape(core.batch, md)
+        core._krpar[:, md:] = u0
 
-    def state(self):
-        q0, u0 = self.leader_state()
-        b = self.batch
-        return np.concatenate([self.q.reshape(b, -1), q0.reshape(b, -1), u0, self.t[:, None]], axis=1)
+
+#: the registered HMAS model
+HMAS = HMASModel()
+
+
+def HMASBatch(config: HMASConfig, batch: int = 1) -> TeamBatch:
+    """B teams of the HMAS model: ``TeamBatch(HMAS, config, batch)``."""
+    return TeamBatch(HMAS, config, batch)

@@ -29,7 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import (
+from .kernel_layout import (
     DIST_CONST, DIST_GENERIC, DIST_NONE, DIST_SMOOTH, FP_BETA, FP_DSCALE, FP_DT, FP_H, FP_H6, FP_HALF, FP_HH,
     FP_KNOT, FP_MB, FP_R2, FP_TWOHALF, FP_VMAX, FP_W0, FP_W1, FP_W2, IP_C, IP_DIM, IP_DIST, IP_DK, IP_DSCALE,
     IP_GAIN, IP_I, IP_K, IP_LAG, IP_LP, IP_M, IP_MAXC, IP_N, IP_OBS, IP_OFF_OFFS, IP_OFF_PIN, IP_OFF_REF, IP_OFF_SAT,

@@ -1,9 +1,11 @@
-"""Shared machinery of the batch-first team simulations (WMR and HMAS).
+"""The batch-first team simulation every robot model runs in.
 
-A ``TeamBatch`` simulates B independent teams of N followers in lock-step.  Actions,
-observations, rewards and infos are arrays with leading axes ``(B, N)``; the PettingZoo
-env is the B = 1 view of it.  Subclasses provide the model (``_integrate``), what each
-agent may know (``_observe``) and the cost (``_errors``).
+A ``TeamBatch(model, config, batch)`` simulates B independent teams of N followers in
+lock-step.  Actions, observations, rewards and infos are arrays with leading axes
+``(B, N)``; the PettingZoo env is the B = 1 view of it.  The robot model
+(:class:`ftform_env.robot_model.RobotModel`) gives the state, the dynamics, what each
+agent measures and the cost; the core gives links, delays, losses, graph switching,
+actuation, sensing, rewards and resets, the same for every model.
 """
 from __future__ import annotations
 
@@ -45,20 +47,25 @@ _KEYS = ("links", "leader_link", "noise", "bias", "gains", "switching")
 
 
 class TeamBatch:
-    """Base class.  ``config`` is a validated dataclass with at least ``dt``, ``substeps``,
-    ``max_cycles``, ``message_dim``, ``message_bound``, ``team_reward``, ``divergence_radius``."""
+    """B teams of one robot model.
 
-    #: physical input components per agent (set by subclasses)
-    input_dim: int = 0
-    #: sizes set by subclasses: follower packet (own block + message), leader packet,
-    #: measured state components per agent
-    packet_dim: int = 0
-    leader_packet_dim: int = 0
-    measured_components: int = 0
+    Parameters
+    ----------
+    model : RobotModel
+        The robot model (a registered one: ``ftform_env.model_registry.get_model(name)``).
+    config : TeamConfig
+        A validated configuration of that model (``model.config_cls``).
+    batch : int
+        Number of teams B >= 1.
+    """
 
-    def __init__(self, config, batch: int = 1):
+    def __init__(self, model, config, batch: int = 1):
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch}")
+        if model.config_cls is not None and not isinstance(config, model.config_cls):
+            raise TypeError(f"the {model.name!r} model needs a {model.config_cls.__name__}, got {type(config).__name__}")
+        self.model = model
+        self.input_dim = int(model.input_dim(config))
         self.config = config
         self.batch = int(batch)
         self.topology = config.topology
@@ -80,7 +87,19 @@ class TeamBatch:
         self._kobs_valid = False  # the compiled observation kernel reproduces the last step's obs
         self._threads_req = _threads.requested(getattr(config, "num_threads", None))  # None: auto
         self._kthreads = 1
-        # subclasses call self._setup_conditions() once their sizes are known
+        self._dist = None  # disturbance realisation, dict of (B, N, channels, ...) arrays
+        model.setup(self)
+        self._setup_conditions()
+
+    def __getattr__(self, name):
+        # the model's extra methods (``core_methods``), bound to this core
+        if name.startswith("__") or name == "model":
+            raise AttributeError(name)
+        model = self.__dict__.get("model")
+        if model is not None and name in model.core_methods:
+            method = getattr(model, name)
+            return lambda *args, **kwargs: method(self, *args, **kwargs)
+        raise AttributeError(f"{type(self).__name__} of the {getattr(model, 'name', '?')!r} model has no attribute {name!r}")
 
     # ------------------------------------------------------------------ conditions
     def _setup_conditions(self, force_general: bool = False) -> None:
@@ -125,7 +144,7 @@ class TeamBatch:
             self.lagged[ids] = 0.0
 
     def _sensing_vectors(self):
-        return self.config.sensing.vectors(self.measured_components)
+        return self.model.sensing_vectors(self)
 
     def _actuate(self, u_cmd: np.ndarray) -> np.ndarray:
         """Commanded → applied input: lag, gain error, saturation."""
@@ -198,7 +217,11 @@ class TeamBatch:
 
     def input_scale(self) -> np.ndarray:
         """Physical value of action +1 for each input component."""
-        raise NotImplementedError
+        return self.model.input_scale(self)
+
+    def initial_state(self, rng: np.random.Generator) -> np.ndarray:
+        """One team's initial state drawn from ``rng``."""
+        return self.model.initial_state(self, rng)
 
     def control_spec(self):
         """What a controller may know about this plant (:class:`ftform_env.control_spec.ControlSpec`)."""
@@ -213,7 +236,7 @@ class TeamBatch:
         ids = np.arange(self.batch) if ids is None else np.asarray(ids, dtype=np.int64)
         if len(streams) != len(ids):
             raise ValueError("one Streams (init, disturbance, conditions) per reset team is required")
-        self._reset_model(ids, streams, initial_states)
+        self.model.reset(self, ids, streams, initial_states)
         self.t[ids] = 0.0
         self.steps[ids] = 0
         self.messages[ids] = 0.0
@@ -272,14 +295,14 @@ class TeamBatch:
         u = self._actuate(self.commanded)
         self.last_action = a
         self.applied = u
-        diverged = self._integrate(u)
+        diverged = self.model.integrate(self, u)
         # Messages sent now are received by out-neighbours in the next observation.
         self.messages = np.clip(a[..., self.input_dim :], -self.config.message_bound, self.config.message_bound)
         self.t = self.t + self.config.dt
         self.steps += 1
         self._advance_schedule()
         self.communicate()
-        cost = self._cost(u_norm)
+        cost = self.model.cost(self, u_norm)
         rewards = -cost
         if self.config.team_reward:
             rewards = np.repeat(rewards.mean(axis=1, keepdims=True), self.n, axis=1)
@@ -292,7 +315,7 @@ class TeamBatch:
             obs = np.empty(self._obs_shape, dtype=np.float32)
             self._kobserve(self._kown, self.messages, self._klp, self.graph_index, self._kip, self._ksi, self._ksf, obs)
             return obs
-        return self._observe().astype(np.float32)
+        return self.model.observe(self).astype(np.float32)
 
     # ------------------------------------------------------------------ compiled path
     @property
@@ -381,16 +404,22 @@ class TeamBatch:
         self._link_rx = np.concatenate([own, self.messages], axis=-1)[:, self.links.src]
 
     def _bind_kernels(self) -> None:
-        step, obs = self._kernel_names
-        self._kstep = getattr(self._kmod, step)
-        self._kstep_teams = getattr(self._kmod, step + "_teams")
-        self._kobserve = getattr(self._kmod, obs)
+        import importlib
+
+        form = self.model.compiled
+        mod = importlib.import_module(form.module)
+        self._kstep = getattr(mod, form.step)
+        self._kstep_teams = getattr(mod, form.step + "_teams")
+        self._kobserve = getattr(mod, form.observe)
 
     def _prepare_backend(self) -> None:
         """Pack the parameters the compiled kernels read (called by ``_setup_conditions``)."""
         self._kargs = None
         self._kobs_valid = False
         self._kmod = _kernels.load() if self._backend == "numba" else None
+        if self._kmod is not None and self.model.compiled is None:
+            _notice_numpy(self.model)
+            self._kmod = None
         if self._kmod is None:
             self._backend = "numpy"
             self._kthreads = 1
@@ -404,21 +433,21 @@ class TeamBatch:
         s = self.schedule
         self._ksi = np.concatenate([s.slot_edge.reshape(-1), s.src]).astype(np.int64)
         self._ksf = np.concatenate([s.slot_weight.reshape(-1), s.b.reshape(-1)]).astype(np.float64)
-        self._kown = np.zeros((B, N, self._own_dim))
+        self._kown = np.zeros((B, N, self.own_dim))
         self._klp = np.zeros((B, self.leader_packet_dim))
         self._kdummy = np.zeros((1, 1, 1))
         self._kwork = np.zeros(self._kmod.work_size(self._kip, B))
         self._setup_threads()
         generic_ref = self._kip[_kernels.IP_REF] == _kernels.REF_GENERIC
-        self._krpar = np.zeros((B, self._generic_reference_width()) if generic_ref else (1, 1))
+        self._krpar = np.zeros((B, self.model.generic_reference_width(self)) if generic_ref else (1, 1))
         self._kdpar = None
         self._kgeneric = bool(self._kip[_kernels.IP_DIST] == _kernels.DIST_GENERIC or generic_ref)
         if getattr(self, "_dist", None) is not None:
             self._pack_disturbance(np.arange(B))
-        w = self._info_widths()
+        w = self.model.info_widths(self)
         self._kshapes = ((B, N, w[0]), (B, N, w[1]), (B, N, w[2]), (B, N, self.input_dim), (B, N), B)
-        self._kstate_attr = self._kernel_state_names[0]
-        self._kt_pos = len(self._kernel_state_names)
+        self._kstate_attr = self.model.compiled.state[0]
+        self._kt_pos = len(self.model.compiled.state)
         self._kcall = None
 
     def _setup_threads(self) -> None:
@@ -476,9 +505,9 @@ class TeamBatch:
         ip[K.IP_O] = self.obs_dim
         ip[K.IP_PACKET] = self.packet_dim
         ip[K.IP_LP] = self.leader_packet_dim
-        ip[K.IP_OWN] = self._own_dim
+        ip[K.IP_OWN] = self.own_dim
         ip[K.IP_CHUNK] = self._chunk_lanes
-        ip[K.IP_C] = self._dist_channels
+        ip[K.IP_C] = self.dist_channels
         ip[K.IP_OFF_SCALE] = len(fp)
         fp += [float(v) for v in self.input_scale()]
         ip[K.IP_OFF_SAT] = len(fp)
@@ -495,13 +524,13 @@ class TeamBatch:
         ip[K.IP_DSCALE] = code != K.DIST_GENERIC and c.mismatch.disturbance_scale != 1.0
         if code == K.DIST_SMOOTH:
             fp[K.FP_KNOT] = float(self.disturbance.knot_interval)
-        self._kernel_model_params(fp, ip)
+        self.model.kernel_params(self, fp, ip)
         return ip, np.asarray(fp, dtype=np.float64)
 
     def _pack_disturbance(self, ids) -> None:
         """Copy the disturbance realisation of teams ``ids`` into the kernels' rows."""
         K = _kernels
-        ip, B, N, C = self._kip, self.batch, self.n, self._dist_channels
+        ip, B, N, C = self._kip, self.batch, self.n, self.dist_channels
         code = ip[K.IP_DIST]
         ids = np.asarray(ids, dtype=np.int64)
         d = self._dist
@@ -558,17 +587,17 @@ class TeamBatch:
         times = self._stage_times()
         t_new = self.t + self.config.dt
         if self._kip[K.IP_DIST] == K.DIST_GENERIC:
-            w = self.n * self._dist_channels
+            w = self.n * self.dist_channels
             for j, tj in enumerate(times + [t_new]):
                 self._kdpar[:, j * w:(j + 1) * w] = self.disturbance_at(tj).reshape(self.batch, w)
         if self._kip[K.IP_REF] == K.REF_GENERIC:
-            self._fill_generic_reference(times, t_new)
+            self.model.fill_generic_reference(self, times, t_new)
 
     def _kernel_args(self):
         self._kcall = None  # re-bound after the next dispatcher call
         lag = self.lagged if self.lagged is not None else self._kdummy
         gains = self.gains if self.gains is not None else self._kdummy
-        self._kargs = self._kernel_state() + (
+        self._kargs = tuple(getattr(self, k) for k in self.model.compiled.state) + (
             self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
             self._switch_at, self._switch_seq, self._kown, self._klp, self._kfp, self._kip, self._ksi, self._ksf,
             self._kdpar, self._krpar, self._kwork)
@@ -638,7 +667,7 @@ class TeamBatch:
         except Exception:  # numba internals moved: keep dispatching
             self._kcall = disp
 
-    def _draw_disturbance(self, b: int, rng: np.random.Generator, channels: int) -> None:
+    def draw_disturbance(self, b: int, rng: np.random.Generator, channels: int) -> None:
         """Draw team b's disturbance realisation from its own stream into ``self._dist``."""
         params = self.disturbance.sample(rng, 1, self.n, channels, self.horizon)
         if getattr(self, "_dist", None) is None:
@@ -646,54 +675,34 @@ class TeamBatch:
         for k, v in params.items():
             self._dist[k][b] = v[0]
 
-    # ------------------------------------------------------------------ hooks
-    def _reset_model(self, ids, streams, initial_states):
-        raise NotImplementedError
-
+    # ------------------------------------------------------------------ model
     def leader_packet(self) -> np.ndarray:
         """(B, 1, Lp): what the leader / host broadcasts at the current step."""
-        raise NotImplementedError
+        return self.model.leader_packet(self)
 
     def own_block(self, leader_received: np.ndarray) -> np.ndarray:
         """(B, N, k): each agent's measured own block given the leader data it holds."""
-        raise NotImplementedError
-
-    def _integrate(self, u: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _observe(self) -> np.ndarray:
-        raise NotImplementedError
-
-    def _cost(self, u_norm: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        return self.model.own_block(self, leader_received)
 
     def infos(self, diverged: np.ndarray, rewards: np.ndarray) -> Dict[str, np.ndarray]:
-        raise NotImplementedError
+        """Per-agent info arrays with leading axes (B, N)."""
+        return self.model.infos(self, diverged, rewards)
 
     def state(self) -> np.ndarray:
-        raise NotImplementedError
+        """(B, S) global state for centralised critics."""
+        return self.model.state(self)
 
-    # compiled-path hooks
-    _kernel_names = ("", "")  # (step kernel, observe kernel) in ftform_env.kernels_numba
-    _own_dim = 0  # width of the own block
     _chunk_lanes = _kernels.CHUNK_LANES  # agents per chunk of whole teams in the compiled step
-    _dist_channels = 0
 
-    _kernel_state_names = ()  # the model's state attributes, first arguments of the step kernel
 
-    def _kernel_state(self):
-        return tuple(getattr(self, k) for k in self._kernel_state_names)
+_noticed = set()
 
-    def _kernel_model_params(self, fp, ip) -> None:
-        """Append the model's parameters (weights, offsets, reference) to ``fp``/``ip``."""
-        raise NotImplementedError
 
-    def _generic_reference_width(self) -> int:
-        raise NotImplementedError
+def _notice_numpy(model) -> None:
+    """Once per model: it has no compiled kernels, so the numba backend runs its NumPy step."""
+    if model.name not in _noticed:
+        _noticed.add(model.name)
+        import warnings
 
-    def _fill_generic_reference(self, times, t_new) -> None:
-        raise NotImplementedError
-
-    def _info_widths(self):
-        """Trailing width of each info array (0: shape (B, N)), in the infos' key order."""
-        raise NotImplementedError
+        warnings.warn(f"the {model.name!r} robot model has no compiled kernels; its teams run the NumPy step "
+                      "(the results are the same, only slower)", UserWarning, stacklevel=4)

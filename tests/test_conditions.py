@@ -1,5 +1,6 @@
 """Non-ideal conditions: links, switching graphs, actuators, sensing, mismatch, scenarios."""
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from ftform_env.conditions import LinkConfig, QBOT_2E, SwitchingConfig
 from ftform_env.config import WMRConfig
 from ftform_env.simulation import spawn_streams
 from ftform_env.topology import Topology
-from ftform_env.wmr import WMRBatch
+from ftform_env.wmr import WMR, WMRBatch
 
 ALL_ON = dict(
     links=dict(delay=1, max_delay=3, loss=0.1, burst_enter=0.05, burst_exit=0.3),
@@ -366,7 +367,7 @@ def test_bad_condition_options_name_the_field(opts, match):
 
 
 def test_wheel_limit_is_wmr_only():
-    with pytest.raises(ValueError, match="max_wheel_speed applies to the WMR"):
+    with pytest.raises(ValueError, match="max_wheel_speed applies to wheeled robot models"):
         hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0})
 
 
@@ -516,7 +517,7 @@ from ftform_env.conditions import _preset  # noqa: E402
     (lambda: MismatchConfig(gain_error=-0.1), r"^mismatch.gain_error must be finite"),
     (lambda: MismatchConfig(disturbance_scale=-1.0), r"^mismatch.disturbance_scale must be finite"),
     (lambda: wmr_formation_v0.parallel_env(links=3), r"^links must be a LinkConfig, a dict of its fields or None, got int$"),
-    (lambda: hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0}), r"^actuators.max_wheel_speed applies to the WMR env only$"),
+    (lambda: hmas_formation_v0.parallel_env(actuators={"max_wheel_speed": 1.0}), r"^actuators.max_wheel_speed applies to wheeled robot models \(the WMR env\) only, not 'hmas'$"),
 ])
 def test_condition_errors_name_the_field_exactly(make, match):
     with pytest.raises((ValueError, TypeError), match=match):
@@ -534,7 +535,7 @@ def test_condition_values_at_the_edges_are_valid():
 
 def test_the_realistic_preset_values():
     topo = Topology.from_edges(3, [(0, 1), (1, 2), (2, 0)], pinned=[0])
-    p = _preset("qbot_realistic", "wmr", topo)
+    p = _preset("qbot_realistic", WMR, SimpleNamespace(topology=topo))
     q = QBOT_2E
     assert p["links"] == LinkConfig(delay=q["delay"], max_delay=q["max_delay"], loss=q["loss"], burst_enter=q["burst_enter"],
                                     burst_exit=q["burst_exit"])
@@ -544,7 +545,7 @@ def test_the_realistic_preset_values():
     assert p["mismatch"] == MismatchConfig(gain_error=q["gain_error"], disturbance_scale=q["disturbance_scale"])
     assert p["switching"].dwell_range == q["dwell_range"] and len(p["switching"].topologies) == 2
     symmetric = Topology.from_edges(3, [(0, 1), (1, 0), (1, 2), (2, 1)], pinned=[0])
-    assert _preset("qbot_realistic", "wmr", symmetric)["switching"] is None  # its own closure: nothing to switch to
+    assert _preset("qbot_realistic", WMR, SimpleNamespace(topology=symmetric))["switching"] is None  # its own closure: nothing to switch to
     env = hmas_formation_v0.parallel_env(scenario="qbot_realistic", order=3)
     assert env.config.actuators.saturation == (20.0,) and env.config.actuators.lag == q["lag"]
     np.testing.assert_allclose(env.config.sensing.noise_std, (2e-3, 1e-2, 5e-2), rtol=1e-12)

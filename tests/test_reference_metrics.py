@@ -265,8 +265,17 @@ def test_rollout_trajectories_steps_and_a_divergence_that_leaves_the_others_alon
     for team in (None, 2, -1):
         assert "xy" not in rollout(_Counter, kw, [5, 6], steps=5, trajectory_team=team)
     assert rr["pos_err"].shape == (1, 21, 3)
+    # HMAS: the plane of the first two position axes, from the model's geometry
     hm = rollout(lambda e: ConstantPolicy(e, 0.0), dict(max_cycles=10), [0], env="hmas", steps=5)
-    assert "xy" not in hm and "slots" not in hm
+    from ftform_env.config import HMASConfig
+    from ftform_env.hmas import HMASBatch
+
+    hcore = HMASBatch(HMASConfig.from_options(max_cycles=10), batch=1)
+    hcore.reset(None, [spawn_streams(0)])
+    assert hm["xy"].shape == (6, 3, 2)
+    np.testing.assert_allclose(hm["xy"][0], hcore.q[0, :, 0, :2], rtol=0, atol=1e-12)
+    q0, _ = hcore.leader_state()
+    np.testing.assert_allclose(hm["slots"][0], q0[0, 0, :2] + hcore.shift[:, 0, :2], rtol=0, atol=1e-12)
     for bad in (0, 121):
         with pytest.raises(ValueError, match="steps must be in 1"):
             rollout(_Counter, kw, [5], steps=bad)

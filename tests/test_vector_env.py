@@ -15,7 +15,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 import ftform_env  # noqa: F401  (registers the ids)
 from ftform_env import hmas_formation_v0, wmr_formation_v0
-from ftform_env.envs.vector import HMASFormationVectorEnv, WMRFormationVectorEnv
+from ftform_env.hmas_formation_v0 import HMASFormationVectorEnv
+from ftform_env.wmr_formation_v0 import WMRFormationVectorEnv
 
 WMR = "ftform/WMRFormation-v0"
 HMAS = "ftform/HMASFormation-v0"

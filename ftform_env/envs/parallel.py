@@ -1,5 +1,6 @@
-"""PettingZoo ``ParallelEnv`` shared by both formation envs: the B = 1 view of a
-``TeamBatch``.  Dict conversion happens here only; the simulation stays batch-first."""
+"""PettingZoo ``ParallelEnv`` of every formation env: the B = 1 view of a ``TeamBatch``.
+Dict conversion happens here only; the simulation stays batch-first.  The env class of
+each robot model is generated from this one (:mod:`ftform_env.model_registry`)."""
 from __future__ import annotations
 
 import difflib
@@ -13,7 +14,7 @@ from pettingzoo import ParallelEnv
 
 from .._validation import check_seed, real_array
 from ..config import MAX_STATE
-from ..simulation import spawn_streams
+from ..simulation import TeamBatch, spawn_streams
 
 __all__ = ["FormationParallelEnv", "reset_options_dict"]
 
@@ -54,15 +55,14 @@ _TRAIL = 400  # rendered trail length in control steps
 
 
 class FormationParallelEnv(ParallelEnv):
-    """Base class; subclasses set ``config_cls``, ``batch_cls`` and ``metadata``."""
+    """Base class; the generated subclass of a model sets ``model`` and ``metadata``."""
 
-    config_cls: Any = None
-    batch_cls: Any = None
+    model: Any = None
     reset_options = ("initial_state", "disturbance_seed")
 
     def __init__(self, **options):
-        self.config = self.config_cls.from_options(**options)
-        self.core = self.batch_cls(self.config, batch=1)
+        self.config = self.model.config_cls.from_options(**options)
+        self.core = TeamBatch(self.model, self.config, batch=1)
         self.render_mode = self.config.render_mode
         n = self.core.n
         self.possible_agents = [f"follower_{i}" for i in range(n)]
@@ -253,6 +253,22 @@ class FormationParallelEnv(ParallelEnv):
             self._trail.append(self._render_points())
             if len(self._trail) > _TRAIL:
                 self._trail.pop(0)
+
+    def _render_points(self):
+        g = self.model.render_geometry(self.core)
+        return np.concatenate([np.asarray(g["positions"], dtype=np.float64), np.asarray(g["leader"], dtype=np.float64)[None]], axis=0)
+
+    def _frame(self):
+        from ..render import render_formation
+
+        c = self.core
+        g = self.model.render_geometry(c)
+        trail = np.asarray(self._trail)
+        return render_formation(
+            positions=g["positions"], headings=g["headings"], leader=g["leader"], leader_heading=g["leader_heading"],
+            slots=g["slots"], edges=c.topology.edges, pinned=c.topology.pinned,
+            trails=trail[:, :-1] if len(trail) > 1 else None, leader_trail=trail[:, -1] if len(trail) > 1 else None,
+        )
 
     def control_spec(self):
         """What a controller may know about the plant: the observation layout, dt, the input

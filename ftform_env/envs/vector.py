@@ -1,5 +1,5 @@
 """Native Gymnasium ``VectorEnv`` of the formation envs: B = ``num_envs`` teams of one
-batch core (``WMRBatch`` / ``HMASBatch``) stepped in lock-step, no Python loop over envs
+batch core (``TeamBatch``) stepped in lock-step, no Python loop over envs
 or agents in ``step``.
 
 Each sub-env is the joint single-agent view (``JointFormationEnv``, what
@@ -26,17 +26,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .._validation import check_seed, real_array
-from ..config import MAX_STATE, HMASConfig, WMRConfig
-from ..hmas import HMASBatch
-from ..simulation import spawn_streams
-from ..wmr import WMRBatch
+from ..config import MAX_STATE
+from ..simulation import TeamBatch, spawn_streams
 from .parallel import reset_options_dict
 
-__all__ = ["FormationVectorEnv", "WMRFormationVectorEnv", "HMASFormationVectorEnv"]
+__all__ = ["FormationVectorEnv"]
 
 
 class FormationVectorEnv(VectorEnv):
-    """Base class; subclasses set ``config_cls``, ``batch_cls`` and ``metadata``.
+    """Base class; the generated subclass of a model sets ``model`` and ``metadata``.
 
     ``FormationVectorEnv(num_envs, **config)``: ``config`` takes the same options as the
     single env (unknown ones are rejected).  ``render_mode`` must be None.
@@ -59,15 +57,14 @@ class FormationVectorEnv(VectorEnv):
     options warn once and are ignored.  Actions must be real numbers (float or int).
     """
 
-    config_cls: Any = None
-    batch_cls: Any = None
+    model: Any = None
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
     reset_options = ("reset_mask", "initial_state")
 
     def __init__(self, num_envs: int = 1, **config):
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or int(num_envs) < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.config = self.config_cls.from_options(**config)
+        self.config = self.model.config_cls.from_options(**config)
         if self.config.render_mode is not None:
             raise ValueError(
                 f"{type(self).__name__} does not render (render_mode={self.config.render_mode!r}); "
@@ -75,7 +72,7 @@ class FormationVectorEnv(VectorEnv):
             )
         self.render_mode = None
         self.num_envs = int(num_envs)
-        self.core = self.batch_cls(self.config, batch=self.num_envs)
+        self.core = TeamBatch(self.model, self.config, batch=self.num_envs)
         c = self.core
         self.n_agents = c.n
         self._act_shape = (c.n, c.action_dim)
@@ -196,18 +193,3 @@ class FormationVectorEnv(VectorEnv):
         """Global states of all sub-envs, ``(num_envs, S)`` float32 (as ``ParallelEnv.state``)."""
         return self.core.state().astype(np.float32)
 
-
-class WMRFormationVectorEnv(FormationVectorEnv):
-    """``num_envs`` disturbed WMR teams (``ftform/WMRFormation-v0``); see ``WMRFormationEnv``."""
-
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": [], "name": "wmr_formation_v0"}
-    config_cls = WMRConfig
-    batch_cls = WMRBatch
-
-
-class HMASFormationVectorEnv(FormationVectorEnv):
-    """``num_envs`` high-order integrator teams (``ftform/HMASFormation-v0``); see ``HMASFormationEnv``."""
-
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": [], "name": "hmas_formation_v0"}
-    config_cls = HMASConfig
-    batch_cls = HMASBatch

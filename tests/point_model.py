@@ -1,0 +1,207 @@
+"""A test-only robot model: single-integrator point robots behind a leader on a circle.
+
+It is the worked example of ``docs/extending.md``: one module holding the model and its
+configuration, and one registration line at the bottom.  It has no compiled kernels, so
+its teams run the NumPy step on every backend.
+
+Follower i: ṗ_i = u_i + d_i in the plane (u_i in m/s).  Leader: p0(t) = r·(cos ωt, sin ωt).
+Slot: p0 + δ_i.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Union
+
+import numpy as np
+
+from ftform_env._validation import positive
+from ftform_env.config import LIMITS, TeamConfig
+from ftform_env.disturbances import Disturbance, make_disturbance
+from ftform_env.dynamics import rk4
+from ftform_env.model_registry import register_model
+from ftform_env.robot_model import RobotModel
+
+ENV_DOC = r"""
+## Description
+
+N single-integrator point robots (ṗ_i = u_i + d_i) track a leader moving on a circle of
+radius ``radius`` at angular rate ``omega``, in formation, over a directed graph.
+
+## Action space
+
+``Box(-1, 1, (2 + message_dim,), float32)``: the velocity scaled by ``max_speed`` [m/s],
+then a message to out-neighbours.
+
+## Observation space
+
+| Slice      | Component                                          |
+|------------|----------------------------------------------------|
+| own        | measured p_i − δ_i − p0 (held leader position) [m] |
+| leader_velocity | ṗ0 as last received [m/s]                     |
+| pinned     | b_i                                                |
+| leader_age | age of the held leader message [steps]             |
+| neighbor k | in-neighbour j's own block, its message, a_ij, age |
+
+## Rewards
+
+r_i = −(w_position·‖p_i − δ_i − p0‖ + w_effort·‖a_i‖²).
+
+## Starting state
+
+p_i = p0(0) + δ_i + U(±init_spread) per axis.
+
+## Episode end
+
+Truncation after ``max_cycles``; termination if a position error exceeds
+``divergence_radius``.
+
+## Arguments
+
+``radius``, ``omega``, ``max_speed``, ``init_spread``, ``disturbance``, ``w_position``,
+``w_effort``, ``divergence_radius`` and the common options of ``TeamConfig``.
+"""
+
+
+@dataclass
+class PointConfig(TeamConfig):
+    """Options of the point-robot env."""
+
+    model_name = "point"
+
+    radius: float = 1.0
+    omega: float = 0.2
+    max_speed: float = 2.0
+    init_spread: float = 0.3
+    disturbance: Union[str, Disturbance] = "multisine"
+    w_position: float = 1.0
+    w_effort: float = 0.01
+    divergence_radius: float = 10.0
+
+    def __post_init__(self):
+        self._validate_common(2)
+        self.disturbance = make_disturbance(self.disturbance, default_amplitude=0.1)
+        for f in ("radius", "max_speed", "divergence_radius"):
+            setattr(self, f, positive(f, getattr(self, f), maximum=LIMITS["divergence_radius"]))
+        for f in ("omega", "init_spread", "w_position", "w_effort"):
+            setattr(self, f, positive(f, getattr(self, f), allow_zero=True, maximum=LIMITS["w_position"]))
+
+
+class PointModel(RobotModel):
+    """Single-integrator point robots (test-only)."""
+
+    name = "point"
+    title = "Point"
+    config_cls = PointConfig
+    summary = "single-integrator point robots tracking a leader on a circle (test-only model)"
+    realistic_summary = "the point team with scenario='qbot_realistic' (test-only model)"
+    env_doc = ENV_DOC
+    core_methods = ("leader_position", "formation_error")
+
+    def input_dim(self, config):
+        return 2
+
+    def setup(self, core):
+        c = core.config
+        core.reference = None
+        core.disturbance = c.disturbance
+        core.offsets = np.asarray(c.offsets, dtype=np.float64)
+        layout, pos = {}, 0
+        for name, size in (("own", 2), ("leader_velocity", 2), ("pinned", 1), ("leader_age", 1)):
+            layout[name] = slice(pos, pos + size)
+            pos += size
+        per = 2 + core.message_dim + 2
+        layout["neighbors"] = slice(pos, pos + core.K * per)
+        layout["neighbor_size"] = per
+        layout["size"] = pos + core.K * per
+        core.layout, core.obs_dim = layout, layout["size"]
+        core.p = np.zeros((core.batch, core.n, 2))
+        core.packet_dim = 2 + core.message_dim
+        core.leader_packet_dim = 4
+        core.measured_components = 2
+        core.own_dim = 2
+        core.dist_channels = 2
+
+    def input_scale(self, core):
+        return np.full(2, core.config.max_speed)
+
+    def realistic_plant(self, config, qbot):
+        from ftform_env.conditions import ActuatorConfig, SensingConfig
+
+        return dict(actuators=ActuatorConfig(lag=qbot["lag"], saturation=config.max_speed),
+                    sensing=SensingConfig(noise_std=0.005, bias_std=0.0))
+
+    def leader_position(self, core, t=None):
+        """p0 (B, 2) and ṗ0 (B, 2) at ``t`` (default: now)."""
+        c = core.config
+        t = core.t if t is None else t
+        a = c.omega * t
+        p0 = c.radius * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        v0 = c.radius * c.omega * np.stack([-np.sin(a), np.cos(a)], axis=-1)
+        return p0, v0
+
+    def initial_state(self, core, rng):
+        p0, _ = self.leader_position(core, np.zeros(1))
+        return p0[0] + core.offsets + rng.uniform(-1, 1, size=(core.n, 2)) * core.config.init_spread
+
+    def reset(self, core, ids, streams, initial_states):
+        for j, (b, st) in enumerate(zip(ids, streams)):
+            s = self.initial_state(core, st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
+            core.p[b] = s
+            core.draw_disturbance(b, st.disturbance, 2)
+
+    def integrate(self, core, u):
+        h = core.config.dt / core.config.substeps
+        (p,) = rk4(lambda t, y: (u + core.disturbance_at(t),), core.t, (core.p,), h, core.config.substeps)
+        p0, _ = self.leader_position(core, core.t + core.config.dt)
+        err = p - core.offsets - p0[:, None]
+        bad = ~np.isfinite(p).all(axis=(1, 2))
+        bad |= (np.einsum("bnk,bnk->bn", err, err) > core.config.divergence_radius**2).any(axis=1)
+        core.p[~bad] = p[~bad]
+        return bad
+
+    def formation_error(self, core):
+        """p_i − δ_i − p0, (B, N, 2)."""
+        p0, _ = self.leader_position(core)
+        return core.p - core.offsets - p0[:, None]
+
+    def cost(self, core, u_norm):
+        c = core.config
+        e = self.formation_error(core)
+        return c.w_position * np.linalg.norm(e, axis=-1) + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
+
+    def leader_packet(self, core):
+        p0, v0 = self.leader_position(core)
+        return np.concatenate([p0, v0], axis=-1)[:, None, :]
+
+    def own_block(self, core, leader_received):
+        return core.measure(core.p) - core.offsets - leader_received[..., :2]
+
+    def observe(self, core):
+        _, _, _, pin = core.current_graph()
+        nb = core.neighbor_slots().reshape(core.batch, core.n, -1)
+        return np.concatenate([core._own, core.leader_received[..., 2:4], pin[..., None], core.leader_channel.age[..., None], nb], axis=-1)
+
+    def infos(self, core, diverged, rewards):
+        b, n = core.batch, core.n
+        e = self.formation_error(core)
+        return {
+            "tracking_error": e,
+            "formation_error": e.copy(),
+            "disturbance": core.disturbance_at(core.t),
+            "commanded_input": core.commanded.copy(),
+            "applied_input": core.applied.copy(),
+            "diverged": np.broadcast_to(diverged[:, None], (b, n)).astype(np.float64),
+            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, n)).copy(),
+        }
+
+    def state(self, core):
+        p0, v0 = self.leader_position(core)
+        return np.concatenate([core.p.reshape(core.batch, -1), p0, v0, core.t[:, None]], axis=1)
+
+    def render_geometry(self, core, team=0):
+        p0, _ = self.leader_position(core)
+        return dict(positions=core.p[team], headings=None, leader=p0[team], leader_heading=None,
+                    slots=p0[team][None] + core.offsets)
+
+
+point_formation_v0 = register_model(PointModel())
