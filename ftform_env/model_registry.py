@@ -137,7 +137,7 @@ def _make_module(model: RobotModel) -> types.ModuleType:
     raw_env.__doc__ = "AEC version (PettingZoo convention) via ``parallel_to_aec``."
     gym_env.__doc__ = f"Joint single-agent Gymnasium view (registered as ``ftform/{model.title}Formation-v0``)."
     vector_env.__doc__ = ("Native Gymnasium ``VectorEnv`` of ``num_envs`` sub-envs, each the joint view of "
-                          f"``gym_env(**config)``, on one batch core (``vector_entry_point`` of the id).")
+                          "``gym_env(**config)``, on one batch core (``vector_entry_point`` of the id).")
     module = types.ModuleType(modname, f"``{short}``: {model.summary} (see ``{env_name}``).")
     for fn in (parallel_env, raw_env, gym_env, vector_env):
         fn.__module__ = modname
