@@ -14,7 +14,7 @@ the reference's own functions):
   surface-integral updates, the action rows.
 
 The arithmetic is the reference's, in the same order; sin/cos are the fdlibm polynomials
-of ``ftform_env.kernels_numba`` (within 1 ulp of libm).  ``tests/test_policy_speed_paths.py``
+of ``ftform_env.kernels_numba`` (within 1 ulp of libm).  ``tests/baselines/test_policy_speed_paths.py``
 checks both paths agree to 1e-12 over closed-loop rollouts.
 
 Imported lazily (by the policy, on its first act with the numba backend), so

@@ -510,7 +510,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     # ``backend`` is "numba" (one compiled call per act, baselines/_kernels_numba.py) or
     # "numpy" (the reference array code above); it follows ftform_env.kernels
     # (FTFORM_BACKEND, set_backend, use) when the policy is built and may be set later.
-    # Both give the same results (tests/test_policy_speed_paths.py: 1e-12).
+    # Both give the same results (tests/baselines/test_policy_speed_paths.py: 1e-12).
     backend: str = "numpy"
 
     def _fast_setup(self):

@@ -17,7 +17,7 @@ Follower i's slot is the leader translated by a constant world-frame offset
 delta_i: p_i* = p0 + delta_i with heading theta0 -- itself a feasible unicycle
 trajectory with the leader's omega0, v0.
 
-Conventions and corrections (each proven in ``tests/test_derivation_wmr.py``;
+Conventions and corrections (each proven in ``tests/baselines/test_derivation_wmr.py``;
 the derivation is in ``docs/derivation.md (section C)``)
 ------------------------------------------------------------------------------
 * Errors, CORRECTED (16)-(17): Kanayama, reference-minus-follower,

@@ -313,7 +313,7 @@ def _task_specs():
 
 
 #: Measured anchors (cost_zero, cost_reference) per suite version and task; reproduced
-#: by scripts/benchmark_references.sh and, for v0-smoke, by tests/test_benchmark_suite.py.
+#: by scripts/benchmark_references.sh and, for v0-smoke, by tests/ftform_env/test_benchmark_suite.py.
 _ANCHORS = {
     "v0": {
         "wmr3-paper-ideal": (21.459992240918144, 0.6285034455870141),

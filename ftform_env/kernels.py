@@ -4,7 +4,7 @@ The NumPy code in :mod:`ftform_env.simulation`, :mod:`ftform_env.wmr` and
 :mod:`ftform_env.hmas` is the reference path; :mod:`ftform_env.kernels_numba` holds the
 compiled kernels (``numba.njit(cache=True, nogil=True)``) that compute the same step in one
 call per step for a whole batch, and gives the same rollouts to ~1e-15
-(``tests/test_kernels.py`` checks 1e-12).
+(``tests/ftform_env/test_kernels.py`` checks 1e-12).
 
 Which path a core uses is decided when it is built (``core.backend``):
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The reference scores of docs/benchmark.md: the scripted baselines (and any checkpoints
-# given) scored on ftform-bench v0 and on v0-smoke (the data tests/test_benchmark_suite.py
+# given) scored on ftform-bench v0 and on v0-smoke (the data tests/ftform_env/test_benchmark_suite.py
 # re-scores), after checking that the suite's anchors still reproduce bit for bit.
 #   bash scripts/benchmark_references.sh [CHECKPOINT_DIR ...]
 # Output: docs/results/benchmark/<suite>/<name>/{benchmark.json,benchmark.md,scores.png};

@@ -25,14 +25,14 @@ mkdir -p "$WORK"
 
 # module key | file to mutate | mutant-name filter (empty: all of the file) | test files
 MODULES=(
-  "metrics|agents/metrics.py||tests/test_metrics_extra.py tests/test_reference_metrics.py tests/test_agents_adapter.py"
-  "residual|agents/residual.py||tests/test_agents_residual.py tests/test_agents_adapter.py tests/test_residual_baseline_params.py"
-  "vec_adapter|agents/vec_adapter.py||tests/test_vec_adapter_behaviour.py tests/test_adapter_overflow.py tests/test_divergence_penalty.py tests/test_agents_adapter.py tests/test_agents_residual.py tests/test_residual_baseline_params.py"
-  "conditions|ftform_env/conditions.py||tests/test_conditions.py tests/test_stream_independence.py"
-  "channels|ftform_env/channels.py||tests/test_channels_behaviour.py tests/test_conditions.py tests/test_locality_exhaustive.py tests/test_stream_independence.py tests/test_envs_behaviour.py"
-  "reward_wmr|ftform_env/wmr.py|ftform_env.wmr.xǁWMRBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
-  "reward_hmas|ftform_env/hmas.py|ftform_env.hmas.xǁHMASBatchǁ_cost__mutmut_*|tests/test_reference_reward.py"
-  "fixed_time|baselines/fixed_time.py||tests/test_fixed_time.py tests/test_fixed_time_formulas.py"
+  "metrics|agents/metrics.py||tests/agents/test_metrics_extra.py tests/agents/test_reference_metrics.py tests/agents/test_agents_adapter.py"
+  "residual|agents/residual.py||tests/agents/test_agents_residual.py tests/agents/test_agents_adapter.py tests/agents/test_residual_baseline_params.py"
+  "vec_adapter|agents/vec_adapter.py||tests/agents/test_vec_adapter_behaviour.py tests/agents/test_adapter_overflow.py tests/agents/test_divergence_penalty.py tests/agents/test_agents_adapter.py tests/agents/test_agents_residual.py tests/agents/test_residual_baseline_params.py"
+  "conditions|ftform_env/conditions.py||tests/ftform_env/test_conditions.py tests/ftform_env/test_stream_independence.py"
+  "channels|ftform_env/channels.py||tests/ftform_env/test_channels_behaviour.py tests/ftform_env/test_conditions.py tests/ftform_env/test_locality_exhaustive.py tests/ftform_env/test_stream_independence.py tests/ftform_env/test_envs_behaviour.py"
+  "reward_wmr|ftform_env/wmr.py|ftform_env.wmr.xǁWMRModelǁcost__mutmut_*|tests/ftform_env/test_reference_reward.py"
+  "reward_hmas|ftform_env/hmas.py|ftform_env.hmas.xǁHMASModelǁcost__mutmut_*|tests/ftform_env/test_reference_reward.py"
+  "fixed_time|baselines/fixed_time.py||tests/baselines/test_fixed_time.py tests/baselines/test_fixed_time_formulas.py"
 )
 
 want=("$@")

@@ -345,7 +345,7 @@ def test_env_variable_and_lazy_numba_import():
     code = ("import sys, ftform_env; assert 'numba' not in sys.modules; "
             "from ftform_env import wmr_formation_v0; e = wmr_formation_v0.parallel_env(); "
             "print(e.core.backend, 'numba' in sys.modules)")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     for value, want in (("numpy", "numpy False"), ("numba", "numba True")):
         env = dict(os.environ, FTFORM_BACKEND=value, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, timeout=120)
@@ -378,7 +378,7 @@ def test_missing_numba_falls_back_to_numpy():
             "e = wmr_formation_v0.parallel_env(); e.reset(seed=0)\n"
             "e.step({a: np.zeros(2) for a in e.agents})\n"
             "print(e.core.backend, kernels.available())")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.pop("FTFORM_BACKEND", None)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, timeout=120)

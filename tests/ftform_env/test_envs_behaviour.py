@@ -103,7 +103,7 @@ def test_unpinned_hmas_follower_does_not_see_leader():
     assert np.all(obs["follower_2"][lay["leader"]] == 0) and np.all(obs["follower_2"][lay["leader_input"]] == 0)
 
 
-# Integration accuracy against independent references: tests/test_reference_dynamics.py.
+# Integration accuracy against independent references: tests/ftform_env/test_reference_dynamics.py.
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -17,7 +17,7 @@ from agents.cli import main  # noqa: E402
 from baselines.io import OutputExistsError  # noqa: E402
 from ftform_env.benchmarks import suite  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REFS = ROOT / "docs" / "results" / "benchmark"
 SCRIPTED = ("zero", "fixed_time", "fixed_time:tuned", "linear", "linear:tuned")
 ONE = ["--tasks", "wmr3-paper-ideal"]

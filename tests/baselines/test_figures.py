@@ -12,7 +12,7 @@ PIL_Image = pytest.importorskip("PIL.Image")
 from baselines import figures  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def synthetic_rollout(T=50, N=3, dt=0.02, seed=0):

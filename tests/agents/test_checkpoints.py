@@ -25,7 +25,7 @@ from agents.loading import (FORMAT, LEGACY_FORMAT, MANIFEST, WEIGHTS, Checkpoint
                             read_metadata, save_agent)
 
 torch.set_num_threads(1)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 AGENTS = ROOT / "docs" / "results" / "agents"
 ENV = dict(DEFAULT_ENV, max_cycles=60)
 

@@ -1,4 +1,4 @@
-"""The test-only point-robot model (tests/point_model.py): a model added as one module
+"""The test-only point-robot model (tests/ftform_env/point_model.py): a model added as one module
 plus one registration line gets its env ids, module, env classes and vector env, and
 runs on the default backend."""
 import warnings
@@ -13,7 +13,7 @@ from ftform_env import simulation
 from ftform_env.model_registry import get_model, model_names, register_model
 from ftform_env.robot_model import RobotModel
 from ftform_env.simulation import TeamBatch
-from tests.point_model import PointConfig, PointModel, point_formation_v0
+from tests.ftform_env.point_model import PointConfig, PointModel, point_formation_v0
 
 IDS = ("ftform/PointFormation-v0", "ftform/PointFormationRealistic-v0")
 

@@ -20,7 +20,7 @@ from baselines.presets import (LAWS, UnknownPresetError, load_preset, resolve_wm
                                wmr_params_from_dict, wmr_params_to_dict)
 from ftform_env.simulation import spawn_streams  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _core(scenario="ideal", B=2, **kw):

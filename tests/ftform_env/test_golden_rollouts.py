@@ -2,7 +2,7 @@
 recorded golden rollouts (tests/golden_rollouts.py), on both compute backends.
 
 The file was written by the numba backend; the two backends agree to round-off
-(tests/test_kernels.py), so both are held to 1e-12 here: any change of behaviour moves
+(tests/ftform_env/test_kernels.py), so both are held to 1e-12 here: any change of behaviour moves
 numbers by far more."""
 import json
 

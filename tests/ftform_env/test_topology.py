@@ -18,7 +18,7 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from ftform_env.topology import Topology, unreachable_followers
 
-TOPOLOGY_FILE = Path(__file__).resolve().parents[1] / "ftform_env" / "topology.py"
+TOPOLOGY_FILE = Path(__file__).resolve().parents[2] / "ftform_env" / "topology.py"
 
 
 def reachable_by_powers(A: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ import pytest
 
 from agents.cli import build_parser, main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # (argv, the text that must name what was wrong)
 BAD_VALUES = [

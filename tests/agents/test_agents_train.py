@@ -1,6 +1,6 @@
 """Smoke training (PPO, SAC, pure RL) through the CLI, checkpoints and config, save →
 load → identical actions, env mismatches, and a comparison smoke (the checkpoint format
-itself: tests/test_checkpoints.py)."""
+itself: tests/agents/test_checkpoints.py)."""
 from __future__ import annotations
 
 import json

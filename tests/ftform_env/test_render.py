@@ -292,7 +292,7 @@ def test_human_window_shows_the_rgb_array_frame(monkeypatch):
 
 
 def test_bench_render_runs(capsys):
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_render.py"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_render.py"
     spec = importlib.util.spec_from_file_location("_bench_render", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -8,7 +8,7 @@ import pytest
 
 from agents import cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BLOCK = "import sys\nfor m in ('torch', 'stable_baselines3', 'tensorboard', 'safetensors'): sys.modules[m] = None\n"
 
 
