@@ -19,7 +19,7 @@ from .kernels import CompiledStep
 from .robot_model import RobotModel
 from .simulation import TeamBatch
 
-__all__ = ["HMAS", "HMASModel", "HMASBatch", "hmas_observation_layout"]
+__all__ = ["HMAS", "HMASModel", "HMASBatch", "GeneratedHMASModel", "hmas_agent_rhs", "hmas_observation_layout"]
 
 
 #: the env class docstring (Gymnasium-style), given to the generated env class
@@ -186,6 +186,10 @@ class HMASModel(RobotModel):
 
         h = core.config.dt / core.config.substeps
         (q,) = rk4(rhs, core.t, (core.q,), h, core.config.substeps)
+        return self._keep_finite(core, q)
+
+    def _keep_finite(self, core, q):
+        """Divergence check of the new state ``q``; a diverged team keeps its last state."""
         q0, _ = self.leader_state(core, core.t + core.config.dt)
         err = (q - core.shift)[:, :, 0, :] - q0[:, None, 0, :]
         bad = ~np.isfinite(q).all(axis=(1, 2, 3))
@@ -294,6 +298,33 @@ class HMASModel(RobotModel):
         md = core.m * core.dim
         core._krpar[:, :md] = q0.reshape(core.batch, md)
         core._krpar[:, md:] = u0
+
+
+def hmas_agent_rhs(x, u, d, out):
+    """Eq (1) for one agent's flattened state x = q (m·dim,): q̇_k = q_{k+1}, q̇_m = u + d
+    (or, component-major, for every agent at once)."""
+    dim = u.shape[0]
+    S = x.shape[0]
+    for k in range(S - dim):
+        out[k] = x[k + dim]
+    for a in range(dim):
+        out[S - dim + a] = u[a] + d[a]
+
+
+class GeneratedHMASModel(HMASModel):
+    """The HMAS with the integrator generated from :func:`hmas_agent_rhs`
+    (:mod:`ftform_env.kernel_factory`) and the rest of the step in NumPy, instead of the
+    hand-written step kernel: the measured comparison of the two
+    (``benchmarks/bench_kernel_factory.py``).  Not registered; build cores with
+    ``TeamBatch(GeneratedHMASModel(), HMASConfig(...), batch)``."""
+
+    compiled = None
+    agent_rhs = staticmethod(hmas_agent_rhs)
+
+    def integrate(self, core, u):
+        B, N = core.batch, core.n
+        q = core.integrate_agents(core.q.reshape(B, N, -1), u, self.agent_rhs).reshape(core.q.shape)
+        return self._keep_finite(core, q)
 
 
 #: the registered HMAS model

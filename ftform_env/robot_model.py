@@ -48,11 +48,17 @@ class RobotModel:
         Whether ``actuators.max_wheel_speed`` applies.
     core_methods : tuple of str
         Model methods that are also reachable on the core.
+    agent_rhs : callable or None
+        ``agent_rhs(x, u, d, out)``: ẋ of one agent, written with component indexing
+        (``x[k]``) and NumPy functions, so that numba compiles it for one agent and NumPy
+        runs it on component-major arrays of all agents.  A model that integrates with
+        ``core.integrate_agents(x, u, self.agent_rhs)`` gets a compiled integrator on the
+        numba backend (:mod:`ftform_env.kernel_factory`) with the rest of its step in NumPy.
     compiled : :class:`ftform_env.kernels.CompiledStep` or None
-        The compiled kernels of the step; a model with ``compiled = None`` runs the NumPy
-        step on every backend (after a one-time notice).  A model with kernels also
-        overrides ``kernel_params``, ``info_widths``, ``generic_reference_width`` and
-        ``fill_generic_reference``.
+        Hand-written kernels of the whole step.  A model with neither ``compiled`` nor
+        ``agent_rhs`` runs the NumPy step on every backend (after a one-time notice).  A
+        model with kernels also overrides ``kernel_params``, ``info_widths``,
+        ``generic_reference_width`` and ``fill_generic_reference``.
     """
 
     name: str = ""
@@ -63,6 +69,7 @@ class RobotModel:
     env_doc: str = ""
     wheeled: bool = False
     core_methods: Tuple[str, ...] = ()
+    agent_rhs: Any = None
     compiled: Any = None
 
     # ------------------------------------------------------------------ sizes and state

@@ -18,6 +18,7 @@ from . import threads as _threads
 from ._validation import check_seed, real_array
 from .channels import LinkChannel
 from .counter_rng import normal
+from .dynamics import rk4
 
 __all__ = ["TeamBatch", "Streams", "spawn_streams"]
 
@@ -197,6 +198,38 @@ class TeamBatch:
         d = self.disturbance.evaluate(self._dist, t)
         scale = self.config.mismatch.disturbance_scale
         return d if scale == 1.0 else d * scale
+
+    def disturbance_stages(self) -> np.ndarray:
+        """The disturbance at the distinct RK4 stage times of the coming step,
+        (2·substeps + 1, B, N, channels)."""
+        return np.stack([self.disturbance_at(t) for t in self._stage_times()])
+
+    def integrate_agents(self, x: np.ndarray, u: np.ndarray, agent_rhs) -> np.ndarray:
+        """Every agent's state ``x`` (B, N, S) after one control period of
+        ẋ = ``agent_rhs``(x, u, d(t)) with ``u`` (B, N, I) held, by ``substeps`` RK4 steps.
+
+        On the numba backend the integrator generated from ``agent_rhs`` runs
+        (:mod:`ftform_env.kernel_factory`); on the NumPy backend the same function runs on
+        component-major arrays (row k holds component k of every agent) inside
+        ``dynamics.rk4``.  Both give the same result to rounding."""
+        c = self.config
+        h = c.dt / c.substeps
+        if self._backend == "numba":
+            from .kernel_factory import compiled_rk4
+
+            out = np.empty_like(x)
+            compiled_rk4(agent_rhs)(x, u, self.disturbance_stages(), h, c.substeps, out)
+            return out
+        B, N, S = x.shape
+        uT = u.reshape(B * N, -1).T
+
+        def f(t, y):
+            out = np.empty((S, B * N))
+            agent_rhs(y[0].reshape(B * N, S).T, uT, self.disturbance_at(t).reshape(B * N, -1).T, out)
+            return (out.T.reshape(B, N, S),)
+
+        (x1,) = rk4(f, self.t, (x,), h, c.substeps)
+        return x1
 
     def neighbor_slots(self) -> np.ndarray:
         """(B, N, K, P + 2): in-neighbour packets [block, message], a_ij, age; zero in
@@ -418,8 +451,11 @@ class TeamBatch:
         self._kobs_valid = False
         self._kmod = _kernels.load() if self._backend == "numba" else None
         if self._kmod is not None and self.model.compiled is None:
-            _notice_numpy(self.model)
             self._kmod = None
+            self._kthreads = 1
+            if self.model.agent_rhs is not None:
+                return  # "numba": the generated integrator runs, the rest of the step in NumPy
+            _notice_numpy(self.model)
         if self._kmod is None:
             self._backend = "numpy"
             self._kthreads = 1

@@ -30,6 +30,8 @@ EXPECTED = {
     "bench_large_team": (["core WMRBatch.step N=3 B=1", "core WMRBatch.step N=64 B=1", "core WMRBatch.step N=3 B=2",
                           "core WMRBatch.step N=64 B=2", "core WMRBatch.step N=3 B=21", "PettingZoo parallel_env N=3",
                           "PettingZoo parallel_env N=64"], []),
+    "bench_kernel_factory": ([f"HMAS B=4: {k}" for k in ("hand-written step kernel", "generated integrator + NumPy step",
+                                                        "NumPy reference")], []),
     "bench_memory_import": (["import ftform_env (fresh process)", "import gymnasium, pettingzoo (fresh process)",
                              "first parallel_env() + reset + step in a fresh process (after import)",
                              "peak RSS, WMRBatch B=256 N=3, reset + 10 steps", "peak RSS, VectorEnv B=256 N=3, reset + 10 steps"], []),

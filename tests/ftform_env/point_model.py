@@ -1,8 +1,9 @@
 """A test-only robot model: single-integrator point robots behind a leader on a circle.
 
 It is the worked example of ``docs/extending.md``: one module holding the model and its
-configuration, and one registration line at the bottom.  It has no compiled kernels, so
-its teams run the NumPy step on every backend.
+configuration, and one registration line at the bottom.  ``PointModel`` has no compiled
+kernels, so its teams run the NumPy step on every backend; ``FastPointModel`` adds a
+per-agent right-hand side, which gives it a generated compiled integrator.
 
 Follower i: ṗ_i = u_i + d_i in the plane (u_i in m/s).  Leader: p0(t) = r·(cos ωt, sin ωt).
 Slot: p0 + δ_i.
@@ -152,6 +153,9 @@ class PointModel(RobotModel):
     def integrate(self, core, u):
         h = core.config.dt / core.config.substeps
         (p,) = rk4(lambda t, y: (u + core.disturbance_at(t),), core.t, (core.p,), h, core.config.substeps)
+        return self._keep_finite(core, p)
+
+    def _keep_finite(self, core, p):
         p0, _ = self.leader_position(core, core.t + core.config.dt)
         err = p - core.offsets - p0[:, None]
         bad = ~np.isfinite(p).all(axis=(1, 2))
@@ -204,4 +208,32 @@ class PointModel(RobotModel):
                     slots=p0[team][None] + core.offsets)
 
 
+def point_rhs(x, u, d, out):
+    """ṗ = u + d for one agent (or, component-major, for all)."""
+    out[0] = u[0] + d[0]
+    out[1] = u[1] + d[1]
+
+
+@dataclass
+class FastPointConfig(PointConfig):
+    """Options of the point-robot env with the generated integrator."""
+
+    model_name = "fast_point"
+
+
+class FastPointModel(PointModel):
+    """The point robots with ``agent_rhs``: their integration is compiled."""
+
+    name = "fast_point"
+    title = "FastPoint"
+    config_cls = FastPointConfig
+    realistic_summary = None
+    agent_rhs = staticmethod(point_rhs)
+
+    def integrate(self, core, u):
+        p = core.integrate_agents(core.p, u, self.agent_rhs)
+        return self._keep_finite(core, p)
+
+
 point_formation_v0 = register_model(PointModel())
+fast_point_formation_v0 = register_model(FastPointModel())

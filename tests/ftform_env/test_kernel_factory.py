@@ -1,0 +1,73 @@
+"""The integrator generated from a model's per-agent right-hand side
+(ftform_env.kernel_factory): equal to the NumPy RK4, on both backends, for the point
+robots and for the HMAS chain against its hand-written kernel."""
+import warnings
+
+import numpy as np
+import pytest
+
+from ftform_env import kernels, simulation
+from ftform_env.config import HMASConfig
+from ftform_env.hmas import HMAS, GeneratedHMASModel
+from ftform_env.kernel_factory import compiled_rk4
+from ftform_env.model_registry import get_model
+from ftform_env.simulation import TeamBatch, spawn_streams
+from tests.ftform_env.point_model import FastPointConfig, PointConfig, point_rhs
+
+pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+
+
+def _rollout(model, config, backend, B=4, steps=60, seed=3):
+    with kernels.use(backend):
+        core = TeamBatch(model, config, batch=B)
+    core.reset(None, [spawn_streams(seed + b) for b in range(B)])
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, size=(B, core.n, core.action_dim))
+        obs, rew, term, trunc, info = core.step(a)
+        out.append(np.concatenate([obs.reshape(B, -1).astype(np.float64), rew, info["applied_input"].reshape(B, -1)], axis=1))
+    return core, np.array(out)
+
+
+@pytest.mark.parametrize("scenario", ["ideal", "qbot_realistic"])
+def test_point_integrator_matches_numpy_on_both_backends(scenario, monkeypatch):
+    monkeypatch.setattr(simulation, "_noticed", set())
+    kw = dict(scenario=scenario, n_followers=4, topology="ring", max_cycles=100)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fast, compiled = _rollout(get_model("fast_point"), FastPointConfig(**kw), "numba")
+    assert fast.backend == "numba" and not [w for w in caught if "no compiled kernels" in str(w.message)]
+    _, numpy_same_fn = _rollout(get_model("fast_point"), FastPointConfig(**kw), "numpy")
+    _, reference = _rollout(get_model("point"), PointConfig(**kw), "numpy")
+    np.testing.assert_allclose(compiled, reference, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(numpy_same_fn, reference, rtol=1e-12, atol=1e-12)
+    assert np.abs(np.diff(reference, axis=0)).max() > 1e-3  # the rollout moves
+
+
+@pytest.mark.parametrize("order, scenario", [(2, "ideal"), (3, "qbot_realistic")])
+def test_hmas_generated_integrator_matches_the_hand_written_kernel(order, scenario):
+    cfg = HMASConfig.from_options(order=order, scenario=scenario, max_cycles=100)
+    _, generated = _rollout(GeneratedHMASModel(), cfg, "numba")
+    _, hand = _rollout(HMAS, cfg, "numba")
+    _, reference = _rollout(HMAS, cfg, "numpy")
+    np.testing.assert_allclose(generated, reference, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(hand, reference, rtol=1e-12, atol=1e-12)
+
+
+def test_one_kernel_per_function_and_substeps_honoured():
+    assert compiled_rk4(point_rhs) is compiled_rk4(point_rhs)
+    x = np.zeros((2, 3, 2))
+    u = np.ones((2, 3, 2))
+    for substeps in (1, 3):
+        dst = np.zeros((2 * substeps + 1, 2, 3, 2))
+        out = np.empty_like(x)
+        compiled_rk4(point_rhs)(x, u, dst, 0.1, substeps, out)
+        np.testing.assert_allclose(out, 0.1 * substeps, rtol=1e-14)
+    # a time-varying disturbance enters at the stage times: d(t) = t, t in [0, 0.2]
+    h, substeps = 0.1, 2
+    times = np.array([0.0, 0.05, 0.1, 0.15, 0.2])
+    dst = np.broadcast_to(times[:, None, None, None], (5, 2, 3, 2)).copy()
+    out = np.empty_like(x)
+    compiled_rk4(point_rhs)(x, np.zeros_like(u), dst, h, substeps, out)
+    np.testing.assert_allclose(out, 0.5 * 0.2**2, rtol=1e-12)  # ∫ t dt, exact for RK4
