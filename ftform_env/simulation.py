@@ -375,14 +375,13 @@ class TeamBatch:
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        for k in ("_kmod", "_kstep", "_kstep_teams", "_kobserve", "_kargs", "_kargs_w", "_kcall"):
+        for k in ("_kmod", "_kstep", "_kstep_teams", "_kobserve", "_kargs", "_kargs_w"):
             d.pop(k, None)
         return d
 
     def __setstate__(self, d):
         self.__dict__.update(d)
         self._kargs = None
-        self._kcall = None
         self._kmod = _kernels.load() if self._backend == "numba" else None
         if self._kmod is None:
             if self._backend == "numba":  # unpickled where numba is missing
@@ -484,7 +483,6 @@ class TeamBatch:
         self._kshapes = ((B, N, w[0]), (B, N, w[1]), (B, N, w[2]), (B, N, self.input_dim), (B, N), B)
         self._kstate_attr = self.model.compiled.state[0]
         self._kt_pos = len(self.model.compiled.state)
-        self._kcall = None
 
     def _setup_threads(self) -> None:
         """Thread count and per-thread scratch vectors of the compiled step."""
@@ -630,7 +628,6 @@ class TeamBatch:
             self.model.fill_generic_reference(self, times, t_new)
 
     def _kernel_args(self):
-        self._kcall = None  # re-bound after the next dispatcher call
         lag = self.lagged if self.lagged is not None else self._kdummy
         gains = self.gains if self.gains is not None else self._kdummy
         self._kargs = tuple(getattr(self, k) for k in self.model.compiled.state) + (
@@ -668,14 +665,8 @@ class TeamBatch:
                 return None
             _threads.run_groups(self._kstep_teams, self._kbounds, [(a,) + w for w in self._kargs_w],
                                 (obs, rew, term, trunc, te, fe, d, cmd, app, div, team))
-        else:
-            call = self._kcall
-            if call is None or not a.flags.writeable:
-                call = self._kstep
-            if call(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
-                return None
-            if self._kcall is None:
-                self._bind_entry_point(a, args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team)
+        elif self._kstep(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
+            return None
         self.last_action = a
         if self._fast_obs:
             self._comm_stale = True
@@ -685,23 +676,6 @@ class TeamBatch:
             obs = self.observe()
         return obs, rew, term, trunc, {"tracking_error": te, "formation_error": fe, "disturbance": d, "commanded_input": cmd,
                                        "applied_input": app, "diverged": div, "team_reward": team}
-
-    def _bind_entry_point(self, *call_args) -> None:
-        """After a dispatcher call: the compiled entry point of exactly these argument
-        types, called directly from then on (it skips numba's per-call type dispatch,
-        ~1 µs of a B = 1 step).  The arguments keep these types: they are this core's
-        own arrays, rebuilt (and re-bound) after every reset, plus fresh outputs and
-        C-contiguous aligned float64 actions (anything else takes the dispatcher)."""
-        disp = self._kstep
-        try:
-            if len(disp.overloads) == 1:
-                (cres,) = disp.overloads.values()
-            else:
-                sig = tuple(disp.typeof_pyval(v) for v in call_args[:1] + tuple(call_args[1]) + call_args[2:])
-                cres = disp.overloads[sig]
-            self._kcall = cres.entry_point
-        except Exception:  # numba internals moved: keep dispatching
-            self._kcall = disp
 
     def draw_disturbance(self, b: int, rng: np.random.Generator, channels: int) -> None:
         """Draw team b's disturbance realisation from its own stream into ``self._dist``."""
