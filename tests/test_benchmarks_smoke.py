@@ -35,6 +35,7 @@ EXPECTED = {
     "bench_kernel_dispatch": (["33 flat arguments, dispatcher", "33 flat arguments, bound entry point",
                                "5 tuples, dispatcher", "env.step, core calls the dispatcher",
                                "env.step, core calls the bound entry point"], []),
+    "bench_sincos": (["WMRBatch.step B=4, hand-written sin/cos", "WMRBatch.step B=4, library sin/cos"], []),
     "bench_memory_import": (["import ftform_env (fresh process)", "import gymnasium, pettingzoo (fresh process)",
                              "first parallel_env() + reset + step in a fresh process (after import)",
                              "peak RSS, WMRBatch B=256 N=3, reset + 10 steps", "peak RSS, VectorEnv B=256 N=3, reset + 10 steps"], []),
