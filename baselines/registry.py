@@ -14,6 +14,7 @@ name                            policy
 ``fixed_time:tuned:<scenario>`` WMR: the preset tuned for ``<scenario>`` (``ideal``, ``qbot_realistic``)
 ``fixed_time:alternate``        WMR: ``WMRParams.alternate()``
 ``fixed_time:aggressive``       WMR: ``WMRParams.aggressive()``
+``fixed_time:jacobi:aggressive`` WMR: the one-round Jacobi closure with ``WMRParams.aggressive()`` (a reference)
 ``linear``                      the linear consensus law (same observer), default parameters
 ``linear:tuned``                WMR: ``params="tuned"`` of the linear law
 ``linear:tuned:<scenario>``     WMR: the linear preset tuned for ``<scenario>``
@@ -88,12 +89,15 @@ class Baseline:
     params : str or None
         The WMR parameter-set name (``"default"``, ``"alternate"``, ``"aggressive"``,
         ``"tuned"``, ``"tuned:<scenario>"``); None: the family's default.
+    mode : str or None
+        The closure (``"distributed"``, ``"jacobi"``, ``"centralized"``); None: the default.
     """
 
     name: str
     description: str
     law: str
     params: Optional[str] = None
+    mode: Optional[str] = None
 
     def __post_init__(self):
         if self.law not in ("zero", "fixed-time", "linear"):
@@ -112,14 +116,15 @@ class Baseline:
             return ZeroPolicy(env)
         from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
 
+        extra = {} if self.mode is None else {"mode": self.mode}
         if _family(env) == "hmas":
             if self.params is not None:
                 raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the WMR env "
                                     "only (no tuned or named HMAS preset)")
-            return (FixedTimeHMASPolicy if self.law == "fixed-time" else LinearConsensusPolicy)(env)
+            return (FixedTimeHMASPolicy if self.law == "fixed-time" else LinearConsensusPolicy)(env, **extra)
         cls = FixedTimeWMRPolicy if self.law == "fixed-time" else LinearConsensusWMRPolicy
         if self.params is None:
-            return cls(env)
+            return cls(env, **extra)
         pre = self.preset(env)
         if pre is not None:
             from .presets import UnknownPresetError, load_preset
@@ -128,7 +133,7 @@ class Baseline:
                 load_preset(*pre)
             except UnknownPresetError as e:
                 raise NotApplicable(f"baseline {self.name!r}: {e}") from None
-        return cls(env, params=self.params)
+        return cls(env, params=self.params, **extra)
 
 
 def _table() -> Dict[str, Baseline]:
@@ -146,7 +151,9 @@ def _table() -> Dict[str, Baseline]:
     rows += [Baseline("fixed_time:alternate", "the distributed fixed-time law, WMRParams.alternate() (WMR)",
                       "fixed-time", "alternate"),
              Baseline("fixed_time:aggressive", "the distributed fixed-time law, WMRParams.aggressive() (WMR)",
-                      "fixed-time", "aggressive")]
+                      "fixed-time", "aggressive"),
+             Baseline("fixed_time:jacobi:aggressive", "the one-round Jacobi closure with WMRParams.aggressive() (WMR, a "
+                      "reference)", "fixed-time", "aggressive", "jacobi")]
     return {b.name: b for b in rows}
 
 

@@ -17,18 +17,15 @@ from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch
 
 from .experiments import PAPER_SETUP, batch_settling_times, chattering_index
-from .params import WMRParams
-from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
+from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy  # noqa: F401  (names for callers' own tables)
+from .registry import get_baseline
 
 __all__ = ["GRID", "POLICIES", "condition_options", "batch_rollout", "cell_label", "cell_row", "robustness_study"]
 
-def _jacobi_aggressive(env):
-    return FixedTimeWMRPolicy(env, params=WMRParams.aggressive(), mode="jacobi")
-
-
-#: the default baselines, and the one-round Jacobi closure with the aggressive gains for reference
-POLICIES = {"fixed-time": FixedTimeWMRPolicy, "linear": LinearConsensusWMRPolicy,
-            "fixed-time jacobi, aggressive gains": _jacobi_aggressive}
+#: row label → registered baseline (:mod:`baselines.registry`): the default laws, and the
+#: one-round Jacobi closure with the aggressive gains for reference
+POLICIES = {"fixed-time": get_baseline("fixed_time"), "linear": get_baseline("linear"),
+            "fixed-time jacobi, aggressive gains": get_baseline("fixed_time:jacobi:aggressive")}
 
 #: factor → levels; level 0 of every factor is the ideal scenario
 GRID = {
