@@ -17,7 +17,6 @@ from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch
 
 from .experiments import PAPER_SETUP, batch_settling_times, chattering_index
-from .policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy  # noqa: F401  (names for callers' own tables)
 from .registry import get_baseline
 
 __all__ = ["GRID", "POLICIES", "condition_options", "batch_rollout", "cell_label", "cell_row", "robustness_study"]

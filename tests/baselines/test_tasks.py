@@ -100,7 +100,7 @@ def test_failed_cell_exits_1_naming_cell_and_seeds(tmp_path, monkeypatch, capsys
 
     monkeypatch.setattr(rob, "cell_row", flaky)
     monkeypatch.setattr(rob, "GRID", {"delay_steps": [0], "loss_rate": [0.1]})
-    monkeypatch.setattr(rob, "POLICIES", {"fixed-time": rob.FixedTimeWMRPolicy, "linear": rob.LinearConsensusWMRPolicy})
+    monkeypatch.setattr(rob, "POLICIES", {k: rob.POLICIES[k] for k in ("fixed-time", "linear")})
     out = tmp_path / "r"
     assert main(["robustness", "--out", str(out), "--seeds", "2", "--duration", "0.5"]) == 1
     err = capsys.readouterr().err
