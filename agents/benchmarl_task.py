@@ -1,0 +1,450 @@
+"""BenchMARL tasks for the formation envs (needs the ``marl`` extra).
+
+``pip install torch==2.13.0 && pip install -e ".[marl]"`` installs BenchMARL and TorchRL;
+this module imports both at import time, so import it only where the extra is installed
+(``import agents`` and ``import ftform_env`` never import it).
+
+:class:`FormationTask` enumerates eight tasks, the convention of BenchMARL's own
+environments (``VmasTask``, ``PettingZooTask``): the WMR and the HMAS team, each in the
+``ideal`` and the ``qbot_realistic`` scenario, each plain (the learner's action is the
+env's action) or residual (the learner's action is a correction of the fixed-time
+baseline's input, :class:`agents.wrappers.ResidualParallelEnv`)::
+
+    WMR_IDEAL            WMR_REALISTIC            HMAS_IDEAL            HMAS_REALISTIC
+    WMR_IDEAL_RESIDUAL   WMR_REALISTIC_RESIDUAL   HMAS_IDEAL_RESIDUAL   HMAS_REALISTIC_RESIDUAL
+
+``FormationTask.WMR_IDEAL_RESIDUAL.get_task({"max_cycles": 500, "alpha": 0.3})`` gives
+the :class:`FormationTaskClass` that a ``benchmarl.experiment.Experiment`` takes.  The
+env is the one ``ftform train`` trains on (:func:`agents.common.make_env_kwargs`: the
+paper's three robots in a triangle, ``message_dim`` for the baseline's messages), with
+``message_dim = 0`` on the plain tasks unless given.  TorchRL's ``PettingZooWrapper``
+wraps it with the followers in one group ``"agents"``, the env's ``state()`` as
+``"state"`` (MAPPO's centralised critic reads it) and the env's infos under
+``("agents", "info")``.  The rewards are the env's.
+
+Run ``python -m agents.benchmarl_task --help`` for the command line (MAPPO or IPPO on
+one task).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import json
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+
+try:
+    from benchmarl.environments.common import Task, TaskClass
+    from torchrl.data import Composite
+    from torchrl.envs import EnvBase, PettingZooWrapper
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError("agents.benchmarl_task needs BenchMARL and TorchRL: "
+                      "pip install torch==2.13.0 && pip install -e \".[marl]\"") from exc
+
+from .common import make_env_kwargs
+from .residual import DEFAULT_ALPHA, alpha_vector
+
+__all__ = ["ENV_NAME", "GROUP", "FormationTask", "FormationTaskClass", "FormationTaskConfig", "make_parallel_env",
+           "run_experiment", "main"]
+
+#: The environment name of the tasks (BenchMARL's ``env_name``).
+ENV_NAME = "ftform"
+#: The one agent group: every follower.
+GROUP = "agents"
+
+#: Task name -> (env family, scenario, residual).
+_TASKS: Dict[str, Tuple[str, str, bool]] = {
+    f"{fam.upper()}_{sc_name}{'_RESIDUAL' if res else ''}": (fam, sc, res)
+    for res in (False, True)
+    for fam in ("wmr", "hmas")
+    for sc_name, sc in (("IDEAL", "ideal"), ("REALISTIC", "qbot_realistic"))
+}
+#: Env options a task config may not set: the task name fixes the scenario, and the
+#: wrapper renders nothing.
+_FIXED_OPTIONS = ("scenario", "render_mode")
+
+
+def _env_config_cls(family: str):
+    from ftform_env.config import HMASConfig, WMRConfig
+
+    return WMRConfig if family == "wmr" else HMASConfig
+
+
+@dataclass(frozen=True)
+class FormationTaskConfig:
+    """The validated configuration of one formation task.
+
+    Parameters
+    ----------
+    family : str
+        ``"wmr"`` or ``"hmas"``.
+    scenario : str
+        ``"ideal"`` or ``"qbot_realistic"``.
+    residual : bool
+        Whether the learner's action is a residual on the fixed-time baseline.
+    env_options : dict
+        The options of ``parallel_env`` the task builds the env with (the scenario
+        included), validated by the env's own config class.
+    alpha : tuple of float or None
+        The residual gain per physical input component (residual tasks), None on the
+        plain tasks.
+    max_cycles : int
+        The episode length in control steps (BenchMARL's ``max_steps``).
+
+    Notes
+    -----
+    Built by :meth:`from_dict` from a task name and a BenchMARL config dict.
+    """
+
+    family: str
+    scenario: str
+    residual: bool
+    env_options: Dict[str, Any]
+    alpha: Optional[Tuple[float, ...]]
+    max_cycles: int
+
+    @classmethod
+    def from_dict(cls, name: str, config: Optional[Mapping[str, Any]] = None) -> "FormationTaskConfig":
+        """Validate ``config`` for task ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A :class:`FormationTask` member name, e.g. ``"WMR_IDEAL_RESIDUAL"``.
+        config : mapping, optional
+            Env options of ``parallel_env`` (``max_cycles``, ``n_followers``, ``topology``,
+            ``team_reward`` …, all but ``scenario`` and ``render_mode``) and, on residual
+            tasks, ``alpha`` (one gain or one per physical input, >= 0; default 0.3).
+
+        Returns
+        -------
+        FormationTaskConfig
+
+        Raises
+        ------
+        ValueError
+            For an unknown task name, or ``alpha`` on a plain task, or a bad value.
+        TypeError
+            For a config that is not a mapping, or unknown keys (all of them named).
+        """
+        if name not in _TASKS:
+            raise ValueError(f"unknown ftform task {name!r}; tasks: {', '.join(_TASKS)}")
+        family, scenario, residual = _TASKS[name]
+        if config is None:
+            config = {}
+        if not isinstance(config, Mapping):
+            raise TypeError(f"the config of task {name} must be a dict, got {type(config).__name__}")
+        config = dict(config)
+        config_cls = _env_config_cls(family)
+        env_names = {f.name for f in dataclasses.fields(config_cls) if f.init} - set(_FIXED_OPTIONS)
+        allowed = env_names | ({"alpha"} if residual else set())
+        unknown = sorted(str(k) for k in config if k not in allowed)
+        if unknown:
+            fixed = [k for k in unknown if k in _FIXED_OPTIONS]
+            alpha = ["alpha"] if "alpha" in unknown else []
+            notes = []
+            if fixed:
+                notes.append(f"{', '.join(fixed)} is fixed by the task")
+            if alpha:
+                notes.append("alpha applies to the residual tasks only")
+            raise TypeError(f"unknown option(s) for ftform task {name}: {', '.join(unknown)}"
+                            + (f" ({'; '.join(notes)})" if notes else "")
+                            + f"; valid options: {', '.join(sorted(allowed))}")
+        alpha = None
+        if residual:
+            raw = config.pop("alpha", DEFAULT_ALPHA)
+            if isinstance(raw, bool) or isinstance(raw, str):
+                raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}")
+            try:
+                vec = alpha_vector(raw, 2 if family == "wmr" else int(config.get("dim", 2)))
+            except TypeError:
+                raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}") from None
+            alpha = tuple(float(a) for a in vec)
+        overrides = dict(config)
+        if not residual and "message_dim" not in overrides:
+            overrides["message_dim"] = 0  # the plain task's action is the physical input only
+        options = make_env_kwargs(scenario, family, overrides)
+        env_config = config_cls.from_options(**options)  # the env's own checks (values, unknown keys)
+        return cls(family=family, scenario=scenario, residual=residual, env_options=options, alpha=alpha,
+                   max_cycles=int(env_config.max_cycles))
+
+
+def make_parallel_env(settings: FormationTaskConfig):
+    """The PettingZoo parallel env of a task (no TorchRL involved).
+
+    Parameters
+    ----------
+    settings : FormationTaskConfig
+
+    Returns
+    -------
+    pettingzoo.ParallelEnv
+        ``wmr_formation_v0.parallel_env(**settings.env_options)`` (or the HMAS one), inside
+        :class:`agents.wrappers.ResidualParallelEnv` with the family's fixed-time
+        baseline and ``settings.alpha`` on residual tasks.
+    """
+    from ftform_env import hmas_formation_v0, wmr_formation_v0
+
+    module = wmr_formation_v0 if settings.family == "wmr" else hmas_formation_v0
+    env = module.parallel_env(**copy.deepcopy(settings.env_options))
+    if settings.residual:
+        from .wrappers import ResidualParallelEnv
+
+        env = ResidualParallelEnv(env, None, alpha=list(settings.alpha))
+    return env
+
+
+class FormationTaskClass(TaskClass):
+    """A formation task with its config (what ``FormationTask.X.get_task(config)`` returns).
+
+    Parameters
+    ----------
+    name : str
+        The :class:`FormationTask` member name.
+    config : dict or None
+        See :meth:`FormationTaskConfig.from_dict`; validated here, so a bad config fails
+        when the task is made, not inside an experiment.
+
+    Attributes
+    ----------
+    config : dict
+        The config as given (BenchMARL compares and logs it).
+    settings : FormationTaskConfig
+        The validated config.
+    """
+
+    def __init__(self, name: str, config: Optional[Dict[str, Any]] = None):
+        settings = FormationTaskConfig.from_dict(name, config)
+        super().__init__(name=name, config=dict(config or {}))
+        self.settings = settings
+
+    # ------------------------------------------------------------------ env
+    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: Optional[int],
+                    device) -> Callable[[], EnvBase]:
+        """A function building the TorchRL env of this task.
+
+        Parameters
+        ----------
+        num_envs : int
+            Ignored: the env is one team; BenchMARL batches it in a ``SerialEnv``.
+        continuous_actions : bool
+            Must be True (the actions are continuous).
+        seed : int or None
+            The seed of the env's first reset.
+        device : str or torch.device
+            The TorchRL device.
+
+        Returns
+        -------
+        callable
+            A function of no arguments returning a ``torchrl.envs.PettingZooWrapper``.
+        """
+        if not continuous_actions:
+            raise ValueError(f"ftform task {self.name} has continuous actions only")
+        settings = self.settings
+
+        def make() -> EnvBase:
+            env = make_parallel_env(settings)
+            return PettingZooWrapper(env=env, return_state=True, group_map={GROUP: list(env.possible_agents)},
+                                     categorical_actions=True, seed=seed, device=device, done_on_any=True)
+
+        return make
+
+    def supports_continuous_actions(self) -> bool:
+        return True
+
+    def supports_discrete_actions(self) -> bool:
+        return False
+
+    def has_render(self, env: EnvBase) -> bool:
+        return False
+
+    def max_steps(self, env: EnvBase) -> int:
+        return self.settings.max_cycles
+
+    def group_map(self, env: EnvBase) -> Dict[str, List[str]]:
+        return env.group_map
+
+    # ------------------------------------------------------------------ specs
+    def _group_entries(self, env: EnvBase, keep: str) -> Composite:
+        spec = env.observation_spec.clone()
+        for group in self.group_map(env):
+            for key in list(spec[group].keys()):
+                if key != keep:
+                    del spec[group][key]
+        if "state" in spec.keys():
+            del spec["state"]
+        return spec
+
+    def observation_spec(self, env: EnvBase) -> Composite:
+        return self._group_entries(env, "observation")
+
+    def info_spec(self, env: EnvBase) -> Optional[Composite]:
+        return self._group_entries(env, "info")
+
+    def state_spec(self, env: EnvBase) -> Optional[Composite]:
+        if "state" in env.observation_spec.keys():
+            return Composite({"state": env.observation_spec["state"].clone()})
+        return None
+
+    def action_spec(self, env: EnvBase) -> Composite:
+        return env.full_action_spec
+
+    def action_mask_spec(self, env: EnvBase) -> Optional[Composite]:
+        return None
+
+    @staticmethod
+    def env_name() -> str:
+        return ENV_NAME
+
+
+class FormationTask(Task):
+    """The formation tasks (an enum, as BenchMARL's ``VmasTask``).
+
+    ``get_task(config)`` returns the :class:`FormationTaskClass`; without a config it
+    has the defaults (the package ships no yaml files), and ``get_from_yaml(path)``
+    reads a config from a yaml file.
+    """
+
+    WMR_IDEAL = None
+    WMR_REALISTIC = None
+    HMAS_IDEAL = None
+    HMAS_REALISTIC = None
+    WMR_IDEAL_RESIDUAL = None
+    WMR_REALISTIC_RESIDUAL = None
+    HMAS_IDEAL_RESIDUAL = None
+    HMAS_REALISTIC_RESIDUAL = None
+
+    @staticmethod
+    def associated_class():
+        return FormationTaskClass
+
+    def get_task(self, config: Optional[Dict[str, Any]] = None) -> FormationTaskClass:
+        """The task with ``config`` (None: the defaults)."""
+        return FormationTaskClass(name=self.name, config={} if config is None else config)
+
+    def get_from_yaml(self, path: Optional[str] = None) -> FormationTaskClass:
+        """The task with the config of the yaml file ``path`` (None: the defaults)."""
+        if path is None:
+            return self.get_task({})
+        from benchmarl.utils import _read_yaml_config
+
+        return self.get_task(_read_yaml_config(path))
+
+
+# --------------------------------------------------------------------------- experiments
+def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int = 0,
+                   experiment_overrides: Optional[Mapping[str, Any]] = None, run: bool = True):
+    """Build (and run) a BenchMARL experiment of MAPPO or IPPO on ``task``.
+
+    Parameters
+    ----------
+    task : FormationTaskClass
+    algorithm : {"mappo", "ippo"}
+    seed : int
+    experiment_overrides : mapping, optional
+        Fields of ``benchmarl.experiment.ExperimentConfig`` over its yaml defaults
+        (``max_n_frames``, ``on_policy_collected_frames_per_batch``, ``loggers`` …);
+        unknown fields raise ``TypeError`` naming them.  The defaults here differ from
+        BenchMARL's in ``loggers`` (``["csv"]``: no wandb) and ``render`` (False).
+    run : bool
+        Whether to run it (False: only build it).
+
+    Returns
+    -------
+    benchmarl.experiment.Experiment
+    """
+    from benchmarl.algorithms import IppoConfig, MappoConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    algos = {"mappo": MappoConfig, "ippo": IppoConfig}
+    if algorithm not in algos:
+        raise ValueError(f"algorithm must be one of {sorted(algos)}, got {algorithm!r}")
+    config = ExperimentConfig.get_from_yaml()
+    config.loggers = ["csv"]
+    config.render = False
+    overrides = dict(experiment_overrides or {})
+    names = {f.name for f in dataclasses.fields(ExperimentConfig)}
+    unknown = sorted(k for k in overrides if k not in names)
+    if unknown:
+        raise TypeError(f"unknown ExperimentConfig field(s): {', '.join(unknown)}")
+    for k, v in overrides.items():
+        setattr(config, k, v)
+    experiment = Experiment(task=task, algorithm_config=algos[algorithm].get_from_yaml(),
+                            model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
+                            seed=int(seed), config=config)
+    if run:
+        experiment.run()
+    return experiment
+
+
+def _key_value(text: str) -> Tuple[str, Any]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    key, value = text.split("=", 1)
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``python -m agents.benchmarl_task``: MAPPO or IPPO on one formation task.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on a usage error.
+    """
+    p = argparse.ArgumentParser(prog="python -m agents.benchmarl_task",
+                                description="Train MAPPO or IPPO (BenchMARL) on an ftform task.")
+    p.add_argument("--algorithm", choices=["mappo", "ippo"], default="mappo")
+    p.add_argument("--task", default="wmr_ideal_residual", type=str.upper,
+                   help=f"one of {', '.join(t.lower() for t in _TASKS)} (default wmr_ideal_residual)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--option", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
+                   help="a task option (env option or alpha), VALUE as JSON; repeatable")
+    p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE", dest="exp",
+                   help="an ExperimentConfig field, VALUE as JSON (e.g. max_n_frames=600000); repeatable")
+    p.add_argument("--out", default=None, help="the experiment's folder (ExperimentConfig.save_folder)")
+    args = p.parse_args(argv)
+    if args.task not in _TASKS:
+        p.error(f"unknown task {args.task.lower()!r}; tasks: {', '.join(t.lower() for t in _TASKS)}")
+    exp = dict(args.exp)
+    if args.out is not None:
+        import os
+
+        os.makedirs(args.out, exist_ok=True)
+        exp["save_folder"] = os.path.abspath(args.out)
+    try:
+        task = FormationTask[args.task].get_task(dict(args.option))
+        experiment = run_experiment(task, args.algorithm, args.seed, exp, run=False)
+    except (TypeError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    experiment.run()
+    print(f"{args.algorithm} on {args.task.lower()}: {experiment.total_frames} frames, "
+          f"{experiment.n_iters_performed} iterations, mean return {_fmt(experiment.mean_return)}; "
+          f"folder {experiment.folder_name}")
+    return 0
+
+
+def _fmt(x) -> str:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    return f"{x:.4g}" if math.isfinite(x) else str(x)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
