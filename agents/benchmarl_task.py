@@ -34,10 +34,11 @@ import json
 import math
 import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 try:
     from benchmarl.environments.common import Task, TaskClass
+    from benchmarl.experiment.callback import Callback
     from torchrl.data import Composite
     from torchrl.envs import EnvBase, PettingZooWrapper
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
@@ -45,10 +46,10 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
                       "pip install torch==2.13.0 && pip install -e \".[marl]\"") from exc
 
 from .common import make_env_kwargs
-from .residual import DEFAULT_ALPHA, alpha_vector
+from .residual import DEFAULT_ALPHA, alpha_vector, initial_log_std
 
-__all__ = ["ENV_NAME", "GROUP", "FormationTask", "FormationTaskClass", "FormationTaskConfig", "make_parallel_env",
-           "run_experiment", "main"]
+__all__ = ["ENV_NAME", "GROUP", "BASELINE_START_SCALE", "BaselineStart", "FormationTask", "FormationTaskClass",
+           "FormationTaskConfig", "make_parallel_env", "run_experiment", "start_at_baseline", "main"]
 
 #: The environment name of the tasks (BenchMARL's ``env_name``).
 ENV_NAME = "ftform"
@@ -335,9 +336,108 @@ class FormationTask(Task):
         return self.get_task(_read_yaml_config(path))
 
 
+# --------------------------------------------------------------------------- baseline start
+#: The initial action noise of the residual policy, as ``ftform train`` (log-std −2).
+BASELINE_START_SCALE = math.exp(initial_log_std("residual"))
+
+
+def _inverse_scale(mapping, scale: float) -> float:
+    """The pre-activation c with ``mapping(c) = scale`` (the mapping is increasing)."""
+    import torch
+
+    lo, hi = -50.0, 50.0
+    f = lambda c: float(mapping(torch.tensor([c], dtype=torch.float64))[0])  # noqa: E731
+    if not f(lo) < scale < f(hi):
+        raise ValueError(f"the policy's scale mapping cannot give the scale {scale}")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < scale else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def start_at_baseline(policy, scale: float = BASELINE_START_SCALE) -> int:
+    """Make a BenchMARL Gaussian policy output the zero action with noise ``scale``.
+
+    The last linear layer of each group's actor gets zero weights, a zero bias on
+    the location half and, on the scale half, the bias that the policy's
+    ``NormalParamExtractor`` maps to ``scale``.  On a residual task the policy then
+    starts at the fixed-time baseline (deterministic action 0, a_res = 0), with
+    exploration noise ``scale`` before the tanh, as ``ftform train`` starts.
+
+    Parameters
+    ----------
+    policy : tensordict.nn.TensorDictModuleBase
+        The experiment's policy (``experiment.policy``) or one group's actor; its
+        parameters are changed in place, so the losses, which share them, see it.
+    scale : float
+        The initial scale (> 0).
+
+    Returns
+    -------
+    int
+        The number of actors changed.
+
+    Raises
+    ------
+    ValueError
+        If an actor does not end in a linear layer of 2·A outputs (a model other
+        than BenchMARL's ``MlpConfig``) or its scale mapping cannot give ``scale``.
+    """
+    import torch
+    from tensordict.nn import NormalParamExtractor
+    from torchrl.modules import ProbabilisticActor
+
+    _check_scale(scale)
+    actors = [m for m in policy.modules() if isinstance(m, ProbabilisticActor)]
+    for actor in actors:
+        extractors = [m for m in actor.modules() if isinstance(m, NormalParamExtractor)]
+        params = list(actor.parameters())
+        if len(extractors) != 1 or len(params) < 2:
+            raise ValueError("start_at_baseline needs a Gaussian actor of BenchMARL (continuous actions)")
+        weight, bias = params[-2], params[-1]
+        n_out = bias.shape[-1]
+        if n_out % 2 or weight.shape[-2] != n_out or weight.shape[:-2] != bias.shape[:-1]:
+            raise ValueError(f"the actor does not end in a linear layer of loc and scale outputs "
+                             f"(last parameters {tuple(weight.shape)}, {tuple(bias.shape)}); use MlpConfig")
+        c = _inverse_scale(extractors[0].scale_mapping, float(scale))
+        with torch.no_grad():
+            weight.zero_()
+            bias[..., : n_out // 2] = 0.0
+            bias[..., n_out // 2:] = c
+    return len(actors)
+
+
+class BaselineStart(Callback):
+    """A BenchMARL callback: :func:`start_at_baseline` on the experiment's policy at setup.
+
+    Parameters
+    ----------
+    scale : float
+        The initial scale (default :data:`BASELINE_START_SCALE`, e^−2 ≈ 0.135).
+
+    Examples
+    --------
+    ``Experiment(task=..., ..., callbacks=[BaselineStart()])``
+    """
+
+    def __init__(self, scale: float = BASELINE_START_SCALE):
+        super().__init__()
+        _check_scale(scale)
+        self.scale = float(scale)
+
+    def on_setup(self):
+        start_at_baseline(self.experiment.policy, self.scale)
+
+
+def _check_scale(scale) -> None:
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (0 < scale < math.inf):
+        raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
+
+
 # --------------------------------------------------------------------------- experiments
 def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int = 0,
-                   experiment_overrides: Optional[Mapping[str, Any]] = None, run: bool = True):
+                   experiment_overrides: Optional[Mapping[str, Any]] = None, run: bool = True,
+                   baseline_start: Optional[bool] = None, callbacks: Sequence[Any] = ()):
     """Build (and run) a BenchMARL experiment of MAPPO or IPPO on ``task``.
 
     Parameters
@@ -352,6 +452,11 @@ def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int
         BenchMARL's in ``loggers`` (``["csv"]``: no wandb) and ``render`` (False).
     run : bool
         Whether to run it (False: only build it).
+    baseline_start : bool, optional
+        Whether the policy starts at the zero action (:class:`BaselineStart`); None
+        (default): on the residual tasks only, where the zero action is the baseline.
+    callbacks : sequence of benchmarl.experiment.callback.Callback
+        More callbacks of the experiment.
 
     Returns
     -------
@@ -374,9 +479,11 @@ def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int
         raise TypeError(f"unknown ExperimentConfig field(s): {', '.join(unknown)}")
     for k, v in overrides.items():
         setattr(config, k, v)
+    if baseline_start is None:
+        baseline_start = task.settings.residual
     experiment = Experiment(task=task, algorithm_config=algos[algorithm].get_from_yaml(),
                             model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
-                            seed=int(seed), config=config)
+                            seed=int(seed), config=config, callbacks=([BaselineStart()] if baseline_start else []) + list(callbacks))
     if run:
         experiment.run()
     return experiment
@@ -416,6 +523,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE", dest="exp",
                    help="an ExperimentConfig field, VALUE as JSON (e.g. max_n_frames=600000); repeatable")
     p.add_argument("--out", default=None, help="the experiment's folder (ExperimentConfig.save_folder)")
+    p.add_argument("--start", choices=["auto", "baseline", "random"], default="auto",
+                   help="the initial policy: 'baseline' (zero action, noise e^-2), 'random' (BenchMARL's "
+                        "initialisation); 'auto' (default): baseline on the residual tasks, random on the plain ones")
     args = p.parse_args(argv)
     if args.task not in _TASKS:
         p.error(f"unknown task {args.task.lower()!r}; tasks: {', '.join(t.lower() for t in _TASKS)}")
@@ -427,7 +537,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         exp["save_folder"] = os.path.abspath(args.out)
     try:
         task = FormationTask[args.task].get_task(dict(args.option))
-        experiment = run_experiment(task, args.algorithm, args.seed, exp, run=False)
+        start = None if args.start == "auto" else args.start == "baseline"
+        experiment = run_experiment(task, args.algorithm, args.seed, exp, run=False, baseline_start=start)
     except (TypeError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

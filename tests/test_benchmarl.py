@@ -19,6 +19,7 @@ torch = pytest.importorskip("torch")
 from agents.benchmarl_task import (GROUP, FormationTask, FormationTaskClass, FormationTaskConfig,  # noqa: E402
                                    main, make_parallel_env, run_experiment)
 from agents.wrappers import ResidualParallelEnv  # noqa: E402
+from benchmarl.experiment.callback import Callback  # noqa: E402
 from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy  # noqa: E402
 from ftform_env import hmas_formation_v0, wmr_formation_v0  # noqa: E402
 
@@ -286,3 +287,64 @@ def test_warnings_free_validation():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         FormationTask.HMAS_REALISTIC_RESIDUAL.get_task({"max_cycles": 3})
+
+
+class Recorder(Callback):
+    """Keeps the residuals of every collected batch."""
+
+    def __init__(self):
+        super().__init__()
+        self.a_res = []
+
+    def on_batch_collected(self, batch):
+        self.a_res.append(batch["next", GROUP, "info", "a_res"].numpy().copy())
+
+
+TINY = dict(max_n_iters=1, max_n_frames=None, on_policy_collected_frames_per_batch=60, on_policy_n_envs_per_worker=2,
+            on_policy_n_minibatch_iters=1, on_policy_minibatch_size=30, evaluation=False, loggers=[], create_json=False,
+            checkpoint_at_end=False)
+
+
+@pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
+def test_residual_policy_starts_at_the_baseline(algorithm, tmp_path):
+    """On a residual task the experiment's policy starts at the zero residual: its
+    deterministic action is exactly 0 (the baseline drives the team) and the collected
+    residuals have the small initial noise (tanh of N(0, e^-2)); BenchMARL's own
+    initialisation (baseline_start=False) has neither."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from agents.benchmarl_task import BASELINE_START_SCALE
+
+    task = FormationTask.WMR_REALISTIC_RESIDUAL.get_task({"max_cycles": 30})
+    spread = {}
+    for start in (True, False):
+        rec = Recorder()
+        exp = run_experiment(task, algorithm, seed=1, run=False, baseline_start=start, callbacks=[rec],
+                             experiment_overrides=dict(TINY, save_folder=str(tmp_path)))
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            td = exp.test_env.rollout(8, policy=exp.policy)
+        det = td["next", GROUP, "info", "a_res"].numpy()
+        assert np.all(det == 0) == start
+        exp.run()
+        (a_res,) = rec.a_res
+        assert a_res.shape == (2, 30, 3, 2)  # 60 frames = 2 envs x 30 steps, 3 followers, 2 inputs
+        spread[start] = float(a_res.std())
+    assert 0.5 * BASELINE_START_SCALE < spread[True] < 1.5 * BASELINE_START_SCALE
+    assert spread[False] > 3 * BASELINE_START_SCALE
+
+
+def test_start_at_baseline_checks(tmp_path):
+    from agents.benchmarl_task import BaselineStart, start_at_baseline
+
+    with pytest.raises(ValueError, match="scale"):
+        BaselineStart(0.0)
+    with pytest.raises(ValueError, match="scale"):
+        BaselineStart(float("nan"))
+    task = FormationTask.WMR_IDEAL.get_task({"max_cycles": 5})
+    exp = run_experiment(task, "ippo", run=False, experiment_overrides=dict(TINY, save_folder=str(tmp_path)))
+    assert start_at_baseline(exp.policy, 0.5) == 1
+    loc_scale = exp.policy.module[0].module[0]  # the actor before the sampler
+    with torch.no_grad():
+        out = loc_scale(exp.test_env.reset())
+    np.testing.assert_array_equal(out[GROUP, "loc"].numpy(), 0.0)
+    np.testing.assert_allclose(out[GROUP, "scale"].numpy(), 0.5, rtol=1e-6)
