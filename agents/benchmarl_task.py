@@ -36,8 +36,12 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 try:
+    import torch
     from benchmarl.environments.common import Task, TaskClass
+    from tensordict import TensorDict
     from benchmarl.experiment.callback import Callback
     from torchrl.data import Composite
     from torchrl.envs import EnvBase, PettingZooWrapper
@@ -49,7 +53,7 @@ from .common import make_env_kwargs
 from .residual import DEFAULT_ALPHA, alpha_vector, initial_log_std
 
 __all__ = ["ENV_NAME", "GROUP", "BASELINE_START_SCALE", "BaselineStart", "FormationTask", "FormationTaskClass",
-           "FormationTaskConfig", "make_parallel_env", "run_experiment", "start_at_baseline", "main"]
+           "FormationTaskConfig", "FormationTorchRLEnv", "make_parallel_env", "run_experiment", "start_at_baseline", "main"]
 
 #: The environment name of the tasks (BenchMARL's ``env_name``).
 ENV_NAME = "ftform"
@@ -198,6 +202,60 @@ def make_parallel_env(settings: FormationTaskConfig):
     return env
 
 
+class FormationTorchRLEnv(PettingZooWrapper):
+    """TorchRL's ``PettingZooWrapper`` with one vectorised step for the formation envs.
+
+    The specs, keys, reset and semantics are ``PettingZooWrapper``'s (one group, no
+    masks, ``done_on_any``); ``_step`` fills each entry of the group with one stacked
+    array instead of one tensor per agent and key, which the formation envs allow
+    because every follower acts and every episode ends for all of them together.
+
+    Parameters
+    ----------
+    env : pettingzoo.ParallelEnv
+        A formation env (or its residual wrapper).
+    **kwargs
+        ``PettingZooWrapper``'s arguments; ``group_map`` is one group of all agents.
+    """
+
+    def _step(self, tensordict):
+        if len(self.group_map) != 1 or self.use_mask:
+            return super()._step(tensordict)
+        (group, agents), = self.group_map.items()
+        action = tensordict.get((group, "action")).detach().cpu().numpy()
+        obs, rew, term, trunc, info = self._env.step({a: action[i] for i, a in enumerate(agents)})
+        if len(obs) != len(agents):
+            raise RuntimeError(f"the env returned observations for {sorted(obs)}, expected every agent of {agents}")
+        dev, n = self.device, len(agents)
+        t = torch.as_tensor(np.array([[bool(term[a])] for a in agents]), device=dev)
+        tr = torch.as_tensor(np.array([[bool(trunc[a])] for a in agents]), device=dev)
+        entries = {
+            "observation": torch.as_tensor(np.stack([obs[a] for a in agents]), dtype=torch.float32, device=dev),
+            "reward": torch.as_tensor(np.array([[rew[a]] for a in agents], dtype=np.float32), device=dev),
+            "done": t | tr, "terminated": t, "truncated": tr,
+        }
+        info_keys = self._info_keys(group)
+        if info_keys:
+            entries["info"] = TensorDict(
+                {k: torch.as_tensor(np.stack([np.asarray(info[a][k], dtype=np.float32) for a in agents]), device=dev)
+                 for k in info_keys}, batch_size=[n], device=dev)
+        any_t, any_tr = bool(t.any()), bool(tr.any())
+        out = {group: TensorDict(entries, batch_size=[n], device=dev),
+               "done": torch.tensor([any_t or any_tr], device=dev), "terminated": torch.tensor([any_t], device=dev),
+               "truncated": torch.tensor([any_tr], device=dev)}
+        if self.return_state:
+            out["state"] = torch.as_tensor(np.asarray(self._env.state(), dtype=np.float32), device=dev)
+        return TensorDict(out, batch_size=[], device=dev)
+
+    def _info_keys(self, group: str) -> Tuple[str, ...]:
+        keys = self.__dict__.get("_ftform_info_keys")
+        if keys is None:
+            spec = self.observation_spec[group]
+            keys = tuple(spec["info"].keys()) if "info" in spec.keys() else ()
+            self.__dict__["_ftform_info_keys"] = keys
+        return keys
+
+
 class FormationTaskClass(TaskClass):
     """A formation task with its config (what ``FormationTask.X.get_task(config)`` returns).
 
@@ -241,7 +299,8 @@ class FormationTaskClass(TaskClass):
         Returns
         -------
         callable
-            A function of no arguments returning a ``torchrl.envs.PettingZooWrapper``.
+            A function of no arguments returning a :class:`FormationTorchRLEnv` (a
+            ``torchrl.envs.PettingZooWrapper``).
         """
         if not continuous_actions:
             raise ValueError(f"ftform task {self.name} has continuous actions only")
@@ -249,8 +308,8 @@ class FormationTaskClass(TaskClass):
 
         def make() -> EnvBase:
             env = make_parallel_env(settings)
-            return PettingZooWrapper(env=env, return_state=True, group_map={GROUP: list(env.possible_agents)},
-                                     categorical_actions=True, seed=seed, device=device, done_on_any=True)
+            return FormationTorchRLEnv(env=env, return_state=True, group_map={GROUP: list(env.possible_agents)},
+                                       categorical_actions=True, seed=seed, device=device, done_on_any=True)
 
         return make
 

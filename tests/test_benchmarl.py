@@ -93,13 +93,15 @@ def test_rollout_steps_the_wrapped_env(name):
     for t in range(6):
         action = td[GROUP, "action"][t].numpy()
         assert np.all(np.abs(action) <= 1)
-        obs, rew, term, trunc, _ = par.step({a: action[i] for i, a in enumerate(agents)})
+        obs, rew, term, trunc, infos = par.step({a: action[i] for i, a in enumerate(agents)})
         nxt = td["next"]
         np.testing.assert_array_equal(nxt[GROUP, "observation"][t].numpy(),
                                       np.stack([obs[a] for a in agents]).astype(np.float32))
         np.testing.assert_array_equal(nxt[GROUP, "reward"][t, :, 0].numpy(),
                                       np.array([rew[a] for a in agents], dtype=np.float32))
         np.testing.assert_array_equal(nxt["state"][t].numpy(), par.state())
+        for key, value in nxt[GROUP, "info"][t].items():
+            np.testing.assert_array_equal(value.numpy(), np.stack([np.asarray(infos[a][key], dtype=np.float32) for a in agents]))
         assert not nxt["done"][t].item() and not any(term.values()) and not any(trunc.values())
     assert np.all(np.isfinite(td["next", GROUP, "reward"].numpy()))
     assert np.any(td["next", GROUP, "reward"].numpy() != 0)
@@ -348,3 +350,31 @@ def test_start_at_baseline_checks(tmp_path):
         out = loc_scale(exp.test_env.reset())
     np.testing.assert_array_equal(out[GROUP, "loc"].numpy(), 0.0)
     np.testing.assert_allclose(out[GROUP, "scale"].numpy(), 0.5, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["WMR_REALISTIC", "HMAS_IDEAL_RESIDUAL"])
+def test_fast_step_is_pettingzoo_wrappers_step(name):
+    """The vectorised step gives exactly what TorchRL's own PettingZooWrapper step
+    gives (every key, dtype and value), to the end of an episode."""
+    from torchrl.envs import PettingZooWrapper
+
+    from agents.benchmarl_task import FormationTorchRLEnv
+
+    task = FormationTask[name].get_task({"max_cycles": 9})
+    ours, ref = (cls(env=make_parallel_env(task.settings), return_state=True, group_map={GROUP: [f"follower_{i}" for i in range(3)]},
+                     categorical_actions=True, seed=7, device="cpu", done_on_any=True)
+                 for cls in (FormationTorchRLEnv, PettingZooWrapper))
+    assert type(ours) is FormationTorchRLEnv and type(ref) is PettingZooWrapper
+    torch.manual_seed(0)
+    a, b = ours.reset(seed=3), ref.reset(seed=3)
+    for t in range(9):
+        action = ours.full_action_spec.rand()[GROUP, "action"]
+        a[GROUP, "action"], b[GROUP, "action"] = action.clone(), action.clone()
+        a, b = ours.step(a), ref.step(b)
+        na, nb = a["next"], b["next"]
+        assert set(na.keys(True, True)) == set(nb.keys(True, True))
+        for key in nb.keys(True, True):
+            assert na[key].dtype == nb[key].dtype and na[key].shape == nb[key].shape, key
+            torch.testing.assert_close(na[key], nb[key], rtol=0, atol=0, msg=str(key))
+        a, b = na, nb
+    assert bool(a["done"]) and bool(a["truncated"])
