@@ -18,9 +18,12 @@ the :class:`FormationTaskClass` that a ``benchmarl.experiment.Experiment`` takes
 env is the one ``ftform train`` trains on (:func:`agents.common.make_env_kwargs`: the
 paper's three robots in a triangle, ``message_dim`` for the baseline's messages), with
 ``message_dim = 0`` on the plain tasks unless given.  TorchRL's ``PettingZooWrapper``
-wraps it with the followers in one group ``"agents"``, the env's ``state()`` as
-``"state"`` (MAPPO's centralised critic reads it) and the env's infos under
-``("agents", "info")``.  The rewards are the env's.
+(:class:`FormationTorchRLEnv`, with a vectorised step) wraps it with the followers in
+one group ``"agents"``, the env's ``state()`` as ``"state"`` (MAPPO's centralised
+critic reads it) and the env's infos under ``("agents", "info")``.  The rewards are
+the env's.  :class:`BaselineStart` (a BenchMARL callback) starts a residual policy at
+the baseline, as ``ftform train`` does; :func:`run_experiment` adds it on the residual
+tasks.
 
 Run ``python -m agents.benchmarl_task --help`` for the command line (MAPPO or IPPO on
 one task).
@@ -131,9 +134,10 @@ class FormationTaskConfig:
         Raises
         ------
         ValueError
-            For an unknown task name, or ``alpha`` on a plain task, or a bad value.
+            For an unknown task name or a bad value (the env's own message).
         TypeError
-            For a config that is not a mapping, or unknown keys (all of them named).
+            For a config that is not a mapping, or unknown keys (all of them named;
+            ``scenario``, ``render_mode``, and ``alpha`` on a plain task, among them).
         """
         if name not in _TASKS:
             raise ValueError(f"unknown ftform task {name!r}; tasks: {', '.join(_TASKS)}")
@@ -578,7 +582,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                    help=f"one of {', '.join(t.lower() for t in _TASKS)} (default wmr_ideal_residual)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--option", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
-                   help="a task option (env option or alpha), VALUE as JSON; repeatable")
+                   help="a task option (env option or alpha), VALUE as JSON (a string where it is not JSON); repeatable")
     p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE", dest="exp",
                    help="an ExperimentConfig field, VALUE as JSON (e.g. max_n_frames=600000); repeatable")
     p.add_argument("--out", default=None, help="the experiment's folder (ExperimentConfig.save_folder)")
