@@ -1,8 +1,9 @@
 """The BenchMARL tasks (``agents.benchmarl_task``): the TorchRL env of every task has the
-specs of our spaces and steps the env it wraps, the residual task's zero action is the
-fixed-time baseline's rollout, configs are validated, and MAPPO and IPPO run one
-iteration.  Skipped where the marl extra is not installed (.ci/run runs them in a venv
-with .[marl,test])."""
+specs of our spaces and steps the env it wraps (its vectorised step is TorchRL's
+PettingZooWrapper step), the residual task's zero action is the fixed-time baseline's
+rollout, configs are validated, a residual policy starts at the baseline, and MAPPO
+and IPPO run one iteration.  Skipped where the marl extra is not installed (.ci/run
+runs them in a venv with .[marl,test])."""
 from __future__ import annotations
 
 import csv
@@ -50,6 +51,17 @@ def test_the_task_set():
         assert task.supports_continuous_actions() and not task.supports_discrete_actions()
         # the default of get_from_yaml without a path, and equality by name and config
         assert FormationTask[name].get_from_yaml() == task
+
+
+def test_config_from_yaml(tmp_path):
+    path = tmp_path / "task.yaml"
+    path.write_text("max_cycles: 33\nalpha: [0.1, 0.2]\nteam_reward: true\n")
+    task = FormationTask.WMR_REALISTIC_RESIDUAL.get_from_yaml(str(path))
+    assert task.settings.max_cycles == 33 and task.settings.alpha == (0.1, 0.2)
+    assert task.settings.env_options["team_reward"] is True
+    path.write_text("max_cycles: 33\nalfa: 0.1\n")
+    with pytest.raises(TypeError, match="alfa"):
+        FormationTask.WMR_REALISTIC_RESIDUAL.get_from_yaml(str(path))
 
 
 @pytest.mark.parametrize("name", ALL)
