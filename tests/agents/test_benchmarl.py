@@ -14,8 +14,8 @@ import warnings
 import numpy as np
 import pytest
 
-pytest.importorskip("benchmarl")
-torch = pytest.importorskip("torch")
+pytest.importorskip("benchmarl", exc_type=ImportError)  # ImportError: also under -p tests.no_torch
+torch = pytest.importorskip("torch", exc_type=ImportError)
 
 from agents.benchmarl_task import (GROUP, FormationTask, FormationTaskClass, FormationTaskConfig,  # noqa: E402
                                    main, make_parallel_env, run_experiment)
