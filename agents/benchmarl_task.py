@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import difflib
 import json
 import math
 import sys
@@ -159,7 +160,11 @@ class FormationTaskConfig:
                 notes.append(f"{', '.join(fixed)} is fixed by the task")
             if alpha:
                 notes.append("alpha applies to the residual tasks only")
-            raise TypeError(f"unknown option(s) for ftform task {name}: {', '.join(unknown)}"
+            hints = []
+            for k in unknown:
+                close = difflib.get_close_matches(k, sorted(allowed), n=1)
+                hints.append(k + (f" (did you mean {close[0]!r}?)" if close and k not in _FIXED_OPTIONS else ""))
+            raise TypeError(f"unknown option(s) for ftform task {name}: {', '.join(hints)}"
                             + (f" ({'; '.join(notes)})" if notes else "")
                             + f"; valid options: {', '.join(sorted(allowed))}")
         alpha = None

@@ -216,7 +216,7 @@ def test_config_options_reach_the_env():
 
 
 def test_bad_configs_are_rejected_by_name():
-    with pytest.raises(TypeError, match=r"max_cycle\b.*n_follower\b"):
+    with pytest.raises(TypeError, match=r"max_cycle \(did you mean 'max_cycles'\?\), n_follower \(did you mean 'n_followers'\?\)"):
         FormationTask.WMR_IDEAL.get_task({"n_follower": 4, "max_cycle": 10})
     with pytest.raises(TypeError, match="alpha applies to the residual tasks only"):
         FormationTask.HMAS_IDEAL.get_task({"alpha": 0.2})
