@@ -257,6 +257,8 @@ class FormationTorchRLEnv(PettingZooWrapper):
         return TensorDict(out, batch_size=[], device=dev)
 
     def _info_keys(self, group: str) -> Tuple[str, ...]:
+        # cached in __dict__: a missing attribute of a TorchRL wrapper goes through its
+        # __getattr__ (forwarding to the env), which costs more than the rest of a step
         keys = self.__dict__.get("_ftform_info_keys")
         if keys is None:
             spec = self.observation_spec[group]
