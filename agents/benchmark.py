@@ -28,7 +28,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from baselines.io import RunDir, UsageError, write_json, write_text
+from baselines.io import RunDir, UsageError, require, write_json, write_text
 from ftform_env.benchmarks import NotApplicable, Suite, Task, suite as get_suite
 
 from .benchmark_policy import CheckedPolicy, PolicySpec, resolve_policy
@@ -342,10 +342,9 @@ def task_row(policy: str, trust: bool, suite_version: str, task_id: str) -> Dict
 def _cmd_benchmark(args) -> int:
     from baselines.cli import ray_options
 
-    try:
-        import rliable  # noqa: F401
-    except ImportError:
-        raise UsageError("ftform benchmark needs rliable for the IQM: pip install 'ftform[tune]'") from None
+    require("rliable", "tune", "ftform benchmark (the IQM)")
+    if not args.no_plots:
+        require("matplotlib", "plots", "ftform benchmark (scores.png; --no-plots skips it)")
     doc = benchmark(args.policy, out=args.out, suite_version=args.suite, tasks=args.tasks, overwrite=args.overwrite,
                     progress=not args.no_progress, plots=not args.no_plots, reps=args.reps, seed=args.seed,
                     trust=args.trust_checkpoint, command=["ftform", *getattr(args, "argv", [])], **ray_options(args))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from baselines.cli import add_out_flags, add_ray_flags, ray_address, ray_options
 from baselines.cliargs import HelpFormatter, bounded_int, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
-from baselines.io import UsageError
+from baselines.io import UsageError, require
 
 
 def _json_arg(text: str):
@@ -163,6 +163,8 @@ def _cmd_train(args) -> int:
 def _cmd_compare(args) -> int:
     from .compare import compare
 
+    if not args.no_plots:
+        require("matplotlib", "plots", "ftform compare (its figures; --no-plots skips them)")
     ray_kw = ray_options(args)
     doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
                   cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
@@ -176,10 +178,7 @@ def _cmd_compare(args) -> int:
 def _cmd_tune(args) -> int:
     from .tune import tune
 
-    try:
-        import optuna  # noqa: F401
-    except ImportError:
-        raise UsageError("ftform tune needs Optuna: pip install 'ftform[tune]'") from None
+    require("optuna", "tune", "ftform tune")
     laws = ["fixed-time", "linear"] if args.law == "both" else [args.law]
     for law in laws:
         out = args.out if len(laws) == 1 else args.out / law
@@ -197,10 +196,7 @@ def _cmd_tune(args) -> int:
 def _cmd_aggregate(args) -> int:
     from .aggregate import aggregate_compare, markdown
 
-    try:
-        import rliable  # noqa: F401
-    except ImportError:
-        raise UsageError("ftform aggregate needs rliable: pip install 'ftform[tune]'") from None
+    require("rliable", "tune", "ftform aggregate")
     doc = aggregate_compare(args.compare_json, out=args.out, reps=args.reps, seed=args.seed, overwrite=args.overwrite)
     print(markdown(doc))
     print(f"wrote {Path(args.out) / 'aggregate.json'}")
@@ -210,6 +206,7 @@ def _cmd_aggregate(args) -> int:
 def _cmd_curves(args) -> int:
     from .curves import learning_curves, markdown
 
+    require("matplotlib", "plots", "ftform curves (curves.png)")
     doc = learning_curves(args.runs, out=args.out, overwrite=args.overwrite)
     print(markdown(doc))
     print(f"wrote {Path(args.out) / 'curves.json'}, curves.md, curves.png")

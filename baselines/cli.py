@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from .cliargs import HelpFormatter, bounded_int, out_dir, positive_float, positive_int, seed_int
-from .io import RunDir, UsageError, write_json, write_text
+from .io import RunDir, UsageError, require, write_json, write_text
 
 #: File names each command writes into --out (its results; optional ones included).
 PAPER_RESULTS = ("metrics.json", "fig4_trajectories.png", "fig5_Xe.png", "fig6_Ye.png", "fig7_Thetae.png",
@@ -126,6 +126,7 @@ def _paper_H():
 
 
 def _cmd_paper(args) -> int:
+    require("matplotlib", "plots", "ftform paper (its figures)")
     import functools
 
     import numpy as np
@@ -182,6 +183,7 @@ def _cmd_paper(args) -> int:
 
 
 def _cmd_fixed_time(args) -> int:
+    require("matplotlib", "plots", "ftform fixed-time (its figures)")
     from .figures import plot_lines
     from .studies import fixed_time_study
 
@@ -235,6 +237,7 @@ def _fixed_time_body(args, stage, plot_lines, fixed_time_study) -> None:
 
 
 def _cmd_control_rate(args) -> int:
+    require("matplotlib", "plots", "ftform control-rate (its figures)")
     import numpy as np
 
     from .figures import plot_lines
@@ -273,6 +276,7 @@ def _fmt(cell) -> str:
 
 
 def _cmd_robustness(args) -> int:
+    require("matplotlib", "plots", "ftform robustness (its figures)")
     from .figures import plot_robustness
     from .robustness import robustness_study
 

@@ -29,6 +29,7 @@ from typing import Any, Iterable, Mapping, Optional, Sequence
 __all__ = [
     "UsageError",
     "OutputExistsError",
+    "require",
     "default_mode",
     "write_text",
     "write_bytes",
@@ -48,6 +49,25 @@ class UsageError(ValueError):
 
 class OutputExistsError(UsageError, FileExistsError):
     """``--out`` already holds results of the same command and ``--overwrite`` was not given."""
+
+
+def require(module: str, extra: str, needed_for: str) -> None:
+    """:class:`UsageError` naming the extra to install when ``module`` cannot be imported,
+    raised before a command computes or writes anything.
+
+    Parameters
+    ----------
+    module : str
+        The top-level module (``"matplotlib"``).
+    extra : str
+        The ``ftform`` extra that installs it (``"plots"``).
+    needed_for : str
+        What needs it, for the message (``"ftform robustness (its figures)"``).
+    """
+    import importlib.util
+
+    if importlib.util.find_spec(module) is None:
+        raise UsageError(f"{needed_for} needs {module}: pip install 'ftform[{extra}]'")
 
 
 # --------------------------------------------------------------------------- atomic writes
