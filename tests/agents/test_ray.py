@@ -40,11 +40,11 @@ def test_robustness_on_ray_is_the_serial_run(local_ray):
 
 
 def test_a_failing_ray_task_is_named(local_ray):
-    from baselines.robustness import cell_row, FixedTimeWMRPolicy
+    from baselines.robustness import POLICIES, cell_row
     from baselines.tasks import TaskError, map_tasks
 
-    tasks = [("delay_steps", 0, "fixed-time", FixedTimeWMRPolicy, [0], 0.5),
-             ("no_such_factor", 1, "fixed-time", FixedTimeWMRPolicy, [3], 0.5)]
+    ft = POLICIES["fixed-time"]
+    tasks = [("delay_steps", 0, "fixed-time", ft, [0], 0.5), ("no_such_factor", 1, "fixed-time", ft, [3], 0.5)]
     with pytest.raises(TaskError) as ei:
         map_tasks(cell_row, tasks, ["delay_steps=0 / fixed-time (seed 0)", "no_such_factor=1 / fixed-time (seed 3)"],
                   use_ray=True, progress=False)
