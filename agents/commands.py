@@ -52,7 +52,7 @@ def _env_kwargs(scenario, env, overrides, flags="--env-kwargs"):
 
 def _cmd_train_rllib(args) -> int:
     """``ftform train --engine rllib``: residual PPO on RLlib (agents.rllib)."""
-    for bad, flag in ((args.algo != "ppo", "--algo sac"), (args.pure_rl, "--pure-rl"), (args.teams is not None, "--teams"),
+    for bad, flag in ((args.algo != "ppo", f"--algo {args.algo}"), (args.pure_rl, "--pure-rl"), (args.teams is not None, "--teams"),
                       (args.reward != "cost", "--reward env"),
                       (args.divergence_penalty != "bound", f"--divergence-penalty {args.divergence_penalty}"),
                       (getattr(args, "baseline_params", None) is not None, "--baseline-params"),
@@ -119,6 +119,8 @@ def _cmd_train(args) -> int:
     hp = dict(args.hp or [])
     try:
         hyperparameters(args.algo, mode, hp)
+    except ImportError as e:
+        raise UsageError(f"--algo {args.algo}: {e}") from None
     except ValueError as e:
         raise UsageError(f"--hp: {e}") from None
     out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)
@@ -237,7 +239,9 @@ def add_commands(sub) -> None:
 
     s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
                        formatter_class=HelpFormatter)
-    s.add_argument("--algo", choices=["ppo", "sac"], default="ppo", help="SB3 algorithm")
+    s.add_argument("--algo", choices=["ppo", "recurrent_ppo", "sac"], default="ppo",
+                   help="SB3 algorithm; recurrent_ppo: sb3-contrib's RecurrentPPO (an LSTM before the MLPs, so the "
+                        "residual has a memory; needs sb3-contrib)")
     s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
     s.add_argument("--timesteps", type=positive_int, default=200_000, metavar="N",
                    help="agent transitions (rows × steps), integer >= 1; rounded up to whole PPO rollouts "

@@ -44,22 +44,25 @@ from .common import POLICY_NEUTRAL_OPTIONS, config_differences, core_env, core_o
 
 __all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent",
            "read_metadata", "validate_manifest", "load_agent", "load_policy", "build_policy", "load_model", "convert_checkpoint",
-           "is_checkpoint", "predictor"]
+           "is_checkpoint", "predictor", "RecurrentPredictor", "is_recurrent"]
 
 MANIFEST = "ftform_agent.json"
 WEIGHTS = "policy.safetensors"
 FORMAT = "ftform-agent/2"
 #: The manifest member of an SB3 zip checkpoint of the earlier format.
 LEGACY_FORMAT = "ftform-agent/1"
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "recurrent_ppo", "sac")
 MODES = ("residual", "pure")
 ENVS = ("wmr", "hmas")
 #: SB3 policy class of each algorithm.
-POLICY_CLASS = {"ppo": "ActorCriticPolicy", "sac": "SACPolicy"}
+POLICY_CLASS = {"ppo": "ActorCriticPolicy", "recurrent_ppo": "RecurrentActorCriticPolicy", "sac": "SACPolicy"}
 ACTIVATIONS = ("tanh", "relu")
 #: Policy options a manifest may hold beyond net_arch / activation, with their types.
 POLICY_OPTIONS = {"log_std_init": float, "use_sde": bool, "ortho_init": bool, "squash_output": bool, "full_std": bool,
-                  "use_expln": bool, "clip_mean": float, "n_critics": int, "share_features_extractor": bool}
+                  "use_expln": bool, "clip_mean": float, "n_critics": int, "share_features_extractor": bool,
+                  "lstm_hidden_size": int, "n_lstm_layers": int, "shared_lstm": bool, "enable_critic_lstm": bool}
+#: Policy options of the recurrent policy only (sb3-contrib's LSTM); lstm_hidden_size is required there.
+RECURRENT_OPTIONS = ("lstm_hidden_size", "n_lstm_layers", "shared_lstm", "enable_critic_lstm")
 SIZES = ("n_agents", "obs_dim", "residual_obs_dim", "input_dim", "action_dim")
 
 TRUST_HELP = ("an SB3 zip checkpoint stores pickled Python objects, and loading one can run arbitrary code: load it only "
@@ -102,7 +105,7 @@ def _net_arch_ok(v, algo) -> bool:
 
     if layers(v):
         return True
-    keys = {"ppo": {"pi", "vf"}, "sac": {"pi", "qf"}}[algo]
+    keys = {"ppo": {"pi", "vf"}, "recurrent_ppo": {"pi", "vf"}, "sac": {"pi", "qf"}}[algo]
     return isinstance(v, dict) and set(v) == keys and all(layers(x) for x in v.values())
 
 
@@ -174,6 +177,13 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
             isinstance(v, int) and not isinstance(v, bool) and v >= 1 if typ is int else _finite(v))
         if not ok:
             _fail(where, f"policy.{k}", f"must be {'true or false' if typ is bool else 'a finite number'}, got {v!r}")
+        if k in RECURRENT_OPTIONS and algo != "recurrent_ppo":
+            _fail(where, f"policy.{k}", f"is an option of the recurrent policy only (algo 'recurrent_ppo'), not of {algo!r}")
+    if algo == "recurrent_ppo":
+        if "lstm_hidden_size" not in pol:
+            _fail(where, "policy.lstm_hidden_size", "is required for algo 'recurrent_ppo' (the LSTM's width)")
+        if pol.get("shared_lstm", False) and pol.get("enable_critic_lstm", True):
+            _fail(where, "policy.shared_lstm", "and policy.enable_critic_lstm cannot both be true")
     w = meta["weights"]
     if not isinstance(w, dict) or w.get("file") != WEIGHTS:
         _fail(where, "weights.file", f"must be {WEIGHTS!r}, got {w.get('file') if isinstance(w, dict) else w!r}")
@@ -299,6 +309,11 @@ def build_policy(meta: Mapping[str, Any]):
 
     if meta["algo"] == "ppo":
         from stable_baselines3.common.policies import ActorCriticPolicy as cls
+    elif meta["algo"] == "recurrent_ppo":
+        try:
+            from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy as cls
+        except ImportError:
+            raise CheckpointError("a recurrent_ppo checkpoint needs sb3-contrib: pip install 'ftform[recurrent]'") from None
     else:
         from stable_baselines3.sac.policies import SACPolicy as cls
     pol = dict(meta["policy"])
@@ -384,7 +399,7 @@ def _policy_spec(model, algo: str) -> Dict[str, Any]:
         raise CheckpointError(f"cannot save a {type(model.policy).__name__} for algo {algo!r} (expected {cls_name})")
     pk = dict(getattr(model, "policy_kwargs", {}) or {})
     spec: Dict[str, Any] = {"class": cls_name}
-    act = pk.pop("activation_fn", torch.nn.Tanh if algo == "ppo" else torch.nn.ReLU)
+    act = pk.pop("activation_fn", torch.nn.Tanh if algo in ("ppo", "recurrent_ppo") else torch.nn.ReLU)  # SB3 defaults
     names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
     if act not in names:
         raise CheckpointError(f"cannot save the activation {act!r} (known: {ACTIVATIONS})")
@@ -557,8 +572,47 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
         raise CheckpointError(f"{path}: the checkpoint's baseline record is not accepted ({type(e).__name__}: {e})") from None
 
 
+class RecurrentPredictor:
+    """Deterministic action of a recurrent (LSTM) SB3 model or policy on ``(M, R)``
+    residual observations, one call per control step, with the LSTM state of every row
+    kept between calls.
+
+    ``reset(rows=None)`` starts the given rows (all by default) from a zero state at
+    their next call, as at an episode start; a call with another number of rows than the
+    previous one starts every row afresh."""
+
+    def __init__(self, model):
+        self.model = model
+        self.state = None
+        self.start: Optional[np.ndarray] = None
+
+    def reset(self, rows=None) -> None:
+        if rows is None or self.start is None:
+            self.state, self.start = None, None
+        else:
+            self.start[np.asarray(rows, dtype=np.int64)] = True
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, dtype=np.float32)
+        M = r.shape[0]
+        if self.start is None or self.start.shape[0] != M:
+            self.state, self.start = None, np.ones(M, dtype=bool)
+        a, self.state = self.model.predict(r, state=self.state, episode_start=self.start, deterministic=True)
+        self.start = np.zeros(M, dtype=bool)
+        return a
+
+
+def is_recurrent(model) -> bool:
+    """Whether an SB3 model or policy keeps an LSTM state (sb3-contrib's recurrent policies)."""
+    pol = getattr(model, "policy", model)
+    return hasattr(pol, "lstm_actor")
+
+
 def predictor(model):
-    """Deterministic action of an SB3 model or policy on ``(M, R)`` residual observations."""
+    """Deterministic action of an SB3 model or policy on ``(M, R)`` residual observations
+    (a :class:`RecurrentPredictor`, with a ``reset``, for a recurrent one)."""
+    if is_recurrent(model):
+        return RecurrentPredictor(model)
 
     def fn(r: np.ndarray) -> np.ndarray:
         a, _ = model.predict(np.asarray(r, dtype=np.float32), deterministic=True)

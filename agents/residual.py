@@ -354,7 +354,10 @@ class ResidualAgent:
     ``reset(seed=None, ids=None)``, ``__call__(dict | (N,O) | (B,N,O))``, ``act(obs)``.
 
     ``residual_fn`` maps residual observations ``(M, R) float32`` to ``(M, I)`` in
-    [−1, 1] (a trained network's deterministic action; ``None`` = exactly zero)."""
+    [−1, 1] (a trained network's deterministic action; ``None`` = exactly zero); the rows
+    are ``b·N + i``.  A residual function with a memory (a recurrent network) has a
+    ``reset(rows=None)``, which :meth:`reset` calls with the rows of the batch rows it
+    resets."""
 
     def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
                  alpha: Union[float, Sequence[float], None] = None, baseline: Any = None, metadata: Optional[dict] = None,
@@ -379,6 +382,13 @@ class ResidualAgent:
         """Forget the internal state (the network is deterministic; ``seed`` is accepted
         for a uniform interface).  ``ids``: only those batch rows."""
         self.controller.reset(ids=ids)
+        fn_reset = getattr(self.residual_fn, "reset", None)
+        if fn_reset is not None:
+            if ids is None:
+                fn_reset()
+            else:
+                ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+                fn_reset((ids[:, None] * self.n + np.arange(self.n)[None, :]).reshape(-1))
 
     def __call__(self, observations):
         return dispatch(self.act, self.agents, observations)

@@ -1,4 +1,4 @@
-"""``ftform train``: PPO or SAC residual (or pure-RL) agents on the shared-parameter
+"""``ftform train``: PPO, recurrent PPO or SAC residual (or pure-RL) agents on the shared-parameter
 batch adapter, with a progress bar, TensorBoard logs, periodic deterministic
 evaluation on fixed seeds (the comparison cost), the ``best`` / ``last`` checkpoints
 and the exact ``config.json`` beside them.
@@ -17,7 +17,11 @@ first removes every entry below)::
     DIR/tb/           TensorBoard logs (when tensorboard is installed)
 
 Checkpoints are directories of a JSON manifest and safetensors weights
-(:mod:`agents.loading`).  Timesteps count transitions (rows × steps); SB3 collects
+(:mod:`agents.loading`).  ``algo="recurrent_ppo"`` is sb3-contrib's ``RecurrentPPO`` with an
+LSTM between the residual observation and the actor (and the critic) MLPs: the residual
+then has a memory of its own observations, so it can filter the measurement noise and
+keep track of the inputs still inside the actuator lag, which a function of one
+observation cannot (needs the ``recurrent`` extra, ``pip install sb3-contrib``).  Timesteps count transitions (rows × steps); SB3 collects
 whole rollouts, so the run trains :func:`effective_timesteps` of them (the request
 rounded up to a whole number of PPO rollouts of ``n_steps`` × rows, or of SAC
 collection steps of ``train_freq`` × rows), says so, and its progress bar counts to
@@ -37,8 +41,8 @@ from baselines.io import RunDir, claim_out_dir, write_json
 from .common import EVAL_SEED_BASE, make_env_kwargs, versions
 from .residual import DEFAULT_ALPHA, PURE_ALPHA, initial_log_std
 
-__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "TRAIN_RESULTS", "train", "hyperparameters", "agent_metadata",
-           "default_out", "effective_timesteps"]
+__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "ON_POLICY", "RECURRENT_POLICY_KEYS", "TRAIN_RESULTS", "train",
+           "hyperparameters", "agent_metadata", "default_out", "effective_timesteps", "require_sb3_contrib"]
 
 #: Entries of a training directory (the legacy zip names included): their presence marks
 #: a directory as holding a run.
@@ -49,15 +53,33 @@ DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
     "ppo": dict(learning_rate=3e-4, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=0.95,
                 clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
                 net_arch=[64, 64], activation="tanh"),
+    # PPO's settings, and one LSTM of 32 units per actor and critic before their MLPs
+    "recurrent_ppo": dict(learning_rate=3e-4, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=0.95,
+                          clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
+                          net_arch=[64, 64], activation="tanh", lstm_hidden_size=32, n_lstm_layers=1,
+                          shared_lstm=False, enable_critic_lstm=True),
     "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, tau=0.005, gamma=0.99, train_freq=1,
                 gradient_steps=2, ent_coef="auto", net_arch=[64, 64], activation="relu"),
 }
 #: Teams per adapter (rows = teams × N): many for the on-policy PPO, few for SAC whose
 #: cost is the gradient steps, not the env.
-DEFAULT_TEAMS = {"ppo": 16, "sac": 8}
+DEFAULT_TEAMS = {"ppo": 16, "recurrent_ppo": 16, "sac": 8}
+#: Hyperparameters of recurrent_ppo that are options of its policy (the LSTM), not of the algorithm.
+RECURRENT_POLICY_KEYS = ("lstm_hidden_size", "n_lstm_layers", "shared_lstm", "enable_critic_lstm")
+#: The on-policy algorithms (whole rollouts of n_steps × rows).
+ON_POLICY = ("ppo", "recurrent_ppo")
 #: learning_starts of SAC: none in residual mode (SB3 would act uniformly at random
 #: before, i.e. a full ±α residual), 10 000 transitions for pure RL.
 SAC_LEARNING_STARTS = {"residual": 0, "pure": 10_000}
+
+
+def require_sb3_contrib() -> None:
+    """Raise ``ImportError`` with the install line when sb3-contrib (``RecurrentPPO``) is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec("sb3_contrib") is None:
+        raise ImportError("algo 'recurrent_ppo' needs sb3-contrib: pip install 'ftform[recurrent]' "
+                          "(or pip install sb3-contrib matching the installed stable-baselines3)")
 
 
 def default_out(algo: str, mode: str, scenario: str, seed: int) -> Path:
@@ -68,7 +90,7 @@ def default_out(algo: str, mode: str, scenario: str, seed: int) -> Path:
 def effective_timesteps(algo: str, timesteps: int, rows: int, hp: Mapping[str, Any]) -> int:
     """Transitions SB3 trains for a request of ``timesteps``: rounded up to whole PPO
     rollouts (``n_steps`` × rows) or SAC collection steps (``train_freq`` × rows)."""
-    if algo == "ppo":
+    if algo in ON_POLICY:
         unit = int(hp["n_steps"]) * int(rows)
     else:
         tf = hp.get("train_freq", 1)
@@ -83,6 +105,8 @@ _HP_RANGES = {
     "learning_starts": ("int", 0, None), "learning_rate": ("float", 0.0, None), "gamma": ("float", 0.0, 1.0),
     "gae_lambda": ("float", 0.0, 1.0), "tau": ("float", 0.0, 1.0), "clip_range": ("float", 0.0, None),
     "max_grad_norm": ("float", 0.0, None), "vf_coef": ("float", 0.0, None), "log_std_init": ("float", None, None),
+    "lstm_hidden_size": ("int", 1, 4096), "n_lstm_layers": ("int", 1, 8),
+    "shared_lstm": ("bool", None, None), "enable_critic_lstm": ("bool", None, None),
 }
 
 
@@ -99,9 +123,12 @@ def _check_hp(k: str, v: Any) -> None:
     if rng is None:
         return
     kind, lo, hi = rng
-    if kind == "int":
-        ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo
-        what = f"an integer >= {lo}"
+    if kind == "bool":
+        ok = isinstance(v, bool)
+        what = "true or false"
+    elif kind == "int":
+        ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo and (hi is None or v <= hi)
+        what = f"an integer >= {lo}" + ("" if hi is None else f" and <= {hi}")
     else:
         ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
               and (lo is None or v > lo) and (hi is None or v <= hi))
@@ -115,6 +142,8 @@ def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]]
     checked against its range (``ValueError`` naming it)."""
     if algo not in DEFAULT_HYPERPARAMS:
         raise ValueError(f"algo must be one of {sorted(DEFAULT_HYPERPARAMS)}, got {algo!r}")
+    if algo == "recurrent_ppo":
+        require_sb3_contrib()
     hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
     if algo == "sac":
         hp["learning_starts"] = SAC_LEARNING_STARTS[mode]
@@ -124,6 +153,9 @@ def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]]
             raise ValueError(f"unknown {algo} hyperparameter {k!r}; known: {sorted(hp)}")
         _check_hp(k, v)
         hp[k] = v
+    if hp.get("shared_lstm") and hp.get("enable_critic_lstm"):
+        raise ValueError("hyperparameters shared_lstm and enable_critic_lstm are exclusive (a critic LSTM of its own, "
+                         "or the actor's): set enable_critic_lstm=false with shared_lstm=true")
     return hp
 
 
@@ -138,6 +170,13 @@ def _build_model(algo: str, venv, hp: Mapping[str, Any], seed: int, tb: Optional
     if algo == "ppo":
         pk = dict(net_arch=dict(pi=net, vf=net), activation_fn=act, log_std_init=log_std_init)
         model = PPO("MlpPolicy", venv, policy_kwargs=pk, seed=seed, tensorboard_log=tb, device="cpu", verbose=0, **hp)
+    elif algo == "recurrent_ppo":
+        from sb3_contrib import RecurrentPPO
+
+        pk = dict(net_arch=dict(pi=net, vf=net), activation_fn=act, log_std_init=log_std_init,
+                  **{k: hp.pop(k) for k in RECURRENT_POLICY_KEYS})
+        model = RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=pk, seed=seed, tensorboard_log=tb, device="cpu",
+                             verbose=0, **hp)
     else:
         pk = dict(net_arch=net, activation_fn=act)
         if hp.get("use_sde"):
@@ -316,7 +355,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     requested = int(timesteps)
     timesteps = effective_timesteps(algo, requested, venv.num_envs, hp)
     if timesteps != requested:
-        unit = "n_steps" if algo == "ppo" else "train_freq"
+        unit = "n_steps" if algo in ON_POLICY else "train_freq"
         print(f"timesteps: {requested} requested, {timesteps} trained ({algo.upper()} collects whole blocks of "
               f"{unit} = {hp.get(unit, 1)} steps × {venv.num_envs} rows)", file=sys.stderr)
     if eval_every is None:

@@ -42,7 +42,7 @@ from .common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions
 from .metrics import episode_metrics, rollout, summarize
 
 __all__ = ["LAWS", "TUNE_RESULTS", "search_space", "params_from_sample", "default_sample", "evaluate", "tune",
-           "storage_url", "study_name"]
+           "storage_url", "study_name", "suggest_sample"]
 
 LAWS = ("fixed-time", "linear")
 TUNE_RESULTS = ("tune.json", "tune.md")
@@ -168,7 +168,8 @@ def _storage(url: str, attempts: int = 6):
             time.sleep(0.2 * (k + 1) + 0.1 * np.random.default_rng().random())
 
 
-def _suggest(trial, space: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
+def suggest_sample(trial, space: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
+    """One sample of ``space`` from an Optuna trial (``input_filter_tau`` only with the filter on)."""
     out = {}
     for name, d in space.items():
         if name == "input_filter_tau" and not out.get("use_input_filter", True):
@@ -245,7 +246,7 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
             study.enqueue_trial(_smooth_sample(law), user_attrs={"warm_start": "smoothed default"})
 
     def objective(trial):
-        sample = _suggest(trial, space)
+        sample = suggest_sample(trial, space)
         try:
             params, tau = params_from_sample(sample, law)
             factory = _policy_factory(law, params, tau)
