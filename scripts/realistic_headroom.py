@@ -393,29 +393,35 @@ def figure(doc: Mapping[str, Any], path: Path) -> Optional[Path]:
     names = [v for v in rows if v != "realistic"]
     y = np.arange(len(names))
     h = 0.8 / len(labs)
-    fig, ax = plt.subplots(figsize=(7.5, 0.38 * len(names) + 1.6))
+    fig, ax = plt.subplots(figsize=(7.5, 0.38 * len(names) + 2.2))
     for k, lab in enumerate(labs):
         vals = [100 * rows[v][lab]["vs_realistic"]["relative"] for v in names]
         errs = [100 * rows[v][lab]["vs_realistic"]["ci95"] / doc["rows"]["realistic"][lab]["summary"]["cost"]["mean"]
                 for v in names]
         ax.barh(y + (k - (len(labs) - 1) / 2) * h, vals, h, xerr=errs, label=lab, color=f"C{k}", capsize=2)
-    for rt_v, by_law in (doc.get("retune") or {}).get("variants", {}).items():
-        if rt_v in names:
-            for k, lab in enumerate(labs):
-                if lab in by_law:
-                    ax.plot(100 * by_law[lab]["heldout"]["vs_realistic"]["relative"],
-                            names.index(rt_v) + (k - (len(labs) - 1) / 2) * h, "k*", ms=7,
-                            label="re-tuned on the variant" if k == 0 and rt_v == next(iter(doc["retune"]["variants"]))
-                            else None)
+    rtv = (doc.get("retune") or {}).get("variants", {})
+    labelled = False
+    for rt_v, by_law in rtv.items():
+        if rt_v not in names:
+            continue
+        for k, lab in enumerate(labs):
+            if lab in by_law:
+                ax.plot(100 * by_law[lab]["heldout"]["vs_realistic"]["relative"],
+                        names.index(rt_v) + (k - (len(labs) - 1) / 2) * h, "k*", ms=7,
+                        label=None if labelled else "re-tuned on the variant")
+                labelled = True
+    if "realistic" in rtv and labs[0] in rtv["realistic"]:
+        ax.axvline(100 * rtv["realistic"][labs[0]]["heldout"]["vs_realistic"]["relative"], color="k", ls=":", lw=1,
+                   label=f"{labs[0].split(' (')[0]} re-tuned on qbot_realistic")
     ax.axvline(100 * doc["target"]["relative"], color="C3", ls="--", lw=1, label="learned-agent target (−20 %)")
     ax.axvline(0, color="k", lw=0.6)
     ax.set_yticks(y)
     ax.set_yticklabels([f"{doc['variants'][v]['removed']}" for v in names], fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel("ΔJ vs qbot_realistic, same preset [%] (paired, 95 % CI)")
-    ax.set_title("What removing each realistic effect is worth to the tuned baselines")
+    ax.set_title("qbot_realistic: J saved by removing each effect (tuned presets)", fontsize=10)
     ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=2, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -423,12 +429,15 @@ def figure(doc: Mapping[str, Any], path: Path) -> Optional[Path]:
 
 
 # --------------------------------------------------------------------------- command line
-def _variant_list(text: str) -> List[str]:
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [n for n in names if n not in RETUNABLE]
-    if not names or bad:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(RETUNABLE)}; got {text!r}")
-    return names
+def _names(allowed: Sequence[str]):
+    def conv(text: str) -> List[str]:
+        names = [t.strip() for t in text.split(",") if t.strip()]
+        bad = [n for n in names if n not in allowed]
+        if not names or bad:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(allowed)}; got {text!r}")
+        return list(dict.fromkeys(names))
+
+    return conv
 
 
 def parser() -> argparse.ArgumentParser:
@@ -437,11 +446,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=out_dir, default=Path("docs/results/headroom"), help="output directory")
     p.add_argument("--seeds", type=bounded_int(1, 1000), default=20, help="number of held-out evaluation seeds")
     p.add_argument("--seed-base", type=seed_int, default=HELDOUT_SEED_BASE, help="first evaluation seed")
-    p.add_argument("--steps", type=bounded_int(2, 2000), default=None,
-                   help="control steps per episode (default: the env's 2000, 20 s); shorter runs are smoke tests")
+    p.add_argument("--steps", type=bounded_int(50, 2000), default=None,
+                   help="control steps per episode, 50 … 2000 (default: the env's 2000, 20 s; the chattering "
+                        "index needs more than its 0.2 s window); shorter runs are smoke tests")
     p.add_argument("--retune-trials", type=bounded_int(0, 2000), default=0,
                    help="Optuna trials per law and re-tuned variant (0: no re-tuning)")
-    p.add_argument("--retune-variants", type=_variant_list, default=list(DEFAULT_RETUNE),
+    p.add_argument("--variants", type=_names(tuple(VARIANTS)), default=None,
+                   help="comma-separated variants to evaluate (the realistic one is always added); default: all")
+    p.add_argument("--retune-variants", type=_names(RETUNABLE), default=list(DEFAULT_RETUNE),
                    help="comma-separated variants to re-tune on")
     p.add_argument("--selection-seeds", type=bounded_int(1, 1000), default=8, help="selection seeds of the re-tuning")
     p.add_argument("--selection-seed-base", type=seed_int, default=EVAL_SEED_BASE, help="first selection seed")
@@ -449,7 +461,24 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace the results in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.add_argument("--no-plots", action="store_true", help="no figure")
+    p.add_argument("--render-only", action="store_true",
+                   help="evaluate nothing: rewrite headroom.md and headroom.png from the headroom.json in --out "
+                        "(needs --overwrite)")
     return p
+
+
+def _read_doc(path: Path) -> Dict[str, Any]:
+    import json
+
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"--render-only: {path} does not exist (run the study first)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise UsageError(f"--render-only: {path} cannot be read ({e})") from None
+    if not isinstance(doc, dict) or not {"rows", "variants", "laws", "target", "seeds"} <= set(doc):
+        raise UsageError(f"--render-only: {path} is not a headroom.json of this script")
+    return doc
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -458,7 +487,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         run = RunDir(args.out, RESULTS, "realistic_headroom.py", overwrite=args.overwrite)
         run.check()  # before any work
-        doc = headroom(seeds=args.seeds, seed_base=args.seed_base, steps=args.steps,
+        if args.render_only:
+            doc = _read_doc(Path(args.out) / "headroom.json")
+            with run as stage:
+                write_json(stage / "headroom.json", doc)
+                write_text(stage / "headroom.md", markdown(doc) + "\n")
+                if not args.no_plots:
+                    figure(doc, stage / "headroom.png")
+            print(markdown(doc))
+            return 0
+        doc = headroom(seeds=args.seeds, seed_base=args.seed_base, steps=args.steps, variants=args.variants,
                        retune_trials=args.retune_trials, retune_variants=args.retune_variants,
                        selection_seeds=args.selection_seeds, selection_seed_base=args.selection_seed_base,
                        sampler_seed=args.sampler_seed, log=log)

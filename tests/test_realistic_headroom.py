@@ -97,10 +97,10 @@ def _run(*args, cwd=None):
 
 
 @pytest.mark.parametrize("args,what", [
-    (["--seeds", "0"], "--seeds"), (["--seeds", "x"], "--seeds"), (["--steps", "1"], "--steps"),
+    (["--seeds", "0"], "--seeds"), (["--seeds", "x"], "--seeds"), (["--steps", "49"], "--steps"),
     (["--steps", "2001"], "--steps"), (["--retune-trials", "-1"], "--retune-trials"),
     (["--retune-variants", "ideal"], "--retune-variants"), (["--retune-variants", "no_such"], "--retune-variants"),
-    (["--seed-base", "-3"], "--seed-base"), (["--selection-seeds", "0"], "--selection-seeds"),
+    (["--seed-base", "-3"], "--seed-base"), (["--variants", "no_such"], "--variants"), (["--selection-seeds", "0"], "--selection-seeds"),
 ])
 def test_cli_rejects_bad_values_with_status_2(args, what, tmp_path):
     p = _run("--out", str(tmp_path / "o"), *args)
@@ -110,22 +110,38 @@ def test_cli_rejects_bad_values_with_status_2(args, what, tmp_path):
 
 
 def test_cli_overlapping_selection_seeds_exit_2(tmp_path):
-    p = _run("--out", str(tmp_path / "o"), "--seeds", "2", "--steps", "10", "--retune-trials", "2",
+    p = _run("--out", str(tmp_path / "o"), "--seeds", "2", "--steps", "50", "--retune-trials", "2",
              "--selection-seed-base", "1000001", "--no-progress")
     assert p.returncode == 2 and "overlap" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_cli_writes_and_refuses_to_replace_without_overwrite(tmp_path):
     out = tmp_path / "hr"
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "10", "--no-plots")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_lag,ideal")
     assert p.returncode == 0, p.stderr
-    assert "[1/" in p.stderr  # progress lines
+    assert "[1/8]" in p.stderr and "[8/8]" in p.stderr  # progress: 3 variants × 2 laws, and the 2 ideal presets
     doc = json.loads((out / "headroom.json").read_text())
-    assert doc["seeds"] == [1_000_000] and set(doc["rows"]) == set(hr.VARIANTS)
+    assert doc["seeds"] == [1_000_000] and list(doc["rows"]) == ["realistic", "no_lag", "ideal"]
+    assert (out / "headroom.png").is_file()
     before = (out / "headroom.json").read_bytes()
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "12", "--no-plots", "--no-progress")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_lag", "--no-progress")
     assert p.returncode == 2 and "--overwrite" in p.stderr and "Traceback" not in p.stderr
     assert (out / "headroom.json").read_bytes() == before
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "12", "--no-plots", "--no-progress", "--overwrite")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_lag", "--no-progress", "--overwrite")
     assert p.returncode == 0, p.stderr
-    assert json.loads((out / "headroom.json").read_text())["steps"] == 12
+    assert json.loads((out / "headroom.json").read_text())["steps"] == 60
+
+
+def test_cli_render_only_rewrites_the_tables_from_the_json(tmp_path):
+    out = tmp_path / "hr"
+    p = _run("--out", str(out), "--render-only", "--overwrite", "--no-progress")
+    assert p.returncode == 2 and "does not exist" in p.stderr and "Traceback" not in p.stderr
+    assert _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_noise", "--no-plots",
+                "--no-progress").returncode == 0
+    doc = json.loads((out / "headroom.json").read_text())
+    doc["rows"]["no_noise"]["fixed-time (tuned)"]["summary"]["cost"]["mean"] = 123.0
+    (out / "headroom.json").write_text(json.dumps(doc))
+    assert _run("--out", str(out), "--render-only", "--no-plots").returncode == 2  # no --overwrite
+    p = _run("--out", str(out), "--render-only", "--overwrite", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert "123.0000" in (out / "headroom.md").read_text()
