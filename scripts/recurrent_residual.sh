@@ -31,6 +31,11 @@ done
 best=()
 for s in $SEEDS; do best+=("$OUT/${NAME}_seed$s/best"); done
 $FTFORM compare --scenario qbot_realistic --seeds 20 --out "$OUT/compare_realistic" --overwrite --no-progress "${best[@]}"
+# the final checkpoints too: where training ends, not only its best evaluation
+last=()
+for s in $SEEDS; do last+=("$OUT/${NAME}_seed$s/last"); done
+$FTFORM compare --scenario qbot_realistic --seeds 20 --out "$OUT/compare_realistic_last" --overwrite --no-progress --no-plots \
+  "${last[@]}"
 $FTFORM aggregate "$OUT/compare_realistic/compare.json" --out "$OUT/aggregate" --overwrite
 runs=()
 for s in $SEEDS; do runs+=("$OUT/${NAME}_seed$s"); done
