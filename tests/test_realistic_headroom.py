@@ -117,19 +117,21 @@ def test_cli_overlapping_selection_seeds_exit_2(tmp_path):
 
 def test_cli_writes_and_refuses_to_replace_without_overwrite(tmp_path):
     out = tmp_path / "hr"
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_lag,ideal")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_lag")
     assert p.returncode == 0, p.stderr
-    assert "[1/8]" in p.stderr and "[8/8]" in p.stderr  # progress: 3 variants × 2 laws, and the 2 ideal presets
+    assert "[1/4]" in p.stderr and "[4/4]" in p.stderr  # progress: 2 variants × 2 laws
     doc = json.loads((out / "headroom.json").read_text())
-    assert doc["seeds"] == [1_000_000] and list(doc["rows"]) == ["realistic", "no_lag", "ideal"]
+    assert doc["seeds"] == [1_000_000] and list(doc["rows"]) == ["realistic", "no_lag"]
     assert (out / "headroom.png").is_file()
     before = (out / "headroom.json").read_bytes()
     p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_lag", "--no-progress")
     assert p.returncode == 2 and "--overwrite" in p.stderr and "Traceback" not in p.stderr
     assert (out / "headroom.json").read_bytes() == before
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_lag", "--no-progress", "--overwrite")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_bias", "--no-progress", "--overwrite",
+             "--no-plots")
     assert p.returncode == 0, p.stderr
-    assert json.loads((out / "headroom.json").read_text())["steps"] == 60
+    doc = json.loads((out / "headroom.json").read_text())
+    assert doc["steps"] == 60 and list(doc["rows"]) == ["realistic", "no_bias"]
 
 
 def test_cli_render_only_rewrites_the_tables_from_the_json(tmp_path):
