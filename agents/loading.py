@@ -573,13 +573,18 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
 
 
 class RecurrentPredictor:
-    """Deterministic action of a recurrent (LSTM) SB3 model or policy on ``(M, R)``
-    residual observations, one call per control step, with the LSTM state of every row
-    kept between calls.
+    """Deterministic action of a recurrent (LSTM) SB3 model or policy.
 
-    ``reset(rows=None)`` starts the given rows (all by default) from a zero state at
-    their next call, as at an episode start; a call with another number of rows than the
-    previous one starts every row afresh."""
+    Call it once per control step with the ``(M, R)`` residual observations; the LSTM
+    state of every row is kept between calls.  ``reset(rows=None)`` starts the given rows
+    (all by default) from a zero state at their next call, as at an episode start; a call
+    with another number of rows than the previous one starts every row afresh.
+
+    Parameters
+    ----------
+    model : RecurrentPPO or RecurrentActorCriticPolicy
+        Anything with sb3-contrib's ``predict(obs, state, episode_start, deterministic)``.
+    """
 
     def __init__(self, model):
         self.model = model

@@ -21,11 +21,12 @@ Checkpoints are directories of a JSON manifest and safetensors weights
 LSTM between the residual observation and the actor (and the critic) MLPs: the residual
 then has a memory of its own observations, so it can filter the measurement noise and
 keep track of the inputs still inside the actuator lag, which a function of one
-observation cannot (needs the ``recurrent`` extra, ``pip install sb3-contrib``).  Timesteps count transitions (rows × steps); SB3 collects
-whole rollouts, so the run trains :func:`effective_timesteps` of them (the request
-rounded up to a whole number of PPO rollouts of ``n_steps`` × rows, or of SAC
-collection steps of ``train_freq`` × rows), says so, and its progress bar counts to
-that number.
+observation cannot (needs the ``recurrent`` extra, ``pip install sb3-contrib``).
+
+Timesteps count transitions (rows × steps); SB3 collects whole rollouts, so the run
+trains :func:`effective_timesteps` of them (the request rounded up to a whole number of
+PPO rollouts of ``n_steps`` × rows, or of SAC collection steps of ``train_freq`` × rows),
+says so, and its progress bar counts to that number.
 """
 from __future__ import annotations
 

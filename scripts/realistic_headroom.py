@@ -118,7 +118,21 @@ RETUNABLE = tuple(k for k in VARIANTS if k != "ideal")
 
 
 def variant_kwargs(name: str, steps: Optional[int] = None) -> Dict[str, Any]:
-    """The env options of a variant (``make_env_kwargs`` of the scenario plus its overrides)."""
+    """The env options of a variant.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`VARIANTS`.
+    steps : int, optional
+        Episode length in control steps (``max_cycles``); None keeps the env's.
+
+    Returns
+    -------
+    dict
+        ``make_env_kwargs`` of ``qbot_realistic`` with the variant's overrides (of the
+        ideal scenario for ``"ideal"``).
+    """
     what, group, over = VARIANTS[name]
     kw = make_env_kwargs("ideal") if over is None else make_env_kwargs(SCENARIO, overrides=over)
     if steps is not None:
@@ -138,7 +152,23 @@ def _terms(summary: Mapping[str, Mapping[str, float]]) -> Dict[str, float]:
 
 
 def evaluate_row(kind: str, env_kwargs: Mapping[str, Any], seeds: Sequence[int]) -> Dict[str, Any]:
-    """One scripted row on ``seeds``: ``agents.compare.policy_row`` (the path of ``ftform compare``)."""
+    """One scripted row, through ``agents.compare.policy_row`` (the path of ``ftform compare``).
+
+    Parameters
+    ----------
+    kind : str
+        A name of :data:`baselines.registry.BASELINES`.
+    env_kwargs : mapping
+        The env options (:func:`variant_kwargs`).
+    seeds : sequence of int
+        The evaluation seeds (one episode each, one batch).
+
+    Returns
+    -------
+    dict
+        ``summary`` (mean ± 95 % t-half-width of J and its terms), ``terms`` (IAE, λ·E,
+        μ·C of the means), the per-seed ``costs`` and ``iaes``, and ``wall_s``.
+    """
     from agents.compare import policy_row
 
     o = policy_row(kind, "wmr", None, True, False, dict(env_kwargs), list(seeds))
@@ -163,13 +193,35 @@ def _preset_sample(scenario: str, law: str) -> Dict[str, Any]:
 
 def retune(law: str, env_kwargs: Mapping[str, Any], selection: Sequence[int], trials: int, sampler_seed: int = 0,
            log: Optional[Callable[[str], None]] = None) -> Dict[str, Any]:
-    """``trials`` Optuna TPE trials (in memory) of one law on ``env_kwargs``, objective the
-    mean J over the ``selection`` seeds (:func:`agents.tune.evaluate`), search space
-    :func:`agents.tune.search_space`; trials 0 and 1 are the realistic and the ideal preset.
+    """Re-tune one law on a variant with an in-memory Optuna TPE study.
 
-    Returns ``sample`` (the best), ``params`` / ``input_filter_tau`` (its set),
-    ``value`` (its selection J), ``warm_start_values`` (the two presets' selection J) and
-    the trial counts."""
+    The objective is the mean J over the ``selection`` seeds (:func:`agents.tune.evaluate`)
+    in the search space :func:`agents.tune.search_space`; trials 0 and 1 are the realistic
+    and the ideal preset.  A sample the parameter classes or the policy refuse is pruned
+    as infeasible, one whose rollout is refused (the observer's rate check) as failed.
+
+    Parameters
+    ----------
+    law : {"fixed-time", "linear"}
+        The scripted law.
+    env_kwargs : mapping
+        The env options of the variant.
+    selection : sequence of int
+        The selection seeds (disjoint from the evaluation seeds).
+    trials : int
+        Number of trials, the two warm starts included.
+    sampler_seed : int
+        Seed of the TPE sampler.
+    log : callable, optional
+        Receives a progress line every 10 trials.
+
+    Returns
+    -------
+    dict
+        ``sample`` (the best), ``params`` / ``input_filter_tau`` (its set), ``value`` (its
+        selection J), ``warm_start_values`` (the two presets' selection J), the trial
+        counts and ``wall_s``.
+    """
     import optuna
 
     from agents.common import core_env, make_core
@@ -222,7 +274,8 @@ def retune(law: str, env_kwargs: Mapping[str, Any], selection: Sequence[int], tr
     return {"trials": int(trials), "complete": len(done), "pruned_infeasible": pruned["infeasible"],
             "pruned_failed": pruned["failed"],
             "best_trial": best.number, "value": float(best.value), "sample": sample,
-            "warm_start_values": {t.user_attrs["warm_start"]: float(t.value) for t in done if "warm_start" in t.user_attrs},
+            "warm_start_values": {t.user_attrs["warm_start"]: float(t.value) for t in done
+                                  if "warm_start" in t.user_attrs},
             "params": wmr_params_to_dict(params), "input_filter_tau": tau, "wall_s": time.perf_counter() - t0}
 
 
@@ -232,9 +285,37 @@ def headroom(seeds: int = 20, seed_base: int = HELDOUT_SEED_BASE, steps: Optiona
              retune_variants: Sequence[str] = DEFAULT_RETUNE,
              selection_seeds: int = 8, selection_seed_base: int = EVAL_SEED_BASE, sampler_seed: int = 0,
              log: Optional[Callable[[str], None]] = None) -> Dict[str, Any]:
-    """Evaluate both tuned laws on every variant (and re-tune on ``retune_variants``).
+    """Evaluate both tuned laws on the variants, and re-tune on ``retune_variants``.
 
-    Returns the document of ``headroom.json``.  ``steps`` shortens the episodes (tests)."""
+    Parameters
+    ----------
+    seeds, seed_base : int
+        The evaluation seeds ``seed_base + i`` (default: ``ftform compare``'s held-out seeds).
+    steps : int, optional
+        Episode length (shorter for smoke tests); None: the env's 2000 steps.
+    variants : sequence of str, optional
+        Keys of :data:`VARIANTS` (default all; ``"realistic"`` is always added).
+    retune_trials : int
+        Trials per law and re-tuned variant; 0: no re-tuning.
+    retune_variants : sequence of str
+        The variants to re-tune on (keys of :data:`RETUNABLE`).
+    selection_seeds, selection_seed_base : int
+        The re-tuning's selection seeds; an overlap with the evaluation seeds is refused.
+    sampler_seed : int
+        Seed of the TPE sampler.
+    log : callable, optional
+        Receives the progress lines.
+
+    Returns
+    -------
+    dict
+        The document of ``headroom.json``.
+
+    Raises
+    ------
+    UsageError
+        Selection seeds that overlap the evaluation seeds.
+    """
     say = log or (lambda s: None)
     t_start = time.perf_counter()
     names = list(VARIANTS) if variants is None else list(variants)
@@ -314,7 +395,7 @@ def _pct(x: float) -> str:
 
 
 def markdown(doc: Mapping[str, Any]) -> str:
-    """The tables of ``headroom.md``."""
+    """The tables of ``headroom.md`` from the document :func:`headroom` returns."""
     rows, var = doc["rows"], doc["variants"]
     labs = list(doc["laws"])
     s0, s1 = doc["seeds"][0], doc["seeds"][-1]
@@ -355,10 +436,12 @@ def markdown(doc: Mapping[str, Any]) -> str:
     rt = doc.get("retune")
     if rt:
         out += ["", f"Re-tuned on the variant ({rt['trials']} Optuna TPE trials per law and variant, selection seeds "
-                    f"{rt['selection_seeds'][0]} … {rt['selection_seeds'][1]}, the realistic and ideal presets as the "
+                    f"{rt['selection_seeds'][0]} … {rt['selection_seeds'][1]}, the realistic and ideal presets as "
+                    "the "
                     "first two trials); J on the held-out seeds:", "",
                 "| variant | law | selection J: realistic preset / ideal preset / best | held-out J (re-tuned) | "
-                "ΔJ vs the preset on the variant | ΔJ vs the realistic row | ΔJ vs realistic re-tuned | IAE | λ·E | μ·C |",
+                "ΔJ vs the preset on the variant | ΔJ vs the realistic row | ΔJ vs realistic re-tuned | "
+                "IAE | λ·E | μ·C |",
                 "|---|---|---|---|---|---|---|---|---|---|"]
         for v, by_law in rt["variants"].items():
             for lab, res in by_law.items():
@@ -370,7 +453,8 @@ def markdown(doc: Mapping[str, Any]) -> str:
                     f"| `{v}` | {lab.split(' (')[0]} | {ws.get('realistic preset', float('nan')):.4f} / "
                     f"{ws.get('ideal preset', float('nan')):.4f} / {res['value']:.4f} (trial {res['best_trial']}) | "
                     f"{c['mean']:.4f} ± {c['ci95']:.3f} | "
-                    + ("–" if here is None else f"{here['mean']:+.4f} ± {here['ci95']:.3f} ({_pct(here['relative'])})")
+                    + ("–" if here is None
+                       else f"{here['mean']:+.4f} ± {here['ci95']:.3f} ({_pct(here['relative'])})")
                     + f" | {d['mean']:+.4f} ± {d['ci95']:.3f} ({_pct(d['relative'])}) | "
                     + ("–" if rr is None else f"{rr['mean']:+.4f} ± {rr['ci95']:.3f} ({_pct(rr['relative'])})")
                     + f" | {h['terms']['iae']:.3f} | "
@@ -380,7 +464,13 @@ def markdown(doc: Mapping[str, Any]) -> str:
 
 
 def figure(doc: Mapping[str, Any], path: Path) -> Optional[Path]:
-    """Bars of the relative ΔJ of every variant per preset (None without matplotlib)."""
+    """Bars of every variant's relative ΔJ per preset, the re-tuned values as stars.
+
+    Returns
+    -------
+    Path or None
+        ``path``, or None when matplotlib is not installed (no figure).
+    """
     try:
         import matplotlib
 

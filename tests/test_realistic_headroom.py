@@ -100,7 +100,8 @@ def _run(*args, cwd=None):
     (["--seeds", "0"], "--seeds"), (["--seeds", "x"], "--seeds"), (["--steps", "49"], "--steps"),
     (["--steps", "2001"], "--steps"), (["--retune-trials", "-1"], "--retune-trials"),
     (["--retune-variants", "ideal"], "--retune-variants"), (["--retune-variants", "no_such"], "--retune-variants"),
-    (["--seed-base", "-3"], "--seed-base"), (["--variants", "no_such"], "--variants"), (["--selection-seeds", "0"], "--selection-seeds"),
+    (["--seed-base", "-3"], "--seed-base"), (["--variants", "no_such"], "--variants"),
+    (["--selection-seeds", "0"], "--selection-seeds"),
 ])
 def test_cli_rejects_bad_values_with_status_2(args, what, tmp_path):
     p = _run("--out", str(tmp_path / "o"), *args)
