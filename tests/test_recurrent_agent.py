@@ -158,3 +158,31 @@ def test_cli_bad_lstm_value_exits_2(tmp_path, capsys):
     assert e.value.code == 2
     assert "lstm_hidden_size" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_committed_recurrent_agent_reproduces_its_final_evaluation():
+    """The committed recurrent agent of training seed 0, loaded from its manifest alone,
+    scores on the evaluation seeds exactly the J its training recorded at the end (the
+    LSTM state carried step by step and reset per team, as in training's evaluation)."""
+    from pathlib import Path
+
+    run = Path(__file__).resolve().parents[1] / "docs" / "results" / "recurrent" / "rppo_residual_tuned_realistic_seed0"
+    if not (run / "last").is_dir():
+        pytest.skip("no committed recurrent agent")
+    cfg = json.loads((run / "config.json").read_text())
+    meta = read_metadata(run / "last")
+    assert meta["algo"] == "recurrent_ppo" and meta["timesteps"] == cfg["last_eval"]["timesteps"]
+    rows = episode_metrics(rollout(lambda e: load_agent(run / "last", env=e), meta["env_kwargs"], cfg["eval_seeds"],
+                                   trajectory_team=None))
+    assert summarize(rows)["cost"]["mean"] == pytest.approx(cfg["last_eval"]["cost"], rel=1e-12)
+
+
+def test_cli_without_sb3_contrib_says_how_to_install(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "sb3_contrib" else real(name, *a))
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--algo", "recurrent_ppo", "--out", str(tmp_path / "r"), "--no-progress"])
+    assert e.value.code == 2
+    assert "pip install" in capsys.readouterr().err and not (tmp_path / "r").exists()
