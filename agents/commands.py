@@ -116,11 +116,11 @@ def _cmd_train(args) -> int:
             alpha_vector(alpha, make_core(make_env_kwargs(args.scenario, args.env, args.env_kwargs), 1, args.env).input_dim)
         except ValueError as e:
             raise UsageError(f"--alpha: {e}") from None
+    if args.algo == "recurrent_ppo":
+        require("sb3_contrib", "recurrent", "ftform train --algo recurrent_ppo")
     hp = dict(args.hp or [])
     try:
         hyperparameters(args.algo, mode, hp)
-    except ImportError as e:
-        raise UsageError(f"--algo {args.algo}: {e}") from None
     except ValueError as e:
         raise UsageError(f"--hp: {e}") from None
     out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)

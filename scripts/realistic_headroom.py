@@ -49,7 +49,7 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout
 from agents.common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions  # noqa: E402
 from agents.metrics import LAMBDA_ENERGY, MU_CHATTER, t_interval  # noqa: E402
 from baselines.cliargs import HelpFormatter, bounded_int, out_dir, seed_int  # noqa: E402
-from baselines.io import RunDir, UsageError, write_json, write_text  # noqa: E402
+from baselines.io import RunDir, UsageError, require, write_json, write_text  # noqa: E402
 
 __all__ = ["SCENARIO", "LAWS", "VARIANTS", "RETUNABLE", "RESULTS", "TARGET", "variant_kwargs", "evaluate_row",
            "DEFAULT_RETUNE", "retune", "headroom", "markdown", "main"]
@@ -577,6 +577,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         run = RunDir(args.out, RESULTS, "realistic_headroom.py", overwrite=args.overwrite)
         run.check()  # before any work
+        if args.retune_trials and not args.render_only:
+            require("optuna", "tune", "--retune-trials")
         if args.render_only:
             doc = _read_doc(Path(args.out) / "headroom.json")
             with run as stage:
@@ -594,8 +596,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         with run as stage:
             write_json(stage / "headroom.json", doc)
             write_text(stage / "headroom.md", markdown(doc) + "\n")
-            if not args.no_plots:
-                figure(doc, stage / "headroom.png")
+            if not args.no_plots and figure(doc, stage / "headroom.png") is None and log is not None:
+                log("matplotlib is not installed (pip install 'ftform[plots]'): no headroom.png")
     except UsageError as e:
         print(f"realistic_headroom.py: error: {e}", file=sys.stderr)
         return 2

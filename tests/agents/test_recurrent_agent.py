@@ -166,7 +166,7 @@ def test_committed_recurrent_agent_reproduces_its_final_evaluation():
     LSTM state carried step by step and reset per team, as in training's evaluation)."""
     from pathlib import Path
 
-    run = Path(__file__).resolve().parents[1] / "docs" / "results" / "recurrent" / "rppo_residual_tuned_realistic_seed0"
+    run = Path(__file__).resolve().parents[2] / "docs" / "results" / "recurrent" / "rppo_residual_tuned_realistic_seed0"
     if not (run / "last").is_dir():
         pytest.skip("no committed recurrent agent")
     cfg = json.loads((run / "config.json").read_text())

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "scripts" / "realistic_headroom.py"
 
 
@@ -118,12 +118,11 @@ def test_cli_overlapping_selection_seeds_exit_2(tmp_path):
 
 def test_cli_writes_and_refuses_to_replace_without_overwrite(tmp_path):
     out = tmp_path / "hr"
-    p = _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_lag")
+    p = _run("--out", str(out), "--seeds", "1", "--steps", "50", "--variants", "no_lag", "--no-plots")
     assert p.returncode == 0, p.stderr
     assert "[1/4]" in p.stderr and "[4/4]" in p.stderr  # progress: 2 variants × 2 laws
     doc = json.loads((out / "headroom.json").read_text())
     assert doc["seeds"] == [1_000_000] and list(doc["rows"]) == ["realistic", "no_lag"]
-    assert (out / "headroom.png").is_file()
     before = (out / "headroom.json").read_bytes()
     p = _run("--out", str(out), "--seeds", "1", "--steps", "60", "--variants", "no_lag", "--no-progress")
     assert p.returncode == 2 and "--overwrite" in p.stderr and "Traceback" not in p.stderr
@@ -145,6 +144,8 @@ def test_cli_render_only_rewrites_the_tables_from_the_json(tmp_path):
     doc["rows"]["no_noise"]["fixed-time (tuned)"]["summary"]["cost"]["mean"] = 123.0
     (out / "headroom.json").write_text(json.dumps(doc))
     assert _run("--out", str(out), "--render-only", "--no-plots").returncode == 2  # no --overwrite
-    p = _run("--out", str(out), "--render-only", "--overwrite", "--no-plots")
+    p = _run("--out", str(out), "--render-only", "--overwrite")
     assert p.returncode == 0, p.stderr
     assert "123.0000" in (out / "headroom.md").read_text()
+    pytest.importorskip("matplotlib")
+    assert (out / "headroom.png").stat().st_size > 1000
