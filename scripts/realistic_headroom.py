@@ -542,8 +542,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--retune-trials", type=bounded_int(0, 2000), default=0,
                    help="Optuna trials per law and re-tuned variant (0: no re-tuning)")
     p.add_argument("--variants", type=_names(tuple(VARIANTS)), default=None,
-                   help="comma-separated variants to evaluate (the realistic one is always added); default: all")
-    p.add_argument("--retune-variants", type=_names(RETUNABLE), default=list(DEFAULT_RETUNE),
+                   help="comma-separated variants to evaluate (the realistic one is always added); all when omitted")
+    p.add_argument("--retune-variants", type=_names(RETUNABLE), default=",".join(DEFAULT_RETUNE),
                    help="comma-separated variants to re-tune on")
     p.add_argument("--selection-seeds", type=bounded_int(1, 1000), default=8, help="selection seeds of the re-tuning")
     p.add_argument("--selection-seed-base", type=seed_int, default=EVAL_SEED_BASE, help="first selection seed")
