@@ -149,3 +149,16 @@ def test_cli_render_only_rewrites_the_tables_from_the_json(tmp_path):
     assert "123.0000" in (out / "headroom.md").read_text()
     pytest.importorskip("matplotlib")
     assert (out / "headroom.png").stat().st_size > 1000
+
+
+def test_committed_rows_reproduce():
+    """Two rows of the committed study (the realistic reference and the noise-free
+    variant), rerun on their 20 held-out seeds, give the committed per-seed J exactly."""
+    path = ROOT / "docs" / "results" / "headroom" / "headroom.json"
+    if not path.is_file():
+        pytest.skip("no committed headroom study")
+    doc = json.loads(path.read_text())
+    assert doc["steps"] is None and len(doc["seeds"]) == 20
+    for v in ("realistic", "no_noise"):
+        r = hr.evaluate_row("fixed_time:tuned:qbot_realistic", hr.variant_kwargs(v), doc["seeds"])
+        assert r["costs"] == doc["rows"][v]["fixed-time (tuned)"]["costs"], v
