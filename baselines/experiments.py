@@ -99,8 +99,14 @@ def batch_settling_times(err: np.ndarray, dt: float, tol: float = TOL) -> np.nda
 
 
 def chattering_index(u: np.ndarray, dt: float, window: float = 0.2) -> np.ndarray:
-    """RMS of u minus its centred moving average over ``window`` seconds, per component."""
+    """RMS of u minus its centred moving average over ``window`` seconds, per component.
+
+    ``u`` is (T, …) with T at least one window of samples; a shorter record has no
+    moving average to compare with and raises ``ValueError`` naming the sizes."""
     w = max(int(round(window / dt)), 1)
+    if len(u) < w:
+        raise ValueError(f"chattering_index needs at least one window of samples ({w} = {window:g} s at dt = {dt:g} s), "
+                         f"got {len(u)}")
     kernel = np.ones(w) / w
     flat = u.reshape(len(u), -1)
     smooth = np.stack([np.convolve(flat[:, j], kernel, mode="same") for j in range(flat.shape[1])], axis=1)
