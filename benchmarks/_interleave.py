@@ -56,7 +56,7 @@ class Case:
 class Ratio:
     """``median(numerator) / median(denominator)`` (or ``median(numerator)`` itself when
     ``denominator`` is None: an absolute target); ``target`` and ``op`` (">=" or "<=")
-    say what the issue asks of it."""
+    say what the target asks of it."""
 
     label: str
     numerator: str
