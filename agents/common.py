@@ -65,15 +65,15 @@ def family(name: str = "wmr") -> Family:
     the registered robot model's configuration and core, and its two scripted baselines."""
     import functools
 
-    from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
+    from baselines.registry import law_class
     from ftform_env.model_registry import get_model
     from ftform_env.simulation import TeamBatch
 
-    laws = {"wmr": (FixedTimeWMRPolicy, LinearConsensusWMRPolicy), "hmas": (FixedTimeHMASPolicy, LinearConsensusPolicy)}
-    if name not in laws:
+    if name not in ("wmr", "hmas"):
         raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
     model = get_model(name)
-    return Family(name, model.config_cls, functools.partial(TeamBatch, model), *laws[name])
+    return Family(name, model.config_cls, functools.partial(TeamBatch, model), law_class(name, "fixed-time"),
+                  law_class(name, "linear"))
 
 
 def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:

@@ -36,7 +36,7 @@ from ftform_env.benchmarks import NotApplicable
 from .interface import dispatch
 
 __all__ = ["Baseline", "ZeroPolicy", "UnknownBaselineError", "BASELINES", "baseline_names", "get_baseline",
-           "make_baseline"]
+           "make_baseline", "law_class"]
 
 
 class UnknownBaselineError(LookupError):
@@ -114,15 +114,13 @@ class Baseline:
         """Build the policy for ``env`` (NotApplicable if this baseline has no meaning there)."""
         if self.law == "zero":
             return ZeroPolicy(env)
-        from .policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy, LinearConsensusWMRPolicy
-
         extra = {} if self.mode is None else {"mode": self.mode}
+        cls = law_class(_family(env), self.law)
         if _family(env) == "hmas":
             if self.params is not None:
                 raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the WMR env "
                                     "only (no tuned or named HMAS preset)")
-            return (FixedTimeHMASPolicy if self.law == "fixed-time" else LinearConsensusPolicy)(env, **extra)
-        cls = FixedTimeWMRPolicy if self.law == "fixed-time" else LinearConsensusWMRPolicy
+            return cls(env, **extra)
         if self.params is None:
             return cls(env, **extra)
         pre = self.preset(env)
@@ -134,6 +132,19 @@ class Baseline:
             except UnknownPresetError as e:
                 raise NotApplicable(f"baseline {self.name!r}: {e}") from None
         return cls(env, params=self.params, **extra)
+
+
+def law_class(family: str, law: str):
+    """The policy class of a scripted ``law`` (``"fixed-time"``, ``"linear"``) for a robot
+    model ``family`` (``"wmr"``, ``"hmas"``); ``NotApplicable`` for a model without it."""
+    from . import policies as p
+
+    classes = {("wmr", "fixed-time"): p.FixedTimeWMRPolicy, ("wmr", "linear"): p.LinearConsensusWMRPolicy,
+               ("hmas", "fixed-time"): p.FixedTimeHMASPolicy, ("hmas", "linear"): p.LinearConsensusPolicy}
+    try:
+        return classes[(family, law)]
+    except KeyError:
+        raise NotApplicable(f"no scripted {law!r} law for the {family!r} robot model") from None
 
 
 def _table() -> Dict[str, Baseline]:
