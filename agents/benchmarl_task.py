@@ -53,6 +53,8 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     raise ImportError("agents.benchmarl_task needs BenchMARL and TorchRL: "
                       "pip install torch==2.13.0 && pip install -e \".[marl]\"") from exc
 
+from baselines.cliargs import seed_int
+
 from .common import make_env_kwargs
 from .residual import DEFAULT_ALPHA, alpha_vector, initial_log_std
 
@@ -587,7 +589,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--algorithm", choices=["mappo", "ippo"], default="mappo")
     p.add_argument("--task", default="wmr_ideal_residual", type=str.upper,
                    help=f"one of {', '.join(t.lower() for t in _TASKS)} (default wmr_ideal_residual)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0, help="the experiment's seed (integer >= 0, default 0)")
     p.add_argument("--option", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="a task option (env option or alpha), VALUE as JSON (a string where it is not JSON); repeatable")
     p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE", dest="exp",

@@ -287,6 +287,9 @@ def test_command_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["--task", "wmr_perfect"])
     assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        main(["--task", "wmr_ideal", "--seed", "-1"])
+    assert e.value.code == 2 and "--seed" in capsys.readouterr().err
 
 
 def test_the_packages_do_not_import_benchmarl():
