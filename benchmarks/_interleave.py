@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence
 
-__all__ = ["Case", "Ratio", "Results", "PeerMissing", "run", "peer_import", "timed_rate", "machine_info", "base_parser"]
+__all__ = ["Case", "Ratio", "Results", "PeerMissing", "run", "peer_import", "timed_rate", "core_step_rate", "machine_info", "base_parser"]
 
 INSTALL_HINT = "pip install '.[bench]'"
 
@@ -200,6 +200,20 @@ def step_rate(step: Callable[[], None], steps: int, agent_steps_per_step: float)
             step()
 
     return timed_rate(loop, steps * agent_steps_per_step)
+
+
+def core_step_rate(core, steps: int) -> Callable[[], float]:
+    """A ``measure()`` for a batch core: teams reset once to seeds 0 … B−1, then
+    agent-steps per second of ``steps`` zero-action steps (the untimed warm-up round of
+    :func:`run` compiles)."""
+    from ftform_env.simulation import spawn_streams
+
+    import numpy as np
+
+    B = core.batch
+    core.reset(None, [spawn_streams(s) for s in range(B)])
+    a = np.zeros((B, core.n, core.action_dim))
+    return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
 
 
 def core_step_timer(core, steps: int) -> Callable[[], float]:

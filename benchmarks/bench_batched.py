@@ -13,7 +13,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, step_rate, run, single_thread, vmas_simple_spread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, run, single_thread, vmas_simple_spread  # noqa: E402
 
 single_thread()
 
@@ -25,13 +25,9 @@ N = 3
 def core_case(B, steps):
     def setup():
         from ftform_env.config import WMRConfig
-        from ftform_env.simulation import spawn_streams
         from ftform_env.wmr import WMRBatch
 
-        core = WMRBatch(WMRConfig.from_options(), batch=B)
-        core.reset(None, [spawn_streams(s) for s in range(B)])
-        a = np.zeros((B, core.n, core.action_dim))
-        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
+        return core_step_rate(WMRBatch(WMRConfig.from_options(), batch=B), steps)
 
     return Case(f"ours: WMRBatch.step B={B}", setup, "agent-steps/s")
 

@@ -20,11 +20,10 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread, step_rate  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, run, single_thread  # noqa: E402
 
 single_thread()
 
-import numpy as np  # noqa: E402
 
 KINDS = ("hand-written step kernel", "generated integrator + NumPy step", "NumPy reference")
 
@@ -34,15 +33,12 @@ def case(kind, B, steps):
         from ftform_env import kernels
         from ftform_env.config import HMASConfig
         from ftform_env.hmas import HMAS, GeneratedHMASModel
-        from ftform_env.simulation import TeamBatch, spawn_streams
+        from ftform_env.simulation import TeamBatch
 
         model = GeneratedHMASModel() if kind == KINDS[1] else HMAS
         with kernels.use("numpy" if kind == KINDS[2] else "numba"):
             core = TeamBatch(model, HMASConfig.from_options(order=3, dim=2), batch=B)
-        core.reset(None, [spawn_streams(s) for s in range(B)])
-        a = np.zeros((B, core.n, core.action_dim))
-        core.step(a)  # compile outside the timing
-        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
+        return core_step_rate(core, steps)
 
     return Case(f"HMAS B={B}: {kind}", setup, "agent-steps/s")
 

@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, step_rate, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, peer_import, run, single_thread  # noqa: E402
 
 single_thread()
 
@@ -28,15 +28,12 @@ N = 3
 def core_case(B, threads, steps):
     def setup():
         from ftform_env.config import WMRConfig
-        from ftform_env.simulation import spawn_streams
         from ftform_env.wmr import WMRBatch
 
         core = WMRBatch(WMRConfig.from_options(num_threads=threads), batch=B)
         if core.num_threads != threads:
             raise RuntimeError(f"B={B} runs on {core.num_threads} threads, not {threads}")
-        core.reset(None, [spawn_streams(s) for s in range(B)])
-        a = np.zeros((B, core.n, core.action_dim))
-        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
+        return core_step_rate(core, steps)
 
     return Case(f"ours: WMRBatch.step B={B}, {threads} thread{'s' * (threads > 1)}", setup, "agent-steps/s")
 

@@ -20,11 +20,10 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread, step_rate  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, run, single_thread  # noqa: E402
 
 single_thread()
 
-import numpy as np  # noqa: E402
 
 VARIANT = "ftform_kernels_library_sincos"
 LIBRARY = '''def _sincos_reduced(x):
@@ -55,7 +54,7 @@ def case(kind, B, steps, module):
     def setup():
         from ftform_env.config import WMRConfig
         from ftform_env.kernels import CompiledStep
-        from ftform_env.simulation import TeamBatch, spawn_streams
+        from ftform_env.simulation import TeamBatch
         from ftform_env.wmr import WMR, WMRModel
 
         if kind == "library":
@@ -65,11 +64,7 @@ def case(kind, B, steps, module):
             model = LibraryWMR()
         else:
             model = WMR
-        core = TeamBatch(model, WMRConfig.from_options(), batch=B)
-        core.reset(None, [spawn_streams(s) for s in range(B)])
-        a = np.zeros((B, core.n, core.action_dim))
-        core.step(a)  # compile outside the timing
-        return lambda: step_rate(lambda: core.step(a), steps, B * core.n)
+        return core_step_rate(TeamBatch(model, WMRConfig.from_options(), batch=B), steps)
 
     return Case(f"WMRBatch.step B={B}, {kind} sin/cos", setup, "agent-steps/s")
 
