@@ -16,17 +16,15 @@ SEEDS=${SEEDS:-0 1 2}
 FTFORM=${FTFORM:-ftform}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
+# shellcheck source=scripts/train_run.sh
+. "$(dirname "$0")/train_run.sh"
 steps() { python3 -c "import sys; print(max(1, int(float(sys.argv[1]) * float(sys.argv[2]))))" "$1" "$SCALE"; }
 NAME=rppo_residual_tuned_realistic
 for seed in $SEEDS; do
-  run="$OUT/${NAME}_seed${seed}"
-  if [ -d "$run/last" ]; then echo "skip $run (already trained)"; continue; fi
-  again=()
-  if [ -e "$run/config.json" ]; then again=(--overwrite); echo "retrain $run (interrupted)" >&2; else echo "train $run" >&2; fi
-  $FTFORM train --algo recurrent_ppo --baseline-params tuned --divergence-penalty hold \
+  # shellcheck disable=SC2086
+  train_run "$OUT/${NAME}_seed${seed}" $FTFORM train --algo recurrent_ppo --baseline-params tuned --divergence-penalty hold \
     --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 \
-    --scenario qbot_realistic --timesteps "$(steps 3000000)" --seed "$seed" --eval-every "$(steps 300000)" \
-    --out "$run" --no-progress "${again[@]}"
+    --scenario qbot_realistic --timesteps "$(steps 3000000)" --seed "$seed" --eval-every "$(steps 300000)"
 done
 best=()
 for s in $SEEDS; do best+=("$OUT/${NAME}_seed$s/best"); done

@@ -6,7 +6,8 @@
 #   FTFORM_RAY=.venv-ray/bin/ftform bash scripts/rllib_vs_sb3.sh [OUT] [TIMESTEPS] [EVERY]
 # FTFORM runs the SB3 trainings and the comparison (default: ftform), FTFORM_RAY the RLlib
 # ones (a venv with the ray extra).  SEEDS (default "0 1 2") are the training seeds.
-# Finished runs (their best/ checkpoint) are kept; comparisons and curves are replaced.
+# Finished runs (their last/ checkpoint) are kept, interrupted ones retrained; comparisons and
+# curves are replaced.
 set -euo pipefail
 OUT=${1:-docs/results/rllib_vs_sb3}
 TS=${2:-300000}
@@ -16,14 +17,16 @@ FTFORM=${FTFORM:-ftform}
 FTFORM_RAY=${FTFORM_RAY:-ftform}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MPLBACKEND=Agg
 mkdir -p "$OUT"
+# shellcheck source=scripts/train_run.sh
+. "$(dirname "$0")/train_run.sh"
 for seed in $SEEDS; do
-  run="$OUT/rllib_seed$seed"
-  [ -d "$run/best" ] || $FTFORM_RAY train --engine rllib --num-env-runners 2 --scenario ideal --timesteps "$TS" \
-      --eval-every "$EVERY" --seed "$seed" --out "$run" --overwrite --no-progress > "$OUT/rllib_seed$seed.log" 2>&1
-  echo "rllib seed $seed: $(python3 -c "import json,sys; c=json.load(open(sys.argv[1])); print(round(c.get('wall_time_s', float('nan')), 1), 's')" "$run/config.json")"
-  run="$OUT/sb3_seed$seed"
-  [ -d "$run/best" ] || $FTFORM train --algo ppo --scenario ideal --timesteps "$TS" --eval-every "$EVERY" --seed "$seed" \
-      --out "$run" --overwrite --no-progress > "$OUT/sb3_seed$seed.log" 2>&1
+  # shellcheck disable=SC2086
+  train_run "$OUT/rllib_seed$seed" $FTFORM_RAY train --engine rllib --num-env-runners 2 --scenario ideal \
+      --timesteps "$TS" --eval-every "$EVERY" --seed "$seed" > "$OUT/rllib_seed$seed.log" 2>&1
+  echo "rllib seed $seed: $(python3 -c "import json,sys; c=json.load(open(sys.argv[1])); print(round(c.get('wall_time_s', float('nan')), 1), 's')" "$OUT/rllib_seed$seed/config.json")"
+  # shellcheck disable=SC2086
+  train_run "$OUT/sb3_seed$seed" $FTFORM train --algo ppo --scenario ideal --timesteps "$TS" --eval-every "$EVERY" \
+      --seed "$seed" > "$OUT/sb3_seed$seed.log" 2>&1
   echo "sb3 seed $seed done"
 done
 best=()

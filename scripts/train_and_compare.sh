@@ -18,6 +18,8 @@ SEEDS=${SEEDS:-0 1 2}
 FTFORM=${FTFORM:-ftform}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
+# shellcheck source=scripts/train_run.sh
+. "$(dirname "$0")/train_run.sh"
 steps() { python3 -c "import sys; print(max(1, int(float(sys.argv[1]) * float(sys.argv[2]))))" "$1" "$SCALE"; }
 
 # name scenario timesteps eval_every extra flags...
@@ -41,11 +43,9 @@ for cfg in "${CONFIGS[@]}"; do
   for seed in $SEEDS; do
     run="$OUT/${name}_seed${seed}"
     if [ -d "$run/last" ]; then echo "skip $run (already trained)"; continue; fi
-    again=()
-    if [ -e "$run/config.json" ]; then again=(--overwrite); echo "retrain $run (interrupted)" >&2; else echo "train $run" >&2; fi
     # shellcheck disable=SC2086
-    $FTFORM train $extra --scenario "$scenario" --timesteps "$(steps "$ts")" --seed "$seed" \
-      --eval-every "$(steps "$every")" --out "$run" --no-progress "${again[@]}" &
+    train_run "$run" $FTFORM train $extra --scenario "$scenario" --timesteps "$(steps "$ts")" --seed "$seed" \
+      --eval-every "$(steps "$every")" &
     running=$((running + 1))
     if [ "$running" -ge "$JOBS" ]; then wait -n; running=$((running - 1)); fi
   done
