@@ -23,6 +23,7 @@ from agents.residual import (
     zero_init_residual_head,
 )
 from baselines.policies import FixedTimeWMRPolicy
+from tests.policy_rollout import policy_actions
 
 torch.set_num_threads(1)
 
@@ -33,15 +34,7 @@ def pz_env(**kw):
 
 def rollout_actions(make_policy, steps=200, seed=3, **env_kw):
     env = pz_env(**env_kw)
-    pol = make_policy(env)
-    obs, _ = env.reset(seed=seed)
-    pol.reset(seed=seed)
-    out = []
-    for _ in range(steps):
-        a = pol(obs)
-        out.append(np.stack([a[k] for k in env.possible_agents]))
-        obs, *_ = env.step(a)
-    return np.asarray(out), env
+    return policy_actions(env, make_policy(env), seed, steps), env
 
 
 @pytest.fixture(scope="module")

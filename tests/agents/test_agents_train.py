@@ -16,6 +16,7 @@ from agents.common import DEFAULT_ENV
 from agents.loading import CheckpointError, load_agent, predictor, read_metadata, save_agent
 from agents.metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 from agents.residual import ResidualAgent
+from tests.policy_rollout import policy_actions
 
 torch.set_num_threads(1)
 
@@ -104,15 +105,7 @@ def test_save_load_identical_actions(tmp_path):
 
     def run(agent_factory, steps=60):
         env = wmr_formation_v0.parallel_env(**dict(DEFAULT_ENV, max_cycles=60))
-        agent = agent_factory(env)
-        obs, _ = env.reset(seed=2)
-        agent.reset(seed=2)
-        out = []
-        for _ in range(steps):
-            a = agent(obs)
-            out.append(np.stack([a[k] for k in env.possible_agents]))
-            obs, *_ = env.step(a)
-        return np.asarray(out)
+        return policy_actions(env, agent_factory(env), 2, steps)
 
     ref = run(lambda e: ResidualAgent(e, residual_fn=predictor(model), alpha=0.3))
     loaded = run(lambda e: load_agent(path, e))

@@ -23,6 +23,7 @@ from agents.common import DEFAULT_ENV
 from agents.loading import (FORMAT, LEGACY_FORMAT, MANIFEST, WEIGHTS, CheckpointError, CheckpointNotFoundError,
                             UntrustedCheckpointError, _sha256, convert_checkpoint, load_agent, load_policy,
                             read_metadata, save_agent)
+from tests.policy_rollout import policy_actions
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[2]
@@ -93,15 +94,7 @@ def ppo(tmp_path_factory):
 
 def _rollout(agent_factory, steps=40):
     env = wmr_formation_v0.parallel_env(**ENV)
-    agent = agent_factory(env)
-    obs, _ = env.reset(seed=3)
-    agent.reset(seed=3)
-    out = []
-    for _ in range(steps):
-        a = agent(obs)
-        out.append(np.stack([a[k] for k in env.possible_agents]))
-        obs, *_ = env.step(a)
-    return np.asarray(out)
+    return policy_actions(env, agent_factory(env), 3, steps)
 
 
 # --------------------------------------------------------------------------- format

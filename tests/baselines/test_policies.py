@@ -30,6 +30,7 @@ from baselines.params import (
 from baselines.experiments import period3_amplitude
 from baselines.policies import FixedTimeHMASPolicy, FixedTimeWMRPolicy, LinearConsensusPolicy
 from baselines.wmr_transform import x5_drift
+from tests.policy_rollout import policy_actions
 
 PAPER = dict(topology="paper", formation="triangle", reference="circle", message_dim=2)
 
@@ -561,15 +562,7 @@ def test_batched_policy_matches_single_envs_bit_for_bit(mode):
 def test_same_seed_same_actions(make_env, cls):
     def run(seed, steps=200):
         env = make_env()
-        policy = cls(env)
-        obs, _ = env.reset(seed=seed)
-        policy.reset(seed=seed)
-        out = []
-        for _ in range(steps):
-            act = policy(obs)
-            out.append(np.stack([act[a] for a in env.possible_agents]))
-            obs, *_ = env.step(act)
-        return np.asarray(out)
+        return policy_actions(env, cls(env), seed, steps)
 
     a, b = run(7), run(7)
     assert a.shape[0] == 200
@@ -581,16 +574,7 @@ def test_reset_forgets_policy_state():
     # the same policy object, reset between episodes, repeats its action sequence
     env = wmr_env(max_cycles=300)
     policy = FixedTimeWMRPolicy(env)
-    runs = []
-    for _ in range(2):
-        obs, _ = env.reset(seed=5)
-        policy.reset(seed=5)
-        seq = []
-        for _ in range(100):
-            act = policy(obs)
-            seq.append(np.stack([act[a] for a in env.possible_agents]))
-            obs, *_ = env.step(act)
-        runs.append(np.asarray(seq))
+    runs = [policy_actions(env, policy, 5, 100) for _ in range(2)]
     np.testing.assert_array_equal(runs[0], runs[1])
 
 

@@ -6,17 +6,11 @@ from baselines.params import WMRParams
 from baselines.policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
 from baselines.registry import BASELINES, get_baseline
 from ftform_env import wmr_formation_v0
+from tests.policy_rollout import policy_actions
 
 
 def _actions(policy, env, steps=30):
-    obs, _ = env.reset(seed=4)
-    policy.reset()
-    out = []
-    for _ in range(steps):
-        act = policy(obs)
-        out.append(np.stack([act[a] for a in env.possible_agents]))
-        obs, *_ = env.step(act)
-    return np.array(out)
+    return policy_actions(env, policy, 4, steps)
 
 
 def test_jacobi_aggressive_entry_is_that_policy():
