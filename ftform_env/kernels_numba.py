@@ -229,8 +229,8 @@ def chunk_teams(N, lanes):
 #: below this many lanes a chunk takes the per-lane scalar RK4 and multi-sine (the
 #: loops over lanes would be mostly set-up); the operations, hence the bits, are the same.
 SMALL_LANES = 16
-#: scalar rows per lane besides the state blocks (A F PH RC RS S0 C0 ARG SN CS NEG TH EFF)
-_LANE_ROWS = 13
+#: scalar rows per lane besides the state blocks (S0 C0 ARG SN CS NEG TH EFF)
+_LANE_ROWS = 8
 
 
 @njit(cache=True)
@@ -276,9 +276,13 @@ def _chunk_times(b0, nb, t, S, fp, T, TN):
 
 
 @njit(cache=True)
-def _chunk_disturbance(b0, nb, N, C, nT, T, TN, D, dpar, fp, ip, A, F, PH, RC, RS, S0, C0, ARG):
+def _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, scratch):
     """D[c, j, lane] = d_c(T[j]) for j < nT and D[c, nT, lane] = d_c(t + dt) (the info),
-    times ``disturbance_scale``; lane = tb·N + i."""
+    times ``disturbance_scale``; lane = tb·N + i; ``scratch`` = (S0, C0, ARG) lane rows."""
+    S0, C0, ARG = scratch
+    N = ip[IP_N]
+    C = ip[IP_C]
+    nT = 2 * ip[IP_S] + 1
     code = ip[IP_DIST]
     L = nb * N
     if code == DIST_NONE:
@@ -445,8 +449,12 @@ def _chunk_disturbance(b0, nb, N, C, nT, T, TN, D, dpar, fp, ip, A, F, PH, RC, R
 
 
 @njit(cache=True)
-def _chunk_wmr_rates(b0, nb, nT, T, TN, W0, V0, R, rpar, fp, ip, ARG, SA, CA):
-    """W0[j, tb], V0[j, tb] = ω0, v0 at the stage times; R[r, tb] the five rates at t + dt."""
+def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
+    """``rates`` = (W0, V0, R): W0[j, tb], V0[j, tb] = ω0, v0 at the stage times; R[r, tb]
+    the five rates at t + dt; ``scratch`` = (ARG, SA, CA) team vectors."""
+    W0, V0, R = rates
+    ARG, SA, CA = scratch
+    nT = 2 * ip[IP_S] + 1
     code = ip[IP_REF]
     o = ip[IP_OFF_REF]
     if code == REF_CONST:
@@ -492,11 +500,16 @@ def _chunk_wmr_rates(b0, nb, nT, T, TN, W0, V0, R, rpar, fp, ip, ARG, SA, CA):
 
 
 @njit(cache=True)
-def _chunk_actuate(a, b0, nb, N, I, M, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF):
+def _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
     ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
     input‖²; messages clipped to the bound.  (Written out: a call per agent with these
     many array arguments would cost more than the work.)"""
+    msg, cmd, app, lag, gains = team[2], team[3], team[4], team[5], team[6]
+    i_cmd, i_app = out[7], out[8]
+    N = ip[IP_N]
+    I = ip[IP_I]
+    M = ip[IP_M]
     mb = fp[FP_MB]
     osc = ip[IP_OFF_SCALE]
     osat = ip[IP_OFF_SAT]
@@ -711,31 +724,73 @@ def _leader_slopes(Ysrc, KP, W0, V0, jt, SN, CS, nb):
 
 
 @njit(cache=True, nogil=True)
-def wmr_step(a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-             fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+def wmr_step(a, state, team, params, work, out):
     """One control step of B WMR teams; returns 1 (and changes nothing) when an action
-    is not finite, else 0."""
+    is not finite, else 0.
+
+    Parameters
+    ----------
+    a : (B, N, I + M) normalised actions.
+    state : (x (B, N, 5), leader (B, 3)), updated in place.
+    team : the team state, updated in place: (t (B,), steps (B,), msg, cmd, app, lag,
+        gains (B, N, ·), gidx (B,), sw_at, sw_seq (B, ·), own (B, N, ·), lp (B, ·)).
+    params : (fp, ip, si, sf, dpar, rpar): packed float and int parameters, graph slots
+        and weights, disturbance and reference rows (:mod:`ftform_env.kernel_layout`).
+    work : float64 scratch vector of ``work_size(ip, B)``.
+    out : (obs, rew, term, trunc, tracking error, formation error, disturbance,
+        commanded, applied, diverged, team reward), written.
+    """
     if not check_finite(a.ravel()):
         return 1
-    _wmr_teams(0, x.shape[0], a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    _wmr_teams(0, state[0].shape[0], a, state, team, params, work, out)
     return 0
 
 
 @njit(cache=True, nogil=True)
-def wmr_step_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-             fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+def wmr_step_teams(lo, hi, a, state, team, params, work, out):
     """``wmr_step`` of teams lo … hi−1 only, without the check of the actions (the caller
     checks the whole batch first).  ``lo`` is a multiple of the chunk size and ``hi`` one
     or B, so the chunks are those of ``wmr_step``; calls on disjoint team ranges may run
     concurrently (the GIL is released), each with its own ``work`` vector."""
-    _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    _wmr_teams(lo, hi, a, state, team, params, work, out)
     return 0
 
 
+@njit(cache=True)
+def _advance_clock(b, tn, team, ip):
+    """Team b's time, step count and graph index after the step (the switching schedule)."""
+    t, steps, gidx, sw_at, sw_seq = team[0], team[1], team[7], team[8], team[9]
+    t[b] = tn
+    steps[b] += 1
+    if ip[IP_SW] != 0:
+        ksw = 0
+        for qs in range(sw_at.shape[1]):
+            if sw_at[b, qs] <= steps[b]:
+                ksw += 1
+        gidx[b] = sw_seq[b, ksw]
+
+
+@njit(cache=True)
+def _team_rewards(b, ln0, bad, NEG, team, ip, out):
+    """Team b's rewards (its agents' own NEG[ln0 …] or their mean), team reward, ends."""
+    N = ip[IP_N]
+    rew, term, trunc, i_team = out[1], out[2], out[3], out[10]
+    mean = _np_sum_at(NEG, ln0, N) / N
+    own = ip[IP_TEAM] == 0
+    for i in range(N):
+        i_team[b, i] = mean
+        rew[b, i] = NEG[ln0 + i] if own else mean
+    term[b] = bad
+    trunc[b] = (team[1][b] >= ip[IP_MAXC]) and not bad
+
+
 @njit(cache=True, nogil=True)
-def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-             fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+def _wmr_teams(lo, hi, a, state, team, params, work, out):
     """The step of teams lo … hi−1 (chunk by chunk)."""
+    x, leader = state
+    t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
+    fp, ip, si, sf, dpar, rpar = params
+    obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team = out
     B = x.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
@@ -767,8 +822,7 @@ def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, 
     ACC = W[15:20]
     U = W[20:20 + I]
     r = 20 + I
-    A, F, PH, RC, RS, S0, C0, ARG = W[r], W[r + 1], W[r + 2], W[r + 3], W[r + 4], W[r + 5], W[r + 6], W[r + 7]
-    SN, CS, NEG, TH, EFF = W[r + 8], W[r + 9], W[r + 10], W[r + 11], W[r + 12]
+    S0, C0, ARG, SN, CS, NEG, TH, EFF = W[r], W[r + 1], W[r + 2], W[r + 3], W[r + 4], W[r + 5], W[r + 6], W[r + 7]
     T = WT[0:nT]
     W0 = WT[nT:2 * nT]
     V0 = WT[2 * nT:3 * nT]
@@ -784,11 +838,11 @@ def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, 
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, b0, nb, N, I, M, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
-        _chunk_disturbance(b0, nb, N, C, nT, T, TN, D, dpar, fp, ip, A, F, PH, RC, RS, S0, C0, ARG)
-        _chunk_wmr_rates(b0, nb, nT, T, TN, W0, V0, R, rpar, fp, ip, ARGT, SAT, CAT)
+        _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
+        _chunk_wmr_rates(b0, nb, T, TN, (W0, V0, R), rpar, fp, ip, (ARGT, SAT, CAT))
         # ---- RK4 of followers (lanes) and leaders (teams): dynamics.rk4
         for tb in range(nb):
             b = b0 + tb
@@ -858,22 +912,13 @@ def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, 
                         x[b, i, r] = X[r, ln]
                 for r in range(3):
                     leader[b, r] = XL[r, tb]
-            t[b] = TN[tb]
-            steps[b] += 1
-            if ip[IP_SW] != 0:
-                ksw = 0
-                for qs in range(sw_at.shape[1]):
-                    if sw_at[b, qs] <= steps[b]:
-                        ksw += 1
-                gidx[b] = sw_seq[b, ksw]
+            _advance_clock(b, TN[tb], team, ip)
             for i in range(N):
                 TH[tb * N + i] = x[b, i, 2]
             YL[0, tb] = leader[b, 2]
         lanes_sincos(TH, SN, CS, L)  # θ_i for the Kanayama errors
         lanes_sincos(YL[0], KL[0], KL[1], nb)  # θ0 for the observation
         # ---- errors, reward, infos, own block, leader packet, observation
-        team = ip[IP_TEAM] != 0
-        maxc = ip[IP_MAXC]
         w0 = fp[FP_W0]
         w1 = fp[FP_W1]
         w2 = fp[FP_W2]
@@ -905,27 +950,25 @@ def _wmr_teams(lo, hi, a, x, leader, t, steps, msg, cmd, app, lag, gains, gidx, 
                 own[b, i, 2] = fth
                 own[b, i, 3] = x[b, i, 3]
                 own[b, i, 4] = x[b, i, 4]
-            mean = _np_sum_at(NEG, tb * N, N) / N
-            for i in range(N):
-                i_team[b, i] = mean
-                rew[b, i] = mean if team else NEG[tb * N + i]
-            term[b] = bad
-            trunc[b] = (steps[b] >= maxc) and not bad
+            _team_rewards(b, tb * N, bad, NEG, team, ip, out)
             lp[b, 0] = l0
             lp[b, 1] = l1
             lp[b, 2] = l2
             for r in range(5):
                 lp[b, 3 + r] = R[r, tb]
         if ip[IP_OBS] != 0:
-            _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, KL[0], KL[1])
+            _wmr_obs(b0, nb, (own, msg, lp, gidx), (ip, si, sf), obs, KL[0], KL[1])
     return 0
 
 
 @njit(cache=True)
-def _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, SNL, CSL):
+def _wmr_obs(b0, nb, links, graph, obs, SNL, CSL):
     """Observations of teams b0 … b0+nb−1 under ideal links and sensing
     (``WMRBatch._observe`` with ``leader_received`` = the packet, link ages 0);
-    SNL[tb], CSL[tb] = sin, cos of θ0."""
+    ``links`` = (own, msg, lp, gidx), ``graph`` = (ip, si, sf); SNL[tb], CSL[tb] = sin,
+    cos of θ0."""
+    own, msg, lp, gidx = links
+    ip, si, sf = graph
     N = ip[IP_N]
     K = ip[IP_K]
     M = ip[IP_M]
@@ -970,13 +1013,17 @@ def wmr_observe(own, msg, lp, gidx, ip, si, sf, obs):
     for b in range(B):
         sn[b] = lp[b, 2]
     lanes_sincos(sn.copy(), sn, cs, B)
-    _wmr_obs(0, B, own, msg, lp, gidx, ip, si, sf, obs, sn, cs)
+    _wmr_obs(0, B, (own, msg, lp, gidx), (ip, si, sf), obs, sn, cs)
 
 
 # ------------------------------------------------------------------ HMAS
 @njit(cache=True)
-def _chunk_hmas_leader(b0, nb, TN, Q0, rpar, fp, ip, m, dim, ARG, SA, CA):
-    """Q0[k·dim + a, tb] for k ≤ m (row block m = u0) at t + dt (``reference.evaluate``)."""
+def _chunk_hmas_leader(b0, nb, TN, Q0, rpar, fp, ip, scratch):
+    """Q0[k·dim + a, tb] for k ≤ m (row block m = u0) at t + dt (``reference.evaluate``);
+    ``scratch`` = (ARG, SA, CA) team vectors."""
+    ARG, SA, CA = scratch
+    m = ip[IP_ORDER]
+    dim = ip[IP_DIM]
     code = ip[IP_REF]
     nq = (m + 1) * dim
     if code == REF_STATIC:
@@ -1018,27 +1065,29 @@ def _hmas_slopes(Ysrc, KP, U, D, jt, m, dim, L):
 
 
 @njit(cache=True, nogil=True)
-def hmas_step(a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
-    """One control step of B HMAS teams (``q`` (B, N, m, dim)); 1 on a non-finite action."""
+def hmas_step(a, state, team, params, work, out):
+    """One control step of B HMAS teams, ``state`` = (q (B, N, m, dim),); the other
+    arguments as in ``wmr_step``.  1 on a non-finite action."""
     if not check_finite(a.ravel()):
         return 1
-    _hmas_teams(0, q.shape[0], a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    _hmas_teams(0, state[0].shape[0], a, state, team, params, work, out)
     return 0
 
 
 @njit(cache=True, nogil=True)
-def hmas_step_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+def hmas_step_teams(lo, hi, a, state, team, params, work, out):
     """``hmas_step`` of teams lo … hi−1 only (see ``wmr_step_teams``)."""
-    _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp, fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team)
+    _hmas_teams(lo, hi, a, state, team, params, work, out)
     return 0
 
 
 @njit(cache=True, nogil=True)
-def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp,
-              fp, ip, si, sf, dpar, rpar, work, obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team):
+def _hmas_teams(lo, hi, a, state, team, params, work, out):
     """The step of teams lo … hi−1 (chunk by chunk)."""
+    (q,) = state
+    t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
+    fp, ip, si, sf, dpar, rpar = params
+    obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team = out
     B = q.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
@@ -1072,8 +1121,7 @@ def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, 
     ACC = W[3 * P:4 * P]
     U = W[4 * P:4 * P + I]
     r = 4 * P + I
-    A, F, PH, RC, RS, S0, C0, ARG = W[r], W[r + 1], W[r + 2], W[r + 3], W[r + 4], W[r + 5], W[r + 6], W[r + 7]
-    NEG, EFF = W[r + 10], W[r + 12]
+    S0, C0, ARG, NEG, EFF = W[r], W[r + 1], W[r + 2], W[r + 5], W[r + 7]
     T = WT[0:nT]
     TN = WT[nT]
     Q0 = WT[nT + 1:nT + 1 + nq]
@@ -1082,9 +1130,9 @@ def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, 
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, b0, nb, N, I, M, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
-        _chunk_disturbance(b0, nb, N, C, nT, T, TN, D, dpar, fp, ip, A, F, PH, RC, RS, S0, C0, ARG)
+        _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):
             b = b0 + tb
             for i in range(N):
@@ -1102,10 +1150,8 @@ def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, 
             _rk4_combine(X, Y, KP, ACC, P, L, 2, h, h6)
             _hmas_slopes(Y, KP, U, D, j0 + 2, m, dim, L)
             _rk4_combine(X, Y, KP, ACC, P, L, 3, h, h6)
-        _chunk_hmas_leader(b0, nb, TN, Q0, rpar, fp, ip, m, dim, ARGT, SAT, CAT)
+        _chunk_hmas_leader(b0, nb, TN, Q0, rpar, fp, ip, (ARGT, SAT, CAT))
         r2 = fp[FP_R2]
-        team = ip[IP_TEAM] != 0
-        maxc = ip[IP_MAXC]
         w0 = fp[FP_W0]
         w1 = fp[FP_W1]
         w2 = fp[FP_W2]
@@ -1132,14 +1178,7 @@ def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, 
                     for k in range(m):
                         for d in range(dim):
                             q[b, i, k, d] = X[k * dim + d, ln]
-            t[b] = TN[tb]
-            steps[b] += 1
-            if ip[IP_SW] != 0:
-                ksw = 0
-                for qs in range(sw_at.shape[1]):
-                    if sw_at[b, qs] <= steps[b]:
-                        ksw += 1
-                gidx[b] = sw_seq[b, ksw]
+            _advance_clock(b, TN[tb], team, ip)
             for i in range(N):
                 ln = tb * N + i
                 for k in range(m):
@@ -1160,23 +1199,21 @@ def _hmas_teams(lo, hi, a, q, t, steps, msg, cmd, app, lag, gains, gidx, sw_at, 
                 for c in range(C):
                     i_d[b, i, c] = D[c, nT, ln]
                 i_div[b, i] = 1.0 if bad else 0.0
-            mean = _np_sum_at(NEG, tb * N, N) / N
-            for i in range(N):
-                i_team[b, i] = mean
-                rew[b, i] = mean if team else NEG[tb * N + i]
-            term[b] = bad
-            trunc[b] = (steps[b] >= maxc) and not bad
+            _team_rewards(b, tb * N, bad, NEG, team, ip, out)
             for r in range(nq):
                 lp[b, r] = Q0[r, tb]
         if ip[IP_OBS] != 0:
-            _hmas_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs)
+            _hmas_obs(b0, nb, (own, msg, lp, gidx), (ip, si, sf), obs)
     return 0
 
 
 @njit(cache=True)
-def _hmas_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs):
+def _hmas_obs(b0, nb, links, graph, obs):
     """Observations of teams b0 … b0+nb−1 under ideal links and sensing
-    (``HMASBatch._observe``: the leader block times b_i, link ages 0)."""
+    (``HMASBatch._observe``: the leader block times b_i, link ages 0); ``links`` and
+    ``graph`` as in ``_wmr_obs``."""
+    own, msg, lp, gidx = links
+    ip, si, sf = graph
     N = ip[IP_N]
     K = ip[IP_K]
     M = ip[IP_M]
@@ -1217,4 +1254,4 @@ def _hmas_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs):
 @njit(cache=True)
 def hmas_observe(own, msg, lp, gidx, ip, si, sf, obs):
     """The last step's observation again (from the stored own blocks and packets)."""
-    _hmas_obs(0, obs.shape[0], own, msg, lp, gidx, ip, si, sf, obs)
+    _hmas_obs(0, obs.shape[0], (own, msg, lp, gidx), (ip, si, sf), obs)

@@ -482,7 +482,6 @@ class TeamBatch:
         w = self.model.info_widths(self)
         self._kshapes = ((B, N, w[0]), (B, N, w[1]), (B, N, w[2]), (B, N, self.input_dim), (B, N), B)
         self._kstate_attr = self.model.compiled.state[0]
-        self._kt_pos = len(self.model.compiled.state)
 
     def _setup_threads(self) -> None:
         """Thread count and per-thread scratch vectors of the compiled step."""
@@ -628,14 +627,17 @@ class TeamBatch:
             self.model.fill_generic_reference(self, times, t_new)
 
     def _kernel_args(self):
+        """(model state, team state, parameters): the step kernel's grouped arguments
+        (``kernels_numba.wmr_step``), rebuilt when an array is reallocated."""
         lag = self.lagged if self.lagged is not None else self._kdummy
         gains = self.gains if self.gains is not None else self._kdummy
-        self._kargs = tuple(getattr(self, k) for k in self.model.compiled.state) + (
-            self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
-            self._switch_at, self._switch_seq, self._kown, self._klp, self._kfp, self._kip, self._ksi, self._ksf,
-            self._kdpar, self._krpar, self._kwork)
+        state = tuple(getattr(self, k) for k in self.model.compiled.state)
+        team = (self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
+                self._switch_at, self._switch_seq, self._kown, self._klp)
+        params = (self._kfp, self._kip, self._ksi, self._ksf, self._kdpar, self._krpar)
+        self._kargs = (state, team, params)
         if self._kthreads > 1:  # the same arguments with each thread's own scratch vector
-            self._kargs_w = [self._kargs[:-1] + (w,) for w in self._kworks]
+            self._kargs_w = [self._kargs + (w,) for w in self._kworks]
         return self._kargs
 
     def _step_compiled(self, a: np.ndarray):
@@ -643,7 +645,7 @@ class TeamBatch:
         if not (a.flags.c_contiguous and a.flags.aligned):
             a = np.array(a, order="C")
         args = self._kargs
-        if args is None or args[0] is not getattr(self, self._kstate_attr) or args[self._kt_pos] is not self.t:
+        if args is None or args[0][0] is not getattr(self, self._kstate_attr) or args[1][0] is not self.t:
             args = self._kernel_args()
         if self._kgeneric:
             self._fill_generic_inputs()
@@ -660,12 +662,12 @@ class TeamBatch:
         app = empty(s_in)
         div = empty(s_bn)
         team = empty(s_bn)
+        out = (obs, rew, term, trunc, te, fe, d, cmd, app, div, team)
         if self._kthreads > 1:
             if not self._kmod.check_finite(a.reshape(-1)):
                 return None
-            _threads.run_groups(self._kstep_teams, self._kbounds, [(a,) + w for w in self._kargs_w],
-                                (obs, rew, term, trunc, te, fe, d, cmd, app, div, team))
-        elif self._kstep(a, *args, obs, rew, term, trunc, te, fe, d, cmd, app, div, team):
+            _threads.run_groups(self._kstep_teams, self._kbounds, [(a,) + w for w in self._kargs_w], (out,))
+        elif self._kstep(a, *args, self._kwork, out):
             return None
         self.last_action = a
         if self._fast_obs:
