@@ -1,10 +1,11 @@
-"""The cost of calling a compiled kernel with the step's 33 arguments: an empty numba
-kernel called through its dispatcher with flat arguments, through the compiled entry
-point bound for those argument types (numba internals: ``overloads``, ``entry_point``),
-and through the dispatcher with the arguments grouped into five tuples (model state,
-team state, parameters, outputs); then a whole ``wmr_formation_v0`` PettingZoo step
-(N = 3, zero actions) with its core calling the dispatcher (what ``TeamBatch`` does) and
-with the entry point bound.  µs per call, interleaved.
+"""The cost of calling a compiled kernel with the step's arguments, flat or grouped: an
+empty numba kernel called through its dispatcher with 33 flat arguments, through the
+compiled entry point bound for those argument types (numba internals: ``overloads``,
+``entry_point``), and through the dispatcher with the arguments grouped into five tuples
+(model state, team state, parameters, outputs; the form the step kernels take); then a
+whole ``wmr_formation_v0`` PettingZoo step (N = 3, zero actions) with its core calling
+the dispatcher (what ``TeamBatch`` does) and with the entry point bound.  µs per call,
+interleaved.
 
     python benchmarks/bench_kernel_dispatch.py [--repeats 7] [--calls 20000] [--json OUT]
 """

@@ -104,8 +104,9 @@ class CompiledStep(NamedTuple):
     Attributes
     ----------
     step : str
-        ``<step>(a, *state, …)`` advances every team; ``<step>_teams(lo, hi, …)`` does so
-        for a range of whole chunks with the GIL released.
+        ``<step>(lo, hi, check, a, state, team, params, work, out)`` advances the teams
+        lo … hi−1 (whole chunks) with the GIL released; ``check``: refuse a batch with a
+        non-finite action first (return 1, nothing changed).
     observe : str
         The observation kernel under ideal links and sensing.
     state : tuple of str

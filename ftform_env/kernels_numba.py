@@ -6,8 +6,9 @@ and the reference evaluated at every stage time, the wheel-speed projection, the
 divergence check, messages, time and graph schedule, reward, infos and — when links
 and sensing are ideal — the observation.  Loops over teams and agents run inside the
 kernel; the Python side (``TeamBatch._step_compiled``) only allocates the outputs.
-``wmr_step_teams`` / ``hmas_step_teams`` do the same for a range of whole chunks with the
-GIL released, so that threads can share a step (:mod:`ftform_env.threads`).
+``wmr_step`` / ``hmas_step`` take a range of whole chunks and release the GIL, so that
+threads can share a step (:mod:`ftform_env.threads`).  Their arguments are grouped:
+``(lo, hi, check, a, state, team, params, work, out)``.
 
 Every formula follows the NumPy reference (:mod:`ftform_env.dynamics`,
 :mod:`ftform_env.wmr`, :mod:`ftform_env.hmas`) operation by operation, so the results
@@ -220,7 +221,7 @@ def lanes_sincos(arg, s_out, c_out, n):
 # the caller's choice): every agent of a chunk is one lane of structure-of-arrays
 # scratch rows, so the RK4 stages, sin/cos and rotations run as loops over lanes.  The
 # scratch lives in one float64 work vector the caller allocates once (``work_size``);
-# concurrent calls on disjoint chunks (``*_step_teams``) each need their own.
+# concurrent calls on disjoint chunks each need their own.
 @njit(cache=True)
 def chunk_teams(N, lanes):
     return max(1, lanes // N)
@@ -500,13 +501,12 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
 
 
 @njit(cache=True)
-def _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF):
+def _chunk_actuate(a, b0, nb, fp, ip, inputs, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
     ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
     input‖²; messages clipped to the bound.  (Written out: a call per agent with these
     many array arguments would cost more than the work.)"""
-    msg, cmd, app, lag, gains = team[2], team[3], team[4], team[5], team[6]
-    i_cmd, i_app = out[7], out[8]
+    msg, cmd, app, lag, gains, i_cmd, i_app = inputs
     N = ip[IP_N]
     I = ip[IP_I]
     M = ip[IP_M]
@@ -724,9 +724,14 @@ def _leader_slopes(Ysrc, KP, W0, V0, jt, SN, CS, nb):
 
 
 @njit(cache=True, nogil=True)
-def wmr_step(a, state, team, params, work, out):
-    """One control step of B WMR teams; returns 1 (and changes nothing) when an action
-    is not finite, else 0.
+def wmr_step(lo, hi, check, a, state, team, params, work, out):
+    """One control step of the WMR teams lo … hi−1 (all: 0, B); with ``check``, returns 1
+    and changes nothing when an action of the batch is not finite, else 0.
+
+    ``lo`` is a multiple of the chunk size and ``hi`` one or B, so the chunks are the
+    same for any split; calls on disjoint team ranges may run concurrently (the GIL is
+    released), each with its own ``work`` vector and without ``check`` (the caller
+    checks the whole batch first).
 
     Parameters
     ----------
@@ -740,53 +745,8 @@ def wmr_step(a, state, team, params, work, out):
     out : (obs, rew, term, trunc, tracking error, formation error, disturbance,
         commanded, applied, diverged, team reward), written.
     """
-    if not check_finite(a.ravel()):
+    if check and not check_finite(a.ravel()):
         return 1
-    _wmr_teams(0, state[0].shape[0], a, state, team, params, work, out)
-    return 0
-
-
-@njit(cache=True, nogil=True)
-def wmr_step_teams(lo, hi, a, state, team, params, work, out):
-    """``wmr_step`` of teams lo … hi−1 only, without the check of the actions (the caller
-    checks the whole batch first).  ``lo`` is a multiple of the chunk size and ``hi`` one
-    or B, so the chunks are those of ``wmr_step``; calls on disjoint team ranges may run
-    concurrently (the GIL is released), each with its own ``work`` vector."""
-    _wmr_teams(lo, hi, a, state, team, params, work, out)
-    return 0
-
-
-@njit(cache=True)
-def _advance_clock(b, tn, team, ip):
-    """Team b's time, step count and graph index after the step (the switching schedule)."""
-    t, steps, gidx, sw_at, sw_seq = team[0], team[1], team[7], team[8], team[9]
-    t[b] = tn
-    steps[b] += 1
-    if ip[IP_SW] != 0:
-        ksw = 0
-        for qs in range(sw_at.shape[1]):
-            if sw_at[b, qs] <= steps[b]:
-                ksw += 1
-        gidx[b] = sw_seq[b, ksw]
-
-
-@njit(cache=True)
-def _team_rewards(b, ln0, bad, NEG, team, ip, out):
-    """Team b's rewards (its agents' own NEG[ln0 …] or their mean), team reward, ends."""
-    N = ip[IP_N]
-    rew, term, trunc, i_team = out[1], out[2], out[3], out[10]
-    mean = _np_sum_at(NEG, ln0, N) / N
-    own = ip[IP_TEAM] == 0
-    for i in range(N):
-        i_team[b, i] = mean
-        rew[b, i] = NEG[ln0 + i] if own else mean
-    term[b] = bad
-    trunc[b] = (team[1][b] >= ip[IP_MAXC]) and not bad
-
-
-@njit(cache=True, nogil=True)
-def _wmr_teams(lo, hi, a, state, team, params, work, out):
-    """The step of teams lo … hi−1 (chunk by chunk)."""
     x, leader = state
     t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
     fp, ip, si, sf, dpar, rpar = params
@@ -838,7 +798,7 @@ def _wmr_teams(lo, hi, a, state, team, params, work, out):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, (msg, cmd, app, lag, gains, i_cmd, i_app), U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -912,13 +872,22 @@ def _wmr_teams(lo, hi, a, state, team, params, work, out):
                         x[b, i, r] = X[r, ln]
                 for r in range(3):
                     leader[b, r] = XL[r, tb]
-            _advance_clock(b, TN[tb], team, ip)
+            t[b] = TN[tb]
+            steps[b] += 1
+            if ip[IP_SW] != 0:
+                ksw = 0
+                for qs in range(sw_at.shape[1]):
+                    if sw_at[b, qs] <= steps[b]:
+                        ksw += 1
+                gidx[b] = sw_seq[b, ksw]
             for i in range(N):
                 TH[tb * N + i] = x[b, i, 2]
             YL[0, tb] = leader[b, 2]
         lanes_sincos(TH, SN, CS, L)  # θ_i for the Kanayama errors
         lanes_sincos(YL[0], KL[0], KL[1], nb)  # θ0 for the observation
         # ---- errors, reward, infos, own block, leader packet, observation
+        shared_reward = ip[IP_TEAM] != 0
+        maxc = ip[IP_MAXC]
         w0 = fp[FP_W0]
         w1 = fp[FP_W1]
         w2 = fp[FP_W2]
@@ -950,7 +919,12 @@ def _wmr_teams(lo, hi, a, state, team, params, work, out):
                 own[b, i, 2] = fth
                 own[b, i, 3] = x[b, i, 3]
                 own[b, i, 4] = x[b, i, 4]
-            _team_rewards(b, tb * N, bad, NEG, team, ip, out)
+            mean = _np_sum_at(NEG, tb * N, N) / N
+            for i in range(N):
+                i_team[b, i] = mean
+                rew[b, i] = mean if shared_reward else NEG[tb * N + i]
+            term[b] = bad
+            trunc[b] = (steps[b] >= maxc) and not bad
             lp[b, 0] = l0
             lp[b, 1] = l1
             lp[b, 2] = l2
@@ -1065,25 +1039,11 @@ def _hmas_slopes(Ysrc, KP, U, D, jt, m, dim, L):
 
 
 @njit(cache=True, nogil=True)
-def hmas_step(a, state, team, params, work, out):
-    """One control step of B HMAS teams, ``state`` = (q (B, N, m, dim),); the other
-    arguments as in ``wmr_step``.  1 on a non-finite action."""
-    if not check_finite(a.ravel()):
+def hmas_step(lo, hi, check, a, state, team, params, work, out):
+    """One control step of the HMAS teams lo … hi−1, ``state`` = (q (B, N, m, dim),); the
+    other arguments as in ``wmr_step``."""
+    if check and not check_finite(a.ravel()):
         return 1
-    _hmas_teams(0, state[0].shape[0], a, state, team, params, work, out)
-    return 0
-
-
-@njit(cache=True, nogil=True)
-def hmas_step_teams(lo, hi, a, state, team, params, work, out):
-    """``hmas_step`` of teams lo … hi−1 only (see ``wmr_step_teams``)."""
-    _hmas_teams(lo, hi, a, state, team, params, work, out)
-    return 0
-
-
-@njit(cache=True, nogil=True)
-def _hmas_teams(lo, hi, a, state, team, params, work, out):
-    """The step of teams lo … hi−1 (chunk by chunk)."""
     (q,) = state
     t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
     fp, ip, si, sf, dpar, rpar = params
@@ -1130,7 +1090,7 @@ def _hmas_teams(lo, hi, a, state, team, params, work, out):
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, b0, nb, fp, ip, team, out, U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, (msg, cmd, app, lag, gains, i_cmd, i_app), U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):
@@ -1152,6 +1112,8 @@ def _hmas_teams(lo, hi, a, state, team, params, work, out):
             _rk4_combine(X, Y, KP, ACC, P, L, 3, h, h6)
         _chunk_hmas_leader(b0, nb, TN, Q0, rpar, fp, ip, (ARGT, SAT, CAT))
         r2 = fp[FP_R2]
+        shared_reward = ip[IP_TEAM] != 0
+        maxc = ip[IP_MAXC]
         w0 = fp[FP_W0]
         w1 = fp[FP_W1]
         w2 = fp[FP_W2]
@@ -1178,7 +1140,14 @@ def _hmas_teams(lo, hi, a, state, team, params, work, out):
                     for k in range(m):
                         for d in range(dim):
                             q[b, i, k, d] = X[k * dim + d, ln]
-            _advance_clock(b, TN[tb], team, ip)
+            t[b] = TN[tb]
+            steps[b] += 1
+            if ip[IP_SW] != 0:
+                ksw = 0
+                for qs in range(sw_at.shape[1]):
+                    if sw_at[b, qs] <= steps[b]:
+                        ksw += 1
+                gidx[b] = sw_seq[b, ksw]
             for i in range(N):
                 ln = tb * N + i
                 for k in range(m):
@@ -1199,7 +1168,12 @@ def _hmas_teams(lo, hi, a, state, team, params, work, out):
                 for c in range(C):
                     i_d[b, i, c] = D[c, nT, ln]
                 i_div[b, i] = 1.0 if bad else 0.0
-            _team_rewards(b, tb * N, bad, NEG, team, ip, out)
+            mean = _np_sum_at(NEG, tb * N, N) / N
+            for i in range(N):
+                i_team[b, i] = mean
+                rew[b, i] = mean if shared_reward else NEG[tb * N + i]
+            term[b] = bad
+            trunc[b] = (steps[b] >= maxc) and not bad
             for r in range(nq):
                 lp[b, r] = Q0[r, tb]
         if ip[IP_OBS] != 0:

@@ -441,7 +441,7 @@ class TeamBatch:
         form = self.model.compiled
         mod = importlib.import_module(form.module)
         self._kstep = getattr(mod, form.step)
-        self._kstep_teams = getattr(mod, form.step + "_teams")
+        self._kstep_teams = self._kstep  # the threads' calls (a seam for tests and benchmarks)
         self._kobserve = getattr(mod, form.observe)
 
     def _prepare_backend(self) -> None:
@@ -666,8 +666,8 @@ class TeamBatch:
         if self._kthreads > 1:
             if not self._kmod.check_finite(a.reshape(-1)):
                 return None
-            _threads.run_groups(self._kstep_teams, self._kbounds, [(a,) + w for w in self._kargs_w], (out,))
-        elif self._kstep(a, *args, self._kwork, out):
+            _threads.run_groups(self._kstep_teams, self._kbounds, [(False, a) + w for w in self._kargs_w], (out,))
+        elif self._kstep(0, self.batch, True, a, *args, self._kwork, out):
             return None
         self.last_action = a
         if self._fast_obs:

@@ -35,6 +35,8 @@ EXPECTED = {
     "bench_kernel_dispatch": (["33 flat arguments, dispatcher", "33 flat arguments, bound entry point",
                                "5 tuples, dispatcher", "env.step, core calls the dispatcher",
                                "env.step, core calls the bound entry point"], []),
+    "bench_kernel_specialise": (["empty kernel, grouped arguments", "empty kernel, grouped arguments + 4 functions",
+                                 "env.step (N = 3)"], []),
     "bench_sincos": (["WMRBatch.step B=4, hand-written sin/cos", "WMRBatch.step B=4, library sin/cos"], []),
     "bench_memory_import": (["import ftform_env (fresh process)", "import gymnasium, pettingzoo (fresh process)",
                              "first parallel_env() + reset + step in a fresh process (after import)",

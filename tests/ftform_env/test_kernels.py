@@ -384,3 +384,19 @@ def test_missing_numba_falls_back_to_numpy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-2:] == ["numpy", "False"]
+
+
+def test_no_compiled_function_takes_more_than_ten_parameters():
+    """The kernels take grouped arguments (state, team, params, work, out tuples)."""
+    import ast
+    import pathlib
+
+    import ftform_env
+
+    pkg = pathlib.Path(ftform_env.__file__).parent
+    wide = {}
+    for name in ("kernels_numba.py", "kernel_factory.py"):
+        for node in ast.walk(ast.parse((pkg / name).read_text())):
+            if isinstance(node, ast.FunctionDef) and len(node.args.args) > 10:
+                wide[f"{name}:{node.name}"] = len(node.args.args)
+    assert not wide, f"compiled functions with more than 10 parameters: {wide}"
