@@ -165,3 +165,20 @@ def test_benchmark_on_ray_is_the_serial_run(local_ray, tmp_path):
         assert _same(a["episodes"], b["episodes"]) and a["score"] == b["score"]
     assert _same(serial["aggregate"], on_ray["aggregate"])
     assert serial["tasks"]["wmr3-paper-ideal"]["score"] != serial["tasks"]["hmas5-ring-m3"]["score"]
+
+
+def test_the_ray_overhead_benchmark_reports_every_part(capsys):
+    """benchmarks/bench_ray_overhead.py: one round, five positive times (a fresh process
+    with its own local Ray, so no fixture)."""
+    import importlib.util
+    import math
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "bench_ray_overhead.py"
+    spec = importlib.util.spec_from_file_location("_bench_ray_overhead", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(["--rounds", "1"])
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    times = [float(v) for v in row.strip("|").split("|")]
+    assert len(times) == 5 and all(math.isfinite(t) and t > 0 for t in times), row
