@@ -25,7 +25,7 @@ from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 from .io import UsageError
 
-__all__ = ["TaskError", "RAY_HELP", "ray_installed", "require_ray", "init_ray", "map_tasks"]
+__all__ = ["TaskError", "RAY_HELP", "ray_installed", "require_ray", "check_address", "init_ray", "map_tasks"]
 
 RAY_HELP = ("--ray needs Ray: pip install torch==2.13.0 && pip install 'ftform[ray]' "
             "(or pip install -e '.[ray]' in a checkout)")
@@ -103,6 +103,39 @@ def _serial(fn, tasks, labels, desc, progress) -> List[Any]:
     return out
 
 
+#: seconds to wait for a TCP connection to a cluster's address before calling it unreachable
+CONNECT_TIMEOUT_S = 10.0
+
+
+def check_address(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse a cluster address that is malformed or where nothing accepts a connection.
+
+    ``ray.init`` retries an unreachable ``HOST:PORT`` without end, so the address is tried
+    first with one TCP connection.  ``"auto"`` is left to Ray (it fails at once when no
+    cluster runs here).
+
+    Raises
+    ------
+    UsageError
+        ``address`` is not ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``, or no
+        connection to it opens within ``timeout`` seconds.
+    """
+    import socket
+
+    if address == "auto":
+        return
+    hostport = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"--address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as e:
+        raise UsageError(f"--address {address}: cannot join the Ray cluster (no connection within "
+                         f"{timeout:g} s: {e})") from None
+
+
 def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> bool:
     """Start (``address`` None: a local instance with ``num_cpus`` CPUs, default all) or
     join (``address``: ``"auto"``, ``"HOST:PORT"``, ``"ray://HOST:PORT"``) Ray unless it
@@ -112,13 +145,15 @@ def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> b
     ------
     UsageError
         Ray is not installed, ``num_cpus`` is given with ``address``, or the cluster
-        at ``address`` cannot be reached.
+        at ``address`` cannot be reached (:func:`check_address`).
     """
     ray = require_ray()
     if ray.is_initialized():
         return False
     if address is not None and num_cpus is not None:
         raise UsageError("--ray-cpus applies to a local Ray instance; a cluster (--address) has its own CPUs")
+    if address is not None:
+        check_address(address)
     kwargs = dict(include_dashboard=False, logging_level="WARNING")
     try:
         if address is not None:

@@ -139,3 +139,40 @@ def test_train_rllib_without_ray_exits_2(tmp_path, monkeypatch, capsys):
     code, err = _run(["train", "--engine", "rllib", "--out", str(tmp_path / "t"), "--timesteps", "10"], capsys)
     assert code == 2 and "needs Ray" in err and "Traceback" not in err
     assert not (tmp_path / "t").exists()
+
+
+@pytest.mark.parametrize("bad", ["localhost", "host:", ":6379", "host:port", "host:0", "host:70000", "ray://host"])
+def test_a_malformed_cluster_address_is_a_usage_error_naming_it(bad):
+    from baselines.tasks import check_address
+
+    with pytest.raises(UsageError, match="expected auto, HOST:PORT") as e:
+        check_address(bad)
+    assert repr(bad) in str(e.value)
+
+
+def test_an_address_where_nothing_listens_is_refused_before_ray_is_asked():
+    import socket
+
+    from baselines.tasks import check_address
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # bound, not listening: connections are refused
+        for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+            with pytest.raises(UsageError, match="cannot join the Ray cluster") as e:
+                check_address(address, timeout=2.0)
+            assert address in str(e.value)
+
+
+def test_a_listening_address_and_auto_pass():
+    import socket
+
+    from baselines.tasks import check_address
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        assert check_address(f"127.0.0.1:{port}") is None
+        assert check_address(f"ray://127.0.0.1:{port}") is None
+    assert check_address("auto") is None
