@@ -6,15 +6,8 @@
 #
 #   bash benchmarks/compare_commits.sh OLD_REV [NEW_REV] [ROUNDS]     (NEW_REV: the work tree)
 set -euo pipefail
-old=${1:?usage: compare_commits.sh OLD_REV [NEW_REV] [ROUNDS]}
-new=${2:-}
-rounds=${3:-3}
-repo=$(cd "$(dirname "$0")/.." && pwd)
-py=${PYTHON:-python}
-work=$(mktemp -d)
-trap 'git -C "$repo" worktree remove --force "$work/old" >/dev/null 2>&1 || true; [ -n "$new" ] && git -C "$repo" worktree remove --force "$work/new" >/dev/null 2>&1 || true; rm -rf "$work"' EXIT
-git -C "$repo" worktree add -q --detach "$work/old" "$old"
-if [ -n "$new" ]; then git -C "$repo" worktree add -q --detach "$work/new" "$new"; newroot=$work/new; else newroot=$repo; fi
+default_rounds=3
+source "$(dirname "$0")/_two_commits.sh"
 export OMP_NUM_THREADS=1 MPLBACKEND=Agg
 for r in $(seq "$rounds"); do
   for side in old new; do

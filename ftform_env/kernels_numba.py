@@ -501,12 +501,11 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
 
 
 @njit(cache=True)
-def _chunk_actuate(a, b0, nb, fp, ip, inputs, U, EFF):
+def _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
     ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
     input‖²; messages clipped to the bound.  (Written out: a call per agent with these
     many array arguments would cost more than the work.)"""
-    msg, cmd, app, lag, gains, i_cmd, i_app = inputs
     N = ip[IP_N]
     I = ip[IP_I]
     M = ip[IP_M]
@@ -798,7 +797,7 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, b0, nb, fp, ip, (msg, cmd, app, lag, gains, i_cmd, i_app), U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -931,18 +930,16 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
             for r in range(5):
                 lp[b, 3 + r] = R[r, tb]
         if ip[IP_OBS] != 0:
-            _wmr_obs(b0, nb, (own, msg, lp, gidx), (ip, si, sf), obs, KL[0], KL[1])
+            _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, KL[0], KL[1])
     return 0
 
 
 @njit(cache=True)
-def _wmr_obs(b0, nb, links, graph, obs, SNL, CSL):
+def _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, SNL, CSL):
     """Observations of teams b0 … b0+nb−1 under ideal links and sensing
     (``WMRBatch._observe`` with ``leader_received`` = the packet, link ages 0);
     ``links`` = (own, msg, lp, gidx), ``graph`` = (ip, si, sf); SNL[tb], CSL[tb] = sin,
     cos of θ0."""
-    own, msg, lp, gidx = links
-    ip, si, sf = graph
     N = ip[IP_N]
     K = ip[IP_K]
     M = ip[IP_M]
@@ -987,7 +984,7 @@ def wmr_observe(own, msg, lp, gidx, ip, si, sf, obs):
     for b in range(B):
         sn[b] = lp[b, 2]
     lanes_sincos(sn.copy(), sn, cs, B)
-    _wmr_obs(0, B, (own, msg, lp, gidx), (ip, si, sf), obs, sn, cs)
+    _wmr_obs(0, B, own, msg, lp, gidx, ip, si, sf, obs, sn, cs)
 
 
 # ------------------------------------------------------------------ HMAS
@@ -1090,7 +1087,7 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, b0, nb, fp, ip, (msg, cmd, app, lag, gains, i_cmd, i_app), U, EFF)
+        _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):
@@ -1177,17 +1174,15 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
             for r in range(nq):
                 lp[b, r] = Q0[r, tb]
         if ip[IP_OBS] != 0:
-            _hmas_obs(b0, nb, (own, msg, lp, gidx), (ip, si, sf), obs)
+            _hmas_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs)
     return 0
 
 
 @njit(cache=True)
-def _hmas_obs(b0, nb, links, graph, obs):
+def _hmas_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs):
     """Observations of teams b0 … b0+nb−1 under ideal links and sensing
     (``HMASBatch._observe``: the leader block times b_i, link ages 0); ``links`` and
     ``graph`` as in ``_wmr_obs``."""
-    own, msg, lp, gidx = links
-    ip, si, sf = graph
     N = ip[IP_N]
     K = ip[IP_K]
     M = ip[IP_M]
@@ -1228,4 +1223,4 @@ def _hmas_obs(b0, nb, links, graph, obs):
 @njit(cache=True)
 def hmas_observe(own, msg, lp, gidx, ip, si, sf, obs):
     """The last step's observation again (from the stored own blocks and packets)."""
-    _hmas_obs(0, obs.shape[0], (own, msg, lp, gidx), (ip, si, sf), obs)
+    _hmas_obs(0, obs.shape[0], own, msg, lp, gidx, ip, si, sf, obs)
