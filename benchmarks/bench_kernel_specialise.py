@@ -25,10 +25,10 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from bench_kernel_dispatch import _arrays as dispatch_arrays, _timer  # noqa: E402
 
 single_thread()
 
@@ -137,24 +137,10 @@ def _kernels():
 
 
 def _arguments():
-    f = np.zeros
-    i = lambda *s: np.zeros(s, np.int64)  # noqa: E731
-    state = (f((1, 3, 5)), f((1, 3)))
-    team = (f(1), i(1), f((1, 3, 2)), f((1, 3, 2)), f((1, 3, 2)), f((1, 1, 1)), f((1, 1, 1)), i(1), i(1, 2), i(1, 3),
-            f((1, 3, 5)), f((1, 8)))
-    params = (f(40), i(33), i(10), f(10), f((3, 3)), f((1, 1)))
-    out = (np.zeros((1, 3, 30), np.float32), f((1, 3)), np.zeros(1, np.bool_), np.zeros(1, np.bool_), f((1, 3, 3)),
-           f((1, 3, 3)), f((1, 3, 2)), f((1, 3, 2)), f((1, 3, 2)), f((1, 3)), f((1, 3)))
-    return f((1, 3, 4)), state, team, params, f(100), out
-
-
-def _timer(call, calls):
-    def measure():
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            call()
-        return (time.perf_counter() - t0) / calls * 1e6
-    return measure
+    """The step kernels' grouped arguments (a, state, team, params, work, out): the arrays
+    of ``bench_kernel_dispatch`` with the work vector out of the parameters."""
+    a, state, team, params, out = dispatch_arrays()
+    return a, state, team, params[:-1], params[-1], out
 
 
 def main(argv=None):

@@ -18,7 +18,6 @@ export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
 # shellcheck source=scripts/train_run.sh
 . "$(dirname "$0")/train_run.sh"
-steps() { python3 -c "import sys; print(max(1, int(float(sys.argv[1]) * float(sys.argv[2]))))" "$1" "$SCALE"; }
 NAME=rppo_residual_tuned_realistic
 for seed in $SEEDS; do
   # shellcheck disable=SC2086

@@ -20,7 +20,6 @@ export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
 # shellcheck source=scripts/train_run.sh
 . "$(dirname "$0")/train_run.sh"
-steps() { python3 -c "import sys; print(max(1, int(float(sys.argv[1]) * float(sys.argv[2]))))" "$1" "$SCALE"; }
 
 # name scenario timesteps eval_every extra flags...
 # The residual on the tuned baseline (docs/results.md: with PPO's defaults it drifts away from

@@ -11,6 +11,7 @@ import pytest
 
 from agents.cli import main
 from baselines.io import OutputExistsError, RunDir, UsageError, dumps_strict, strict, write_json
+from tests.cli_exit import exit2 as _exit2
 
 
 def _strict_load(text: str):
@@ -20,12 +21,6 @@ def _strict_load(text: str):
     return json.loads(text, parse_constant=bad)
 
 
-def _exit2(argv, capsys) -> str:
-    with pytest.raises(SystemExit) as e:
-        main(argv)
-    err = capsys.readouterr().err
-    assert e.value.code == 2, err
-    return err
 
 
 PAPER = ["paper", "--duration", "0.3", "--no-progress"]

@@ -5,21 +5,14 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from agents.cli import main
 from agents.train import default_out, effective_timesteps, hyperparameters
+from tests.cli_exit import exit2 as _exit2
 
 TINY = ["--timesteps", "300", "--teams", "2", "--env-kwargs", '{"max_cycles": 40}', "--eval-seeds", "1",
         "--eval-every", "300", "--hp", "net_arch=[8]", "--hp", "n_steps=16", "--hp", "batch_size=96", "--hp", "n_epochs=1"]
 
 
-def _exit2(argv, capsys) -> str:
-    with pytest.raises(SystemExit) as e:
-        main(argv)
-    err = capsys.readouterr().err
-    assert e.value.code == 2, err
-    return err
 
 
 def test_default_out_is_one_directory_per_configuration(tmp_path, monkeypatch, capsys):
