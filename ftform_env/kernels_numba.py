@@ -753,7 +753,6 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     B = x.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
-    M = ip[IP_M]
     S = ip[IP_S]
     C = ip[IP_C]
     nT = 2 * S + 1
@@ -1048,7 +1047,6 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     B = q.shape[0]
     N = ip[IP_N]
     I = ip[IP_I]
-    M = ip[IP_M]
     S = ip[IP_S]
     C = ip[IP_C]
     m = ip[IP_ORDER]
