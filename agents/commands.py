@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 
 from baselines.cli import add_out_flags, add_ray_flags, ray_address, ray_options
-from baselines.cliargs import HelpFormatter, bounded_int, existing_path, nonnegative_float, nonnegative_int, out_dir, positive_int, seed_int
+from baselines.cliargs import HelpFormatter, bounded_int, existing_path, nonnegative_float, nonnegative_int, positive_float, out_dir, positive_int, seed_int
 from baselines.io import UsageError, require
 
 
@@ -56,7 +56,9 @@ def _cmd_train_rllib(args) -> int:
                       (args.reward != "cost", "--reward env"),
                       (args.divergence_penalty != "bound", f"--divergence-penalty {args.divergence_penalty}"),
                       (getattr(args, "baseline_params", None) is not None, "--baseline-params"),
-                      (getattr(args, "no_prev_input", False), "--no-prev-input")):
+                      (getattr(args, "no_prev_input", False), "--no-prev-input"),
+                      (getattr(args, "body_frame", False), "--body-frame"),
+                      (getattr(args, "reward_scale", 1.0) != 1.0, "--reward-scale")):
         if bad:
             raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the default fixed-time "
                              f"baseline, the cost reward and the bound penalty, one team per env runner episode)")
@@ -108,6 +110,8 @@ def _cmd_train(args) -> int:
             raise UsageError(f"{flag} needs --engine rllib")
     mode = "pure" if args.pure_rl else "residual"
     _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
+    if args.body_frame and args.env != "wmr":
+        raise UsageError(f"--body-frame applies to --env wmr (a heading to rotate by), got --env {args.env}")
     alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or None)
     if args.alpha and len(args.alpha) > 1:
         from .common import make_core, make_env_kwargs
@@ -143,10 +147,11 @@ def _cmd_train(args) -> int:
         cfg = train(algo=args.algo, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed, out=out,
                     pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
                     hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
-                    reward=args.reward, tracking_weight=args.tracking_weight, progress=not args.no_progress,
+                    reward=args.reward, reward_scale=args.reward_scale, tracking_weight=args.tracking_weight,
+                    progress=not args.no_progress,
                     command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
                     divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params,
-                    prev_input=not args.no_prev_input)
+                    prev_input=not args.no_prev_input, body_frame=args.body_frame)
     except UsageError:
         raise
     except ValueError as e:
@@ -265,6 +270,9 @@ def add_commands(sub) -> None:
     s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
                         "finite >= 0")
+    s.add_argument("--reward-scale", type=positive_float, default=1.0, metavar="K",
+                   help="factor on the training reward and its divergence penalty, finite > 0 (J is unchanged): "
+                        "returns of O(1–100) keep the critic's regression well scaled")
     s.add_argument("--divergence-penalty", choices=["bound", "hold", "none"], default="bound",
                    help="reward on a team's early termination (divergence, refused message): bound = minus the per-step "
                         "cost bound times the steps left (ending early never pays); hold = J's own accounting, each "
@@ -276,6 +284,9 @@ def add_commands(sub) -> None:
                         "the checkpoint records every resolved gain; default %(default)s: default")
     s.add_argument("--no-prev-input", action="store_true",
                    help="leave the agent's previous input out of the residual observation (an ablation)")
+    s.add_argument("--body-frame", action="store_true",
+                   help="add the slot error, heading error and leader velocity in the robot's own frame to the "
+                        "network's observation (WMR only; agents.residual, feature 5)")
     s.add_argument("--eval-seeds", type=positive_int, default=8, metavar="N",
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",

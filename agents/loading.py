@@ -134,11 +134,20 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
     prev = meta.get("prev_input", True)
     if not isinstance(prev, bool):
         _fail(where, "prev_input", f"must be true or false, got {prev!r}")
+    from .residual import BODY_FRAME_FEATURES
+
+    body = meta.get("body_frame", False)
+    if not isinstance(body, bool):
+        _fail(where, "body_frame", f"must be true or false, got {body!r}")
+    if body and meta["env"] != "wmr":
+        _fail(where, "body_frame", f"applies to the wmr env only, got env {meta['env']!r}")
     k = (3 if meta["mode"] == "residual" else 0) + int(prev)
-    want_r = sizes["obs_dim"] + k * I
+    want_r = sizes["obs_dim"] + k * I + (BODY_FRAME_FEATURES if body else 0)
     if sizes["residual_obs_dim"] != want_r:
-        _fail(where, "residual_obs_dim", f"must be obs_dim + {k} × input_dim = {want_r} in {meta['mode']} mode"
-                                         f"{'' if prev else ' without the previous input'}, got {sizes['residual_obs_dim']}")
+        _fail(where, "residual_obs_dim", f"must be obs_dim + {k} × input_dim"
+                                         f"{f' + {BODY_FRAME_FEATURES}' if body else ''} = {want_r} in {meta['mode']} mode"
+                                         f"{'' if prev else ' without the previous input'}"
+                                         f"{' with the body-frame features' if body else ''}, got {sizes['residual_obs_dim']}")
     if sizes["action_dim"] < I:
         _fail(where, "action_dim", f"must be >= input_dim = {I}, got {sizes['action_dim']}")
     alpha = meta["alpha"]
@@ -567,7 +576,8 @@ def load_agent(path, env=None, device: str = "cpu", check_env: bool = True, trus
     try:
         return ResidualAgent(env, residual_fn=predictor(net), mode=meta["mode"], alpha=alpha, metadata=meta,
                              observer_sees_residual=bool(meta.get("observer_sees_residual", True)),
-                             baseline_params=meta.get("baseline"), prev_input=meta.get("prev_input", True))
+                             baseline_params=meta.get("baseline"), prev_input=meta.get("prev_input", True),
+                             body_frame=meta.get("body_frame", False))
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(f"{path}: the checkpoint's baseline record is not accepted ({type(e).__name__}: {e})") from None
 

@@ -40,9 +40,18 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
    sets this feature of the next observation directly, which a bootstrapping critic can
    exploit).
 
+5. with ``body_frame=True`` (WMR only), six features in the robot's own frame: the
+   slot error P_i rotated by the measured heading θ_i = θ0 + (θ_i − θ0) (along-track,
+   cross-track, / 0.25 m), the heading error as (cos, sin), and the leader's velocity
+   relative to the robot's, v0·(cos, −sin)(θ_i − θ0) − (v_i, 0), / 0.5 m/s.  Steering a
+   unicycle to its slot needs the error in its own frame, a product of the world-frame
+   error and trigonometric functions of two observed angles that an MLP would have to
+   learn.  These are −[x_e, y_e], cos/sin of −θ_e and the v0/v_i terms of ẋ_e, ẏ_e of
+   the corrected Kanayama errors (16)–(18) the baseline uses (docs/derivation.md §C).
+
 Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
 running statistics), so the features are a pure function of the trajectory and
-reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1. and 4. only and its
+reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1., 4. and 5. only and its
 action, times α (``PURE_ALPHA`` = 1 by default: the whole range), is the normalised
 input (messages zero).
 
@@ -83,6 +92,7 @@ __all__ = [
     "OBS_CLIP",
     "S_SCALE",
     "AGE_SCALE",
+    "BODY_FRAME_FEATURES",
     "MODES",
     "observation_scale",
     "residual_obs_dim",
@@ -103,6 +113,10 @@ OBS_CLIP = 10.0
 S_SCALE = 0.1
 #: scale of message ages (control steps) in the observation, when the env has them.
 AGE_SCALE = 10.0
+#: fixed scales of the WMR's own observation block [P_x, P_y, θ−θ0, ω, v] (m, m, rad, rad/s, m/s)
+WMR_OWN_SCALE = (0.25, 0.25, 0.6, 1.0, 0.5)
+#: size of the body-frame features (``body_frame=True``)
+BODY_FRAME_FEATURES = 6
 MODES = ("residual", "pure")
 #: α of pure RL when none is given: the network's action is the whole normalised input.
 PURE_ALPHA = 1.0
@@ -140,7 +154,7 @@ def observation_scale(core) -> np.ndarray:
     own_sl = L.get("own")
     own_size = own_sl.stop - own_sl.start if isinstance(own_sl, slice) else 0
     if core.model.name == "wmr" and own_size == 5:  # WMR: own block [P_x, P_y, θ−θ0, ω, v]
-        own = np.array([0.25, 0.25, 0.6, 1.0, 0.5])
+        own = np.array(WMR_OWN_SCALE)
         ref_vals = {"reference": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])}
     else:  # HMAS: positions and derivatives, O(1) by construction (init_spread = 1)
         own = np.ones(own_size)
@@ -171,11 +185,26 @@ def observation_scale(core) -> np.ndarray:
     return scale
 
 
-def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True) -> int:
+def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True, body_frame: bool = False) -> int:
     """Size of the residual network's observation: O + (I + I + I if residual) + (I if
-    ``prev_input``)."""
+    ``prev_input``) + (``BODY_FRAME_FEATURES`` if ``body_frame``)."""
     i = int(core.input_dim)
-    return int(core.obs_dim) + (3 * i if mode == "residual" else 0) + (i if prev_input else 0)
+    return (int(core.obs_dim) + (3 * i if mode == "residual" else 0) + (i if prev_input else 0)
+            + (BODY_FRAME_FEATURES if body_frame else 0))
+
+
+def body_frame_features(obs: np.ndarray, layout) -> np.ndarray:
+    """Feature 5 of the module doc from WMR observations ``(..., O)``: ``(..., 6)``,
+    scaled and clipped to ±OBS_CLIP."""
+    own, ref = obs[..., layout["own"]], obs[..., layout["reference"]]
+    px, py, e, v = own[..., 0], own[..., 1], own[..., 2], own[..., 4]
+    c0, s0, v0 = ref[..., 0], ref[..., 1], ref[..., 5]
+    ce, se = np.cos(e), np.sin(e)
+    c, s = c0 * ce - s0 * se, s0 * ce + c0 * se  # cos θ_i, sin θ_i
+    p_scale, v_scale = WMR_OWN_SCALE[0], WMR_OWN_SCALE[4]
+    f = np.stack([(c * px + s * py) / p_scale, (c * py - s * px) / p_scale, ce, se,
+                  (v0 * ce - v) / v_scale, -v0 * se / v_scale], axis=-1)
+    return np.clip(f, -OBS_CLIP, OBS_CLIP)
 
 
 #: The closure of the residual's baseline (the default of the scripted policies).
@@ -249,10 +278,13 @@ class ResidualController:
 
     def __init__(self, env, mode: str = "residual", alpha: Union[float, Sequence[float], None] = None,
                  baseline: Any = None, env_family: Optional[str] = None, observer_sees_residual: bool = True,
-                 baseline_params: Union[str, Mapping[str, Any], None] = None, prev_input: bool = True):
+                 baseline_params: Union[str, Mapping[str, Any], None] = None, prev_input: bool = True,
+                 body_frame: bool = False):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         core = core_of(env)
+        if body_frame and (core.model.name != "wmr" or "reference" not in core.layout):
+            raise ValueError(f"body_frame applies to the WMR (a heading to rotate by); the {core.model.name} model has none")
         self.core = core
         self.mode = mode
         self.n, self.input_dim, self.action_dim = core.n, int(core.input_dim), int(core.action_dim)
@@ -282,7 +314,9 @@ class ResidualController:
         self.dhat_scale = np.where(kb > 0, kb, 1.0)
         #: whether feature 4 (the previous final input) is in the observation
         self.prev_input = bool(prev_input)
-        self.obs_dim = residual_obs_dim(core, mode, self.prev_input)
+        #: whether feature 5 (the body-frame features) is in the observation
+        self.body_frame = bool(body_frame)
+        self.obs_dim = residual_obs_dim(core, mode, self.prev_input, self.body_frame)
         self._prev: Optional[np.ndarray] = None
         self._base: Optional[np.ndarray] = None
         self.last: Dict[str, np.ndarray] = {}
@@ -318,6 +352,8 @@ class ResidualController:
                       np.clip(np.asarray(last["d_hat"]) / self.dhat_scale, -OBS_CLIP, OBS_CLIP)]
         else:
             base = np.zeros((B, self.n, self.action_dim))
+        if self.body_frame:
+            feats.append(body_frame_features(obs, self.core.layout))
         if self.prev_input:
             feats.append(self._prev)
         self._base = base
@@ -362,10 +398,10 @@ class ResidualAgent:
     def __init__(self, env, residual_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None, mode: str = "residual",
                  alpha: Union[float, Sequence[float], None] = None, baseline: Any = None, metadata: Optional[dict] = None,
                  observer_sees_residual: bool = True, baseline_params: Union[str, Mapping[str, Any], None] = None,
-                 prev_input: bool = True):
+                 prev_input: bool = True, body_frame: bool = False):
         self.controller = ResidualController(env, mode=mode, alpha=alpha, baseline=baseline,
                                              observer_sees_residual=observer_sees_residual, baseline_params=baseline_params,
-                                             prev_input=prev_input)
+                                             prev_input=prev_input, body_frame=body_frame)
         c = self.controller
         self.core, self.mode, self.alpha = c.core, c.mode, c.alpha
         self.n = c.n

@@ -207,6 +207,7 @@ def agent_metadata(venv, algo: str, extra: Optional[Mapping[str, Any]] = None) -
         "baseline": venv.controller.baseline_spec,
         "pure_action_scale": True,
         "prev_input": bool(venv.controller.prev_input),
+        "body_frame": bool(venv.controller.body_frame),
         "versions": versions(),
     }
     meta.update(dict(extra or {}))
@@ -223,7 +224,8 @@ def _evaluate(model, venv, seeds: Sequence[int]) -> Dict[str, Any]:
     rows = episode_metrics(rollout(lambda e: ResidualAgent(e, residual_fn=fn, mode=venv.mode, alpha=venv.alpha,
                                                            observer_sees_residual=venv.controller.observer_sees_residual,
                                                            baseline_params=venv.controller.baseline_spec,
-                                                           prev_input=venv.controller.prev_input),
+                                                           prev_input=venv.controller.prev_input,
+                                                           body_frame=venv.controller.body_frame),
                                    venv.env_kwargs, seeds, env=venv.env_family, trajectory_team=None))
     s = summarize(rows)
     return {"cost": s["cost"]["mean"], "summary": s}
@@ -322,7 +324,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
           overwrite: bool = False, divergence_penalty: str = "bound",
-          baseline_params: Optional[str] = None, prev_input: bool = True) -> Dict[str, Any]:
+          baseline_params: Optional[str] = None, prev_input: bool = True, body_frame: bool = False) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
@@ -340,15 +342,15 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
                         ("eval_every", eval_every, 1), ("seed", seed, 0)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-    for name, v in (("tracking_weight", tracking_weight), ("reward_scale", reward_scale)):
-        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    for name, v, strict in (("tracking_weight", tracking_weight, False), ("reward_scale", reward_scale, True)):
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (strict and v == 0):
+            raise ValueError(f"{name} must be a finite number {'>' if strict else '>='} 0, got {v!r}")
     env_kwargs = make_env_kwargs(scenario, env, env_overrides)
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
                            tracking_weight=tracking_weight, divergence_penalty=divergence_penalty,
-                           baseline_params=baseline_params, prev_input=prev_input)
+                           baseline_params=baseline_params, prev_input=prev_input, body_frame=body_frame)
     out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
     RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
     torch.set_num_threads(1)
@@ -384,6 +386,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "divergence_penalty": divergence_penalty,
         "divergence_penalty_per_step_left": venv._penalty_per_step,
         "prev_input": bool(prev_input),
+        "body_frame": bool(body_frame),
         "baseline": venv.controller.baseline_spec,
         "seed": int(seed),
         "training_team_seeds": f"seed + k, k = 0 … {teams - 1} (auto-resets: SeedSequence([seed + k, episode]))",

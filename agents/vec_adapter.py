@@ -127,7 +127,7 @@ class FormationVecEnv(VecEnv):
                  alpha: Union[float, Sequence[float], None] = None, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
                  divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None,
-                 prev_input: bool = True):
+                 prev_input: bool = True, body_frame: bool = False):
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
@@ -142,7 +142,7 @@ class FormationVecEnv(VecEnv):
         self.n_agents = self.core.n
         self.controller = ResidualController(core_env(self.core), mode=mode, alpha=alpha, env_family=env,
                                              observer_sees_residual=observer_sees_residual, baseline_params=baseline_params,
-                                             prev_input=prev_input)
+                                             prev_input=prev_input, body_frame=body_frame)
         self.mode = mode
         self.alpha = self.controller.alpha
         self.reward_mode = reward
