@@ -52,7 +52,10 @@ COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectori
 TARGETS = {"ideal": 0.05, "qbot_realistic": -0.20}
 
 FT, LIN, FT_TUNED, LIN_TUNED = "fixed-time", "linear", "fixed-time (tuned)", "linear (tuned)"
-SCRIPTED = (FT, LIN, FT_TUNED, LIN_TUNED)
+#: The uncontrolled team, a row when a pure-RL checkpoint is compared: its initial policy
+#: outputs exactly zero (a zero-initialised last layer), so this row is also its start.
+ZERO = "zero input"
+SCRIPTED = (FT, LIN, FT_TUNED, LIN_TUNED, ZERO)
 
 _COLUMNS = (("cost", "cost J", "{:.4g}"), ("iae", "IAE [m·s]", "{:.4g}"), ("energy", "energy", "{:.4g}"),
             ("chattering", "chattering", "{:.3g}"), ("settling_time_s", "settling [s]", "{:.3g}"),
@@ -141,6 +144,8 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 rows_spec.append((label, name, None))
         elif tuned:
             tuned_note = f"no tuned presets for the {env} env"
+        if any(m["mode"] == "pure" for m in metas):
+            rows_spec.append((ZERO, "zero", None))
         taken = set(SCRIPTED)
         for p, m in zip(checkpoints, metas):
             rows_spec.append((_label(m, p, taken, qualify=len(checkpoints) > 1), "checkpoint", p))
@@ -253,8 +258,8 @@ def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int,
 
 
 def best_scripted(results: Mapping[str, Any]) -> str:
-    """Label of the scripted row of lowest mean J."""
-    rows = [k for k in results if not results[k].get("checkpoint")]
+    """Label of the scripted row of lowest mean J (the zero input is no controller)."""
+    rows = [k for k in results if not results[k].get("checkpoint") and k != ZERO]
     return min(rows, key=lambda k: results[k]["summary"]["cost"]["mean"])
 
 
@@ -277,14 +282,18 @@ def _paired(a: Sequence[Mapping[str, float]], b: Sequence[Mapping[str, float]], 
 
 def paired_differences(results: Mapping[str, Any]) -> Dict[str, Dict[str, Any]]:
     """{checkpoint label: {"vs_reference": …, "vs_best_scripted": …}}: per-seed ΔJ (and ΔIAE)
-    of each checkpoint against the tuned fixed-time row and the best scripted row."""
+    of each checkpoint against the tuned fixed-time row and the best scripted row, and, for
+    pure RL with the zero-input row present, ``"vs_zero_input"`` (its initial policy)."""
     ref, best = reference_row(results), best_scripted(results)
     out = {}
     for label, r in results.items():
         if not r.get("checkpoint"):
             continue
         out[label] = {}
-        for key, other in (("vs_reference", ref), ("vs_best_scripted", best)):
+        against = [("vs_reference", ref), ("vs_best_scripted", best)]
+        if ZERO in results and (r.get("agent") or {}).get("mode") == "pure":
+            against.append(("vs_zero_input", ZERO))
+        for key, other in against:
             d = _paired(r["episodes"], results[other]["episodes"])
             d["against"] = other
             d["iae"] = _paired(r["episodes"], results[other]["episodes"], "iae")
@@ -352,7 +361,9 @@ def markdown(doc: Mapping[str, Any]) -> str:
         lines += ["", "Paired per-seed differences of each checkpoint (agent − scripted; mean ± 95 % t-interval):", "",
                   "| checkpoint | against | ΔJ | ΔJ relative | ΔIAE |", "|---|---|---|---|---|"]
         for k, p in paired:
-            for key in ("vs_reference", "vs_best_scripted"):
+            for key in ("vs_reference", "vs_best_scripted", "vs_zero_input"):
+                if key not in p:
+                    continue
                 d = p[key]
                 if key == "vs_best_scripted" and d["against"] == p["vs_reference"]["against"]:
                     continue  # the reference is the best scripted row

@@ -78,6 +78,17 @@ def test_a_checkpoint_keeps_them(tmp_path):
     man = out / "last" / MANIFEST
     meta = json.loads(man.read_text())
     assert meta["body_frame"] is True and meta["residual_obs_dim"] == agent.controller.obs_dim
+    from agents.cli import main
+    from agents.compare import ZERO
+
+    cmp = tmp_path / "cmp"
+    assert main(["compare", str(out / "last"), "--out", str(cmp), "--seeds", "2", "--no-plots", "--no-progress"]) == 0
+    doc = json.loads((cmp / "compare.json").read_text())
+    assert ZERO in doc["policies"] and doc["best_scripted"] != ZERO
+    (label,) = [k for k, r in doc["policies"].items() if r.get("checkpoint")]
+    z = doc["policies"][label]["paired"]["vs_zero_input"]
+    assert z["against"] == ZERO and z["n"] == 2
+    assert f"| {label} | {ZERO} |" in (cmp / "compare.md").read_text()
     for bad, match in ((False, "with the body-frame features|residual_obs_dim"), ("yes", "body_frame")):
         meta["body_frame"] = bad
         man.write_text(json.dumps(meta))

@@ -56,3 +56,21 @@ def test_paired_differences_known_answer():
     assert "-24.0 %" in v and "→ met" in v
     res["agent"] = _rows([2.0, 2.0, 2.0], iae=[9.0, 9.0, 9.0], ckpt="x/best")  # worse IAE than the reference
     assert "NOT met" in verdict(res, "qbot_realistic")
+
+
+def test_pure_rl_is_paired_with_the_zero_input_which_is_never_the_best_scripted():
+    from agents.compare import ZERO
+
+    pure = _rows([4.0, 5.0, 6.0], ckpt="p/best")
+    pure["agent"] = {"mode": "pure"}
+    res = {FT: _rows([3.0, 3.0, 3.0]), FT_TUNED: _rows([2.5, 2.5, 2.5]), ZERO: _rows([1.0, 9.0, 11.0]),
+           "pure": pure, "residual": dict(_rows([2.0, 2.0, 2.0], ckpt="r/best"), agent={"mode": "residual"})}
+    assert best_scripted(res) == FT_TUNED  # the zero row's mean (7) is not below, but it is excluded anyway
+    res[ZERO] = _rows([0.1, 0.1, 0.1])
+    assert best_scripted(res) == FT_TUNED
+    res[ZERO] = _rows([6.0, 7.0, 8.0])
+    d = paired_differences(res)
+    assert "vs_zero_input" not in d["residual"]
+    z = d["pure"]["vs_zero_input"]
+    assert z["against"] == ZERO and z["mean"] == pytest.approx(-2.0) and z["ci95"] == pytest.approx(0.0)
+    assert z["relative"] == pytest.approx(-2.0 / 7.0)
