@@ -47,7 +47,7 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
    unicycle to its slot needs the error in its own frame, a product of the world-frame
    error and trigonometric functions of two observed angles that an MLP would have to
    learn.  These are −[x_e, y_e], cos/sin of −θ_e and the v0/v_i terms of ẋ_e, ẏ_e of
-   the corrected Kanayama errors (16)–(18) the baseline uses (docs/derivation.md §C).
+   the corrected Kanayama errors (16)–(18) the baseline uses (docs/derivation.md, section C).
 
 Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
 running statistics), so the features are a pure function of the trajectory and

@@ -1,0 +1,36 @@
+"""scripts/pure_rl.sh, scaled down: it trains with the flags it names, compares against the
+zero input (the pure agents' initial policy), aggregates and draws the curves."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "scripts" / "pure_rl.sh"
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_pure_rl_script_smoke(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("matplotlib")
+    ftform = tmp_path / "ftform"
+    ftform.write_text(f"#!/bin/sh\nexec {sys.executable} -m agents.cli \"$@\"\n")
+    ftform.chmod(0o755)
+    env = dict(os.environ, FTFORM=str(ftform), SEEDS="0", SCENARIOS="ideal", EVAL_SEEDS="1", COMPARE_SEEDS="2",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])), MPLBACKEND="Agg")
+    out = tmp_path / "pure"
+    r = subprocess.run(["bash", str(SCRIPT), str(out), "0.000001"], env=env, cwd=ROOT, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    cfg = json.loads((out / "ppo_pure_body_ideal_seed0" / "config.json").read_text())
+    assert cfg["mode"] == "pure" and cfg["body_frame"] is True and cfg["reward_scale"] == 0.01
+    assert cfg["alpha"] == [0.1, 0.1] and cfg["divergence_penalty"] == "hold"
+    doc = json.loads((out / "compare_ideal" / "compare.json").read_text())
+    (label,) = [k for k, p in doc["policies"].items() if p.get("checkpoint")]
+    assert doc["policies"][label]["paired"]["vs_zero_input"]["n"] == 2
+    for f in ("aggregate_ideal/aggregate.json", "curves_ideal/curves.png", "compare_ideal_last/compare.json"):
+        assert (out / f).exists(), f
