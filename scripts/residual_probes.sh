@@ -30,6 +30,9 @@ PROBES=(
   "ideal_lr1e-4_logstd-3_no_prev_input_seed0|--scenario ideal $T --no-prev-input --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=0.95"
   "realistic_ppo_defaults_seed0|--scenario qbot_realistic --baseline-params tuned --divergence-penalty hold --timesteps 4000000 --eval-every 400000 --seed 0 --no-progress"
   "realistic_lr1e-4_logstd-3_lambda1_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
+  # the reward scale and the body-frame features that make pure RL learn (scripts/pure_rl.sh), on the residual
+  "realistic_lr1e-4_logstd-3_lambda1_rscale0.1_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --reward-scale 0.1"
+  "realistic_lr1e-4_logstd-3_lambda1_body_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --body-frame"
   "pure_realistic_bound_seed0|--pure-rl --scenario qbot_realistic --timesteps 2000000 --eval-every 200000 --seed 0 --no-progress"
   "pure_realistic_hold_seed0|--scenario qbot_realistic $P --timesteps 2000000 --eval-every 250000"
   "pure_ideal_hold_seed0|--scenario ideal $P --timesteps 2000000 --eval-every 250000"
