@@ -40,7 +40,7 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
    sets this feature of the next observation directly, which a bootstrapping critic can
    exploit).
 
-5. with ``body_frame=True`` (WMR only), six features in the robot's own frame: the
+5. with ``body_frame=True`` (WMR only; placed before 4.), six features in the robot's own frame: the
    slot error P_i rotated by the measured heading θ_i = θ0 + (θ_i − θ0) (along-track,
    cross-track, / 0.25 m), the heading error as (cos, sin), and the leader's velocity
    relative to the robot's, v0·(cos, −sin)(θ_i − θ0) − (v_i, 0), / 0.5 m/s.  Steering a
