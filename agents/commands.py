@@ -271,8 +271,8 @@ def add_commands(sub) -> None:
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
                         "finite >= 0")
     s.add_argument("--reward-scale", type=positive_float, default=1.0, metavar="K",
-                   help="factor on the training reward and its divergence penalty, finite > 0 (J is unchanged): "
-                        "returns of O(1–100) keep the critic's regression well scaled")
+                   help="factor on the training reward and its divergence penalty, finite > 0 (J is unchanged); "
+                        "scripts/pure_rl.sh uses 0.01, which keeps pure RL's critic targets small")
     s.add_argument("--divergence-penalty", choices=["bound", "hold", "none"], default="bound",
                    help="reward on a team's early termination (divergence, refused message): bound = minus the per-step "
                         "cost bound times the steps left (ending early never pays); hold = J's own accounting, each "
