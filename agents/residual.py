@@ -51,7 +51,7 @@ Residual observation ô_i (``ResidualController.observe``; the choice, and why):
 
 Every term is a fixed, documented scale followed by a clip to ±``OBS_CLIP`` (no
 running statistics), so the features are a pure function of the trajectory and
-reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1., 4. and 5. only and its
+reproducible bit for bit.  Pure RL (``mode="pure"``) sees 1. and 4. (and 5.) only and its
 action, times α (``PURE_ALPHA`` = 1 by default: the whole range), is the normalised
 input (messages zero).
 
