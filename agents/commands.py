@@ -58,7 +58,8 @@ def _cmd_train_rllib(args) -> int:
                       (getattr(args, "baseline_params", None) is not None, "--baseline-params"),
                       (getattr(args, "no_prev_input", False), "--no-prev-input"),
                       (getattr(args, "body_frame", False), "--body-frame"),
-                      (getattr(args, "reward_scale", 1.0) != 1.0, "--reward-scale")):
+                      (getattr(args, "reward_scale", 1.0) != 1.0, "--reward-scale"),
+                      (getattr(args, "chattering_weight", 1.0) != 1.0, "--chattering-weight")):
         if bad:
             raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the default fixed-time "
                              f"baseline, the cost reward and the bound penalty, one team per env runner episode)")
@@ -128,6 +129,8 @@ def _cmd_train(args) -> int:
     except ValueError as e:
         raise UsageError(f"--hp: {e}") from None
     out = args.out if args.out is not None else default_out(args.algo, mode, args.scenario, args.seed)
+    if args.chattering_weight != 1.0 and args.reward != "cost":
+        raise UsageError("--chattering-weight weighs a term of the cost-shaped reward: it needs --reward cost")
     if args.divergence_penalty == "hold" and args.reward != "cost":
         raise UsageError("--divergence-penalty hold holds the comparison cost's error term: it needs --reward cost")
     if args.baseline_params is not None:
@@ -148,6 +151,7 @@ def _cmd_train(args) -> int:
                     pure_rl=args.pure_rl, teams=args.teams, alpha=alpha, env=args.env, env_overrides=args.env_kwargs,
                     hyperparams=hp, eval_seeds=args.eval_seeds, eval_every=args.eval_every,
                     reward=args.reward, reward_scale=args.reward_scale, tracking_weight=args.tracking_weight,
+                    chattering_weight=args.chattering_weight,
                     progress=not args.no_progress,
                     command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
                     divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params,
@@ -270,6 +274,9 @@ def add_commands(sub) -> None:
     s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
                         "finite >= 0")
+    s.add_argument("--chattering-weight", type=nonnegative_float, default=1.0, metavar="C",
+                   help="weight c of the chattering term in the cost-shaped training reward (1: the density of J; 0: "
+                        "left out, an ablation), finite >= 0")
     s.add_argument("--reward-scale", type=positive_float, default=1.0, metavar="K",
                    help="factor on the training reward and its divergence penalty, finite > 0 (J is unchanged); "
                         "scripts/pure_rl.sh uses 0.01, which keeps pure RL's critic targets small")

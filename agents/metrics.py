@@ -244,10 +244,11 @@ def summarize(rows: Sequence[Mapping[str, float]], keys: Optional[Sequence[str]]
 class CostReward:
     """Per-step, per-agent density of the comparison cost, for ``reward="cost"``::
 
-        r_i = −(w·‖P_i‖ + λ‖u_i‖² + κ·mean_c (u_ic − ū_ic)²)
+        r_i = −(w·‖P_i‖ + λ‖u_i‖² + c·κ·mean_c (u_ic − ū_ic)²)
 
     w = ``tracking_weight`` (1: the density of J itself; > 1 trades smoothness for
-    tracking accuracy in training while J stays the comparison).
+    tracking accuracy in training while J stays the comparison); c =
+    ``chattering_weight`` (1: J's density; 0 leaves the chattering term out, an ablation).
 
     ū an exponential moving average of u (time constant ``tau`` = 0.1 s, a causal
     stand-in for the 0.2 s centred average of the chattering index).  The index is an
@@ -258,12 +259,15 @@ class CostReward:
     C0 = 0.110
 
     def __init__(self, batch: int, n: int, input_dim: int, dt: float, horizon: float, tau: float = 0.1,
-                 tracking_weight: float = 1.0):
+                 tracking_weight: float = 1.0, chattering_weight: float = 1.0):
         if not (math.isfinite(tracking_weight) and tracking_weight > 0):
             raise ValueError(f"tracking_weight must be finite and > 0, got {tracking_weight!r}")
+        if not (math.isfinite(chattering_weight) and chattering_weight >= 0):
+            raise ValueError(f"chattering_weight must be finite and >= 0, got {chattering_weight!r}")
         self.tracking_weight = float(tracking_weight)
+        self.chattering_weight = float(chattering_weight)
         self.beta = 1.0 - math.exp(-dt / tau)
-        self.kappa = MU_CHATTER / (2.0 * self.C0 * horizon)
+        self.kappa = self.chattering_weight * MU_CHATTER / (2.0 * self.C0 * horizon)
         self.ema = np.zeros((batch, n, input_dim))
         self.fresh = np.ones(batch, dtype=bool)
 

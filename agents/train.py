@@ -322,6 +322,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           pure_rl: bool = False, teams: Optional[int] = None, alpha=None, env: str = "wmr",
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
+          chattering_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
           overwrite: bool = False, divergence_penalty: str = "bound",
           baseline_params: Optional[str] = None, prev_input: bool = True, body_frame: bool = False) -> Dict[str, Any]:
@@ -342,14 +343,16 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
                         ("eval_every", eval_every, 1), ("seed", seed, 0)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-    for name, v, strict in (("tracking_weight", tracking_weight, False), ("reward_scale", reward_scale, True)):
+    for name, v, strict in (("tracking_weight", tracking_weight, False), ("reward_scale", reward_scale, True),
+                            ("chattering_weight", chattering_weight, False)):
         if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (strict and v == 0):
             raise ValueError(f"{name} must be a finite number {'>' if strict else '>='} 0, got {v!r}")
     env_kwargs = make_env_kwargs(scenario, env, env_overrides)
     teams = int(teams if teams is not None else DEFAULT_TEAMS[algo])
     hp = hyperparameters(algo, mode, hyperparams)
     venv = FormationVecEnv(env_kwargs, teams=teams, mode=mode, alpha=alpha, env=env, reward=reward, reward_scale=reward_scale,
-                           tracking_weight=tracking_weight, divergence_penalty=divergence_penalty,
+                           tracking_weight=tracking_weight, chattering_weight=chattering_weight,
+                           divergence_penalty=divergence_penalty,
                            baseline_params=baseline_params, prev_input=prev_input, body_frame=body_frame)
     out = Path(default_out(algo, mode, scenario, seed) if out is None else out)
     RunDir(out, TRAIN_RESULTS, "train", overwrite=overwrite).check()  # refuse a used --out before any work
@@ -383,6 +386,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "reward": reward,
         "reward_scale": reward_scale,
         "tracking_weight": tracking_weight,
+        "chattering_weight": chattering_weight,
         "divergence_penalty": divergence_penalty,
         "divergence_penalty_per_step_left": venv._penalty_per_step,
         "prev_input": bool(prev_input),

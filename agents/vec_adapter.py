@@ -126,6 +126,7 @@ class FormationVecEnv(VecEnv):
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
                  alpha: Union[float, Sequence[float], None] = None, env: str = "wmr", reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
+                 chattering_weight: float = 1.0,
                  divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None,
                  prev_input: bool = True, body_frame: bool = False):
         if reward not in REWARDS:
@@ -156,7 +157,8 @@ class FormationVecEnv(VecEnv):
         self._episode = np.zeros(self.teams, dtype=np.int64)
         self._seeded = False
         self._entropy = np.random.default_rng()
-        self._cost = (CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon, tracking_weight=tracking_weight)
+        self._cost = (CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon, tracking_weight=tracking_weight,
+                                  chattering_weight=chattering_weight)
                       if reward == "cost" else None)
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None

@@ -32,6 +32,8 @@ PROBES=(
   "realistic_lr1e-4_logstd-3_lambda1_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
   # the reward scale and the body-frame features that make pure RL learn (scripts/pure_rl.sh), on the residual
   "realistic_lr1e-4_logstd-3_lambda1_rscale0.1_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --reward-scale 0.1"
+  # the reward without its chattering term: is the drift (IAE up, chattering down) the reward's doing?
+  "realistic_lr1e-4_logstd-3_lambda1_no_chatter_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --chattering-weight 0"
   "realistic_lr1e-4_logstd-3_lambda1_body_seed0|--scenario qbot_realistic $T --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0 --body-frame"
   "pure_realistic_bound_seed0|--pure-rl --scenario qbot_realistic --timesteps 2000000 --eval-every 200000 --seed 0 --no-progress"
   "pure_realistic_hold_seed0|--scenario qbot_realistic $P --timesteps 2000000 --eval-every 250000"

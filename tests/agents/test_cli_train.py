@@ -58,16 +58,21 @@ def test_timesteps_rounding_is_stated_and_the_bar_agrees(tmp_path, capsys):
     assert effective_timesteps("sac", 301, 6, {"train_freq": 1}) == 306
 
 
-def test_reward_scale_and_body_frame_flags(tmp_path, capsys):
+def test_reward_scale_chattering_weight_and_body_frame_flags(tmp_path, capsys):
     for bad in ("0", "-1", "nan"):
         err = _exit2(["train", "--out", str(tmp_path / "bad"), "--reward-scale", bad, *TINY], capsys)
         assert "--reward-scale" in err
+    err = _exit2(["train", "--out", str(tmp_path / "bad"), "--chattering-weight", "-1", *TINY], capsys)
+    assert "--chattering-weight" in err
+    err = _exit2(["train", "--out", str(tmp_path / "bad"), "--chattering-weight", "0", "--reward", "env", *TINY], capsys)
+    assert "--chattering-weight weighs a term of the cost-shaped reward" in err
     err = _exit2(["train", "--out", str(tmp_path / "bad"), "--env", "hmas", "--body-frame", *TINY], capsys)
     assert "--body-frame applies to --env wmr" in err
     assert not (tmp_path / "bad").exists()
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), "--no-progress", "--pure-rl", "--body-frame", "--reward-scale", "0.01",
-                 *TINY]) == 0
+                 "--chattering-weight", "0", *TINY]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["reward_scale"] == 0.01 and cfg["body_frame"] is True and cfg["mode"] == "pure"
+    assert cfg["chattering_weight"] == 0.0
     assert json.loads((out / "last" / "ftform_agent.json").read_text())["body_frame"] is True

@@ -312,3 +312,25 @@ def test_batch_settling_times_equal_the_single_team_settling_time():
     assert got[3] == np.inf
     for b in range(4):
         assert got[b] == pytest.approx(settling_time(t, err[:, b]), rel=1e-12)
+
+
+def test_cost_reward_chattering_weight_scales_only_its_term():
+    dt, horizon = 0.01, 20.0
+    us = [np.array([1.0, -2.0]), np.array([3.0, 0.0]), np.array([-1.0, 1.0])]
+    pos = [0.1, 0.2, 0.05]
+    full, off, half = (CostReward(1, 1, 2, dt, horizon, chattering_weight=c) for c in (1.0, 0.0, 0.5))
+    beta = 1.0 - np.exp(-dt / 0.1)
+    ema, devs = us[0].copy(), []
+    for p, u in zip(pos, us):
+        ema = ema + beta * (u - ema)
+        dev = float(np.mean((u - ema) ** 2))
+        devs.append(dev)
+        r1, r0, rh = (f(np.array([[p]]), u[None, None])[0, 0] for f in (full, off, half))
+        assert r0 == pytest.approx(-(p + 0.13 * float(u @ u)), rel=1e-12)  # no chattering term at all
+        assert r1 - r0 == pytest.approx(-full.kappa * dev, rel=1e-12, abs=1e-15)
+        assert rh - r0 == pytest.approx(0.5 * (r1 - r0), rel=1e-12, abs=1e-15)
+    assert devs[0] == 0.0 and min(devs[1:]) > 0  # the average starts at the first input
+    assert off.step_bound(1.0, [10.0, 5.0]) < full.step_bound(1.0, [10.0, 5.0])
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="chattering_weight"):
+            CostReward(1, 1, 2, dt, horizon, chattering_weight=bad)

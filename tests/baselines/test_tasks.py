@@ -126,6 +126,7 @@ def test_import_ftform_env_and_the_sweep_layer_load_no_ray():
     (["--engine", "rllib", "--no-prev-input"], "--no-prev-input is not available"),
     (["--engine", "rllib", "--body-frame"], "--body-frame is not available"),
     (["--engine", "rllib", "--reward-scale", "0.1"], "--reward-scale is not available"),
+    (["--engine", "rllib", "--chattering-weight", "0"], "--chattering-weight is not available"),
     (["--engine", "rllib", "--num-env-runners", "-1"], "must be an integer >= 0"),
     (["--engine", "rllib", "--address", "nowhere"], "expected auto, HOST:PORT or ray://HOST:PORT"),
     (["--engine", "rllib", "--tracking-weight", "0"], "--tracking-weight must be > 0 with --engine rllib"),
