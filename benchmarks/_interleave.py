@@ -265,11 +265,19 @@ def machine_info() -> dict:
     return info
 
 
+def positive_int(text: str) -> int:
+    """``baselines.cliargs.positive_int``, imported when a flag is parsed: importing
+    ``baselines`` loads NumPy, which must wait for :func:`single_thread`."""
+    from baselines.cliargs import positive_int as parse
+
+    return parse(text)
+
+
 def base_parser(doc: str, repeats: int):
     import argparse
 
     p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--repeats", type=int, default=repeats, help="measured rounds (interleaved)")
+    p.add_argument("--repeats", type=positive_int, default=repeats, help="measured rounds (interleaved)")
     p.add_argument("--smoke", action="store_true", help="tiny sizes, a couple of seconds (CI)")
     p.add_argument("--json", metavar="OUT", default=None, help="also write the results as JSON")
     return p

@@ -17,7 +17,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -94,9 +94,9 @@ def rollout_case(B, steps, info):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=5)
-    p.add_argument("--batch", type=int, default=1024)
-    p.add_argument("--steps", type=int, default=20, help="closed-loop steps per act/step measurement")
-    p.add_argument("--rollout-steps", type=int, default=300)
+    p.add_argument("--batch", type=positive_int, default=1024)
+    p.add_argument("--steps", type=positive_int, default=20, help="closed-loop steps per act/step measurement")
+    p.add_argument("--rollout-steps", type=positive_int, default=300)
     p.add_argument("--full", action="store_true", help="run the whole 6000-step rollout")
     args = p.parse_args(argv)
     B = 8 if args.smoke else args.batch

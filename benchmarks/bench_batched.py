@@ -13,7 +13,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, run, single_thread, vmas_simple_spread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, run, single_thread, vmas_simple_spread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -57,8 +57,8 @@ def vmas_case(B, steps):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=5)
-    p.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
-    p.add_argument("--steps", type=int, default=30, help="steps per measured run")
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[1024, 4096])
+    p.add_argument("--steps", type=positive_int, default=30, help="steps per measured run")
     args = p.parse_args(argv)
     sizes = [8, 32] if args.smoke else args.sizes
     steps = 3 if args.smoke else args.steps

@@ -15,6 +15,7 @@ import time
 import gymnasium
 import numpy as np
 
+from baselines.cliargs import positive_int
 from ftform_env import wmr_formation_v0
 from ftform_env.simulation import spawn_streams
 from ftform_env.wmr import WMRBatch
@@ -53,9 +54,9 @@ def bench_pendulum(steps):
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--batch-steps", type=int, default=100)
+    p.add_argument("--repeats", type=positive_int, default=5)
+    p.add_argument("--steps", type=positive_int, default=2000)
+    p.add_argument("--batch-steps", type=positive_int, default=100)
     args = p.parse_args(argv)
     res = {"pettingzoo_wmr_env_steps_s": [], "batch1024_agent_steps_s": [], "pendulum_raw_steps_s": []}
     for _ in range(args.repeats):

@@ -16,7 +16,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -61,7 +61,7 @@ def _timer(call, calls):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=7)
-    p.add_argument("--calls", type=int, default=20000, help="calls per measured run")
+    p.add_argument("--calls", type=positive_int, default=20000, help="calls per measured run")
     args = p.parse_args(argv)
     calls = 200 if args.smoke else args.calls
     repeats = 2 if args.smoke else args.repeats

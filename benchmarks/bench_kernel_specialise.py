@@ -27,7 +27,7 @@ import tempfile
 import textwrap
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, run, single_thread, positive_int  # noqa: E402
 from bench_kernel_dispatch import _arrays as dispatch_arrays, _timer  # noqa: E402
 
 single_thread()
@@ -145,7 +145,7 @@ def _arguments():
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=3)
-    p.add_argument("--calls", type=int, default=20000, help="calls per measured run")
+    p.add_argument("--calls", type=positive_int, default=20000, help="calls per measured run")
     args = p.parse_args(argv)
     calls = 200 if args.smoke else args.calls
     repeats = 1 if args.smoke else args.repeats

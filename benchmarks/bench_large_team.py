@@ -15,7 +15,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, core_step_timer, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_timer, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -95,9 +95,9 @@ def structure_sizes(topo, core=None):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=5)
-    p.add_argument("--n-large", type=int, default=1024)
-    p.add_argument("--batches", type=int, nargs="+", default=[1, 16])
-    p.add_argument("--budget", type=int, default=BUDGET, help="agent-steps per measured run")
+    p.add_argument("--n-large", type=positive_int, default=1024)
+    p.add_argument("--batches", type=positive_int, nargs="+", default=[1, 16])
+    p.add_argument("--budget", type=positive_int, default=BUDGET, help="agent-steps per measured run")
     args = p.parse_args(argv)
     n_large = 64 if args.smoke else args.n_large
     batches = [1, 2] if args.smoke else args.batches

@@ -15,7 +15,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -112,8 +112,8 @@ def first_step_case():
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=5)
-    p.add_argument("--batch", type=int, default=65536)
-    p.add_argument("--memory-repeats", type=int, default=2)
+    p.add_argument("--batch", type=positive_int, default=65536)
+    p.add_argument("--memory-repeats", type=positive_int, default=2)
     args = p.parse_args(argv)
     B = 256 if args.smoke else args.batch
     repeats = 1 if args.smoke else args.repeats

@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, step_rate, peer_import, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -115,9 +115,9 @@ def vmas_case(B, threads, steps):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=7)
-    p.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
-    p.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts (the first is the reference)")
-    p.add_argument("--steps", type=int, default=40, help="steps per measured run")
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[1024, 4096])
+    p.add_argument("--threads", type=positive_int, nargs="+", default=[1, 2], help="thread counts (the first is the reference)")
+    p.add_argument("--steps", type=positive_int, default=40, help="steps per measured run")
     p.add_argument("--cpu", action="store_true", help="also the CPU critical-path estimate of ours (see core_cpu_case)")
     args = p.parse_args(argv)
     sizes = [300] if args.smoke else args.sizes

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from baselines.cliargs import positive_int
 from ftform_env import wmr_formation_v0
 from ftform_env.render import render_formation
 
@@ -25,7 +26,7 @@ def _times(fn, repeats):
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--repeats", type=int, default=15)
+    p.add_argument("--repeats", type=positive_int, default=15)
     args = p.parse_args(argv)
     n, t_len = 30, 500
     t = np.linspace(0, 2 * np.pi, t_len)

@@ -20,7 +20,7 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, core_step_rate, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, core_step_rate, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -73,8 +73,8 @@ def main(argv=None):
     import numba
 
     p = base_parser(__doc__, repeats=7)
-    p.add_argument("--sizes", type=int, nargs="+", default=[1, 1024, 4096])
-    p.add_argument("--steps", type=int, default=40, help="steps per measured run")
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[1, 1024, 4096])
+    p.add_argument("--steps", type=positive_int, default=40, help="steps per measured run")
     args = p.parse_args(argv)
     sizes = [4] if args.smoke else args.sizes
     steps = 3 if args.smoke else args.steps

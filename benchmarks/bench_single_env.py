@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, Ratio, base_parser, peer_import, run, single_thread  # noqa: E402
+from _interleave import Case, Ratio, base_parser, peer_import, run, single_thread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -82,7 +82,7 @@ def mpe2(steps):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=7)
-    p.add_argument("--steps", type=int, default=2000, help="env steps per measured run")
+    p.add_argument("--steps", type=positive_int, default=2000, help="env steps per measured run")
     args = p.parse_args(argv)
     steps = 50 if args.smoke else args.steps
     repeats = 2 if args.smoke else args.repeats

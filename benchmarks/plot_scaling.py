@@ -16,7 +16,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _interleave import Case, base_parser, core_step_timer, machine_info, run, single_thread, vmas_simple_spread  # noqa: E402
+from _interleave import Case, base_parser, core_step_timer, machine_info, run, single_thread, vmas_simple_spread, positive_int  # noqa: E402
 
 single_thread()
 
@@ -102,9 +102,9 @@ def plot(data, b_grid, n_grid, path):
 
 def main(argv=None):
     p = base_parser(__doc__, repeats=3)
-    p.add_argument("--batches", type=int, nargs="+", default=[1, 16, 256, 1024, 4096])
-    p.add_argument("--teams", type=int, nargs="+", default=[3, 32, 256, 1024])
-    p.add_argument("--budget", type=int, default=BUDGET, help="agent-steps per measured run")
+    p.add_argument("--batches", type=positive_int, nargs="+", default=[1, 16, 256, 1024, 4096])
+    p.add_argument("--teams", type=positive_int, nargs="+", default=[3, 32, 256, 1024])
+    p.add_argument("--budget", type=positive_int, default=BUDGET, help="agent-steps per measured run")
     p.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "benchmarks"))
     p.add_argument("--no-vmas", action="store_true")
     args = p.parse_args(argv)

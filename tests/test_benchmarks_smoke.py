@@ -89,3 +89,20 @@ def test_missing_peers_are_skipped_with_the_install_hint(name, capsys, monkeypat
     out = capsys.readouterr().out
     check(res, out, *EXPECTED[name], peers_missing=True)
     assert "skipped (peer missing)" in out
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+@pytest.mark.parametrize("value", ["0", "-3", "two"])
+def test_a_bad_count_exits_2_before_any_work(name, value, capsys):
+    with pytest.raises(SystemExit) as e:
+        load(name).main(["--repeats", value])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "--repeats" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("name, flag", [("bench_kernel_dispatch", "--calls"), ("bench_kernel_specialise", "--calls"),
+                                        ("bench_parallel", "--threads"), ("bench_batched", "--sizes")])
+def test_a_zero_size_exits_2(name, flag, capsys):
+    with pytest.raises(SystemExit) as e:
+        load(name).main([flag, "0"])
+    assert e.value.code == 2 and flag in capsys.readouterr().err
