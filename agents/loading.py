@@ -134,18 +134,17 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
     prev = meta.get("prev_input", True)
     if not isinstance(prev, bool):
         _fail(where, "prev_input", f"must be true or false, got {prev!r}")
-    from .residual import BODY_FRAME_FEATURES
+    from .residual import residual_obs_size
 
     body = meta.get("body_frame", False)
     if not isinstance(body, bool):
         _fail(where, "body_frame", f"must be true or false, got {body!r}")
     if body and meta["env"] != "wmr":
         _fail(where, "body_frame", f"applies to the wmr env only, got env {meta['env']!r}")
-    k = (3 if meta["mode"] == "residual" else 0) + int(prev)
-    want_r = sizes["obs_dim"] + k * I + (BODY_FRAME_FEATURES if body else 0)
+    want_r = residual_obs_size(sizes["obs_dim"], I, meta["mode"], prev, body)
     if sizes["residual_obs_dim"] != want_r:
-        _fail(where, "residual_obs_dim", f"must be obs_dim + {k} × input_dim"
-                                         f"{f' + {BODY_FRAME_FEATURES}' if body else ''} = {want_r} in {meta['mode']} mode"
+        _fail(where, "residual_obs_dim", f"must be obs_dim {sizes['obs_dim']} + {want_r - sizes['obs_dim']} = {want_r} "
+                                         f"(input_dim {I}) in {meta['mode']} mode"
                                          f"{'' if prev else ' without the previous input'}"
                                          f"{' with the body-frame features' if body else ''}, got {sizes['residual_obs_dim']}")
     if sizes["action_dim"] < I:

@@ -95,6 +95,7 @@ __all__ = [
     "BODY_FRAME_FEATURES",
     "MODES",
     "observation_scale",
+    "residual_obs_size",
     "residual_obs_dim",
     "BASELINE_MODE",
     "baseline_spec",
@@ -185,12 +186,18 @@ def observation_scale(core) -> np.ndarray:
     return scale
 
 
-def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True, body_frame: bool = False) -> int:
+def residual_obs_size(obs_dim: int, input_dim: int, mode: str = "residual", prev_input: bool = True,
+                      body_frame: bool = False) -> int:
     """Size of the residual network's observation: O + (I + I + I if residual) + (I if
     ``prev_input``) + (``BODY_FRAME_FEATURES`` if ``body_frame``)."""
-    i = int(core.input_dim)
-    return (int(core.obs_dim) + (3 * i if mode == "residual" else 0) + (i if prev_input else 0)
+    i = int(input_dim)
+    return (int(obs_dim) + (3 * i if mode == "residual" else 0) + (i if prev_input else 0)
             + (BODY_FRAME_FEATURES if body_frame else 0))
+
+
+def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True, body_frame: bool = False) -> int:
+    """:func:`residual_obs_size` of a batch core."""
+    return residual_obs_size(core.obs_dim, core.input_dim, mode, prev_input, body_frame)
 
 
 def body_frame_features(obs: np.ndarray, layout) -> np.ndarray:
