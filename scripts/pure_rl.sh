@@ -44,7 +44,7 @@ for scen in $SCENARIOS; do
     if [ "$running" -ge "$JOBS" ]; then wait -n; running=$((running - 1)); fi
   done
 done
-wait
+while [ "$running" -gt 0 ]; do wait -n; running=$((running - 1)); done  # a failed training stops the script
 for scen in $SCENARIOS; do
   best=() last=() runs=()
   for s in $SEEDS; do

@@ -34,3 +34,16 @@ def test_pure_rl_script_smoke(tmp_path):
     assert doc["policies"][label]["paired"]["vs_zero_input"]["n"] == 2
     for f in ("aggregate_ideal/aggregate.json", "curves_ideal/curves.png", "compare_ideal_last/compare.json"):
         assert (out / f).exists(), f
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_a_failed_training_stops_the_script(tmp_path):
+    ftform = tmp_path / "ftform"
+    ftform.write_text(f"#!/bin/sh\necho \"$@\" >> {tmp_path / 'calls'}\nexit 3\n")
+    ftform.chmod(0o755)
+    env = dict(os.environ, FTFORM=str(ftform), SEEDS="0 1", SCENARIOS="ideal", JOBS="3")
+    r = subprocess.run(["bash", str(SCRIPT), str(tmp_path / "pure"), "0.000001"], env=env, cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode != 0
+    calls = (tmp_path / "calls").read_text().splitlines()
+    assert len(calls) == 2 and all(c.startswith("train ") for c in calls)  # no compare after the failures
