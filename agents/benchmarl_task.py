@@ -73,6 +73,8 @@ _TASKS: Dict[str, Tuple[str, str, bool]] = {
     for fam in ("wmr", "hmas")
     for sc_name, sc in (("IDEAL", "ideal"), ("REALISTIC", "qbot_realistic"))
 }
+#: The options of the residual tasks beyond the env's.
+_RESIDUAL_OPTIONS = ("alpha", "batched", "baseline_params", "reward", "reward_scale", "divergence_penalty")
 #: Env options a task config may not set: the task name fixes the scenario, and the
 #: wrapper renders nothing.
 _FIXED_OPTIONS = ("scenario", "render_mode")
@@ -104,6 +106,17 @@ class FormationTaskConfig:
         plain tasks.
     max_cycles : int
         The episode length in control steps (BenchMARL's ``max_steps``).
+    batched : bool
+        Whether the TorchRL env is one batched env of all teams
+        (:class:`agents.torchrl_batched.FormationBatchedEnv`, residual tasks only) rather
+        than one env per team in BenchMARL's ``SerialEnv``.
+    baseline_params : str or None
+        The fixed-time baseline's parameter preset (``"default"``, ``"tuned"``; None: the
+        default) on residual tasks.
+    reward, reward_scale, divergence_penalty : str, float, str
+        The learner's reward, as :class:`agents.vec_adapter.FormationVecEnv` has them
+        (``"env"`` or ``"cost"``; > 0; ``"none"``, ``"bound"`` or ``"hold"``); other than
+        ``"env"``, 1 and ``"none"`` on batched residual tasks only.
 
     Notes
     -----
@@ -116,6 +129,11 @@ class FormationTaskConfig:
     env_options: Dict[str, Any]
     alpha: Optional[Tuple[float, ...]]
     max_cycles: int
+    batched: bool = False
+    baseline_params: Optional[str] = None
+    reward: str = "env"
+    reward_scale: float = 1.0
+    divergence_penalty: str = "none"
 
     @classmethod
     def from_dict(cls, name: str, config: Optional[Mapping[str, Any]] = None) -> "FormationTaskConfig":
@@ -128,7 +146,11 @@ class FormationTaskConfig:
         config : mapping, optional
             Env options of ``parallel_env`` (``max_cycles``, ``n_followers``, ``topology``,
             ``team_reward`` …, all but ``scenario`` and ``render_mode``) and, on residual
-            tasks, ``alpha`` (one gain or one per physical input, >= 0; default 0.3).
+            tasks, ``alpha`` (one gain or one per physical input, >= 0; default 0.3) and
+            ``batched`` (bool, default True: all teams in one batched TorchRL env),
+            ``baseline_params`` (``"default"`` or ``"tuned"``), and, batched only,
+            ``reward`` (``"env"``, default, or ``"cost"``), ``reward_scale`` (> 0, default
+            1) and ``divergence_penalty`` (``"none"``, default, ``"bound"`` or ``"hold"``).
 
         Returns
         -------
@@ -152,16 +174,16 @@ class FormationTaskConfig:
         config = dict(config)
         config_cls = _env_config_cls(family)
         env_names = {f.name for f in dataclasses.fields(config_cls) if f.init} - set(_FIXED_OPTIONS)
-        allowed = env_names | ({"alpha"} if residual else set())
+        allowed = env_names | (set(_RESIDUAL_OPTIONS) if residual else set())
         unknown = sorted(str(k) for k in config if k not in allowed)
         if unknown:
             fixed = [k for k in unknown if k in _FIXED_OPTIONS]
-            alpha = ["alpha"] if "alpha" in unknown else []
+            alpha = [k for k in _RESIDUAL_OPTIONS if k in unknown]
             notes = []
             if fixed:
                 notes.append(f"{', '.join(fixed)} is fixed by the task")
             if alpha:
-                notes.append("alpha applies to the residual tasks only")
+                notes.append(f"{', '.join(alpha)} applies to the residual tasks only")
             hints = []
             for k in unknown:
                 close = difflib.get_close_matches(k, sorted(allowed), n=1)
@@ -170,7 +192,9 @@ class FormationTaskConfig:
                             + (f" ({'; '.join(notes)})" if notes else "")
                             + f"; valid options: {', '.join(sorted(allowed))}")
         alpha = None
+        learner: Dict[str, Any] = {}
         if residual:
+            learner = _learner_options(config)
             raw = config.pop("alpha", DEFAULT_ALPHA)
             if isinstance(raw, bool) or isinstance(raw, str):
                 raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}")
@@ -184,8 +208,43 @@ class FormationTaskConfig:
             overrides["message_dim"] = 0  # the plain task's action is the physical input only
         options = make_env_kwargs(scenario, family, overrides)
         env_config = config_cls.from_options(**options)  # the env's own checks (values, unknown keys)
+        if learner.get("baseline_params") is not None:  # the preset exists for this env
+            from .common import make_core
+            from .residual import baseline_spec
+
+            baseline_spec(make_core(options, 1, family), learner["baseline_params"], family)
         return cls(family=family, scenario=scenario, residual=residual, env_options=options, alpha=alpha,
-                   max_cycles=int(env_config.max_cycles))
+                   max_cycles=int(env_config.max_cycles), **learner)
+
+
+def _learner_options(config: Dict[str, Any]) -> Dict[str, Any]:
+    """Pop and check the residual task's own options (all but ``alpha``) from ``config``."""
+    from .vec_adapter import DIVERGENCE_PENALTIES, REWARDS
+
+    out = {"batched": config.pop("batched", True)}
+    if not isinstance(out["batched"], bool):
+        raise TypeError(f"batched must be true or false, got {out['batched']!r}")
+    params = config.pop("baseline_params", None)
+    if params is not None and not isinstance(params, str):
+        raise TypeError(f"baseline_params must be a preset name ('default', 'tuned'), got {params!r}")
+    out["baseline_params"] = params
+    out["reward"] = config.pop("reward", "env")
+    if out["reward"] not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {out['reward']!r}")
+    scale = config.pop("reward_scale", 1.0)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (0 < scale < math.inf):
+        raise ValueError(f"reward_scale must be a finite number > 0, got {scale!r}")
+    out["reward_scale"] = float(scale)
+    out["divergence_penalty"] = config.pop("divergence_penalty", "none")
+    if out["divergence_penalty"] not in DIVERGENCE_PENALTIES:
+        raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES}, got {out['divergence_penalty']!r}")
+    if out["divergence_penalty"] == "hold" and out["reward"] != "cost":
+        raise ValueError("divergence_penalty 'hold' holds the comparison cost's error term: it needs reward 'cost'")
+    changed = [k for k, d in (("reward", "env"), ("reward_scale", 1.0), ("divergence_penalty", "none")) if out[k] != d]
+    if changed and not out["batched"]:
+        raise ValueError(f"{', '.join(changed)} need(s) the batched env (batched true): the one-team view's "
+                         "rewards are the env's")
+    return out
 
 
 def make_parallel_env(settings: FormationTaskConfig):
@@ -209,7 +268,13 @@ def make_parallel_env(settings: FormationTaskConfig):
     if settings.residual:
         from .wrappers import ResidualParallelEnv
 
-        env = ResidualParallelEnv(env, None, alpha=list(settings.alpha))
+        baseline = None
+        if settings.baseline_params is not None:
+            from .residual import baseline_spec, build_baseline
+
+            baseline = build_baseline(env, baseline_spec(env.core, settings.baseline_params, settings.family),
+                                      settings.family)
+        env = ResidualParallelEnv(env, baseline, alpha=list(settings.alpha))
     return env
 
 
@@ -301,7 +366,8 @@ class FormationTaskClass(TaskClass):
         Parameters
         ----------
         num_envs : int
-            Ignored: the env is one team; BenchMARL batches it in a ``SerialEnv``.
+            The number of teams of the batched env (``batched`` tasks); ignored otherwise:
+            the env is one team, and BenchMARL batches it in a ``SerialEnv``.
         continuous_actions : bool
             Must be True (the actions are continuous).
         seed : int or None
@@ -312,12 +378,22 @@ class FormationTaskClass(TaskClass):
         Returns
         -------
         callable
-            A function of no arguments returning a :class:`FormationTorchRLEnv` (a
+            A function of no arguments returning a
+            :class:`agents.torchrl_batched.FormationBatchedEnv` of ``num_envs`` teams
+            (``batched`` tasks) or a :class:`FormationTorchRLEnv` of one team (a
             ``torchrl.envs.PettingZooWrapper``).
         """
         if not continuous_actions:
             raise ValueError(f"ftform task {self.name} has continuous actions only")
         settings = self.settings
+        if settings.batched:
+            from .torchrl_batched import FormationBatchedEnv
+
+            return lambda: FormationBatchedEnv(settings.env_options, settings.family, settings.alpha, int(num_envs),
+                                               seed=seed, device=device, group=GROUP,
+                                               baseline_params=settings.baseline_params, reward=settings.reward,
+                                               reward_scale=settings.reward_scale,
+                                               divergence_penalty=settings.divergence_penalty)
 
         def make() -> EnvBase:
             env = make_parallel_env(settings)
@@ -343,7 +419,7 @@ class FormationTaskClass(TaskClass):
 
     # ------------------------------------------------------------------ specs
     def _group_entries(self, env: EnvBase, keep: str) -> Composite:
-        spec = env.observation_spec.clone()
+        spec = env.full_observation_spec_unbatched.clone()
         for group in self.group_map(env):
             for key in list(spec[group].keys()):
                 if key != keep:
@@ -359,12 +435,13 @@ class FormationTaskClass(TaskClass):
         return self._group_entries(env, "info")
 
     def state_spec(self, env: EnvBase) -> Optional[Composite]:
-        if "state" in env.observation_spec.keys():
-            return Composite({"state": env.observation_spec["state"].clone()})
+        spec = env.full_observation_spec_unbatched
+        if "state" in spec.keys():
+            return Composite({"state": spec["state"].clone()})
         return None
 
     def action_spec(self, env: EnvBase) -> Composite:
-        return env.full_action_spec
+        return env.full_action_spec_unbatched
 
     def action_mask_spec(self, env: EnvBase) -> Optional[Composite]:
         return None

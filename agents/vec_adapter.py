@@ -52,7 +52,7 @@ policy (decentralised execution, parameter sharing), and a centralised compariso
 from __future__ import annotations
 
 import copy
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Union
 
 import gymnasium as gym
 import numpy as np
@@ -63,7 +63,7 @@ from .common import DEFAULT_ENV, check_json_kwargs, core_env, episode_streams, m
 from .metrics import CostReward, position_error
 from .residual import ResidualController
 
-__all__ = ["FormationVecEnv", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
+__all__ = ["FormationVecEnv", "TeamStep", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
 
 REWARDS = ("env", "cost")
 DIVERGENCE_PENALTIES = ("bound", "hold", "none")
@@ -118,6 +118,41 @@ def _protocol_overflow(e: Exception) -> bool:
     """The baseline refuses a protocol message beyond the env's message_bound (a state
     far outside its design range): treated as a divergence of the batch."""
     return isinstance(e, ValueError) and "message_bound" in str(e)
+
+
+class TeamStep(NamedTuple):
+    """One step of every team of a :class:`FormationVecEnv` (:meth:`~FormationVecEnv.step_teams`).
+
+    Attributes
+    ----------
+    obs : ndarray, shape (K, N, R)
+        The residual observations the learner acts on next: a restarted team's are
+        those of its new episode.
+    final_obs : ndarray, shape (K, N, R)
+        The observations this step reached (a team that ended: its final ones).
+    reward : ndarray, shape (K, N)
+        The rewards, ``reward_scale`` and any divergence penalty included.
+    terminated, truncated, overflow : ndarray of bool, shape (K,)
+        Teams that diverged (or whose baseline refused a message), reached
+        ``max_cycles``, and whose baseline refused a message.
+    a_base, a_res : ndarray, shape (K, N, I)
+        The baseline's input and the (clipped) residual of the step.
+    info : dict of ndarray
+        The batch core's infos of the step (leading axes (K, N)).
+    state : ndarray, shape (K, S), or None
+        The core's global state of the step (``keep_state=True``), before any restart.
+    """
+
+    obs: np.ndarray
+    final_obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    overflow: np.ndarray
+    a_base: np.ndarray
+    a_res: np.ndarray
+    info: Dict[str, np.ndarray]
+    state: Optional[np.ndarray]
 
 
 class FormationVecEnv(VecEnv):
@@ -244,12 +279,51 @@ class FormationVecEnv(VecEnv):
         K, N, I = self.teams, self.n_agents, self.core.input_dim
         a_res = self._actions.reshape(K, N, I)
         self._actions = None
+        out = self.step_teams(a_res)
+        done = out.terminated | out.truncated
+        a_base = out.a_base.reshape(K * N, I)
+        a_r = out.a_res.reshape(K * N, I)
+        rew_rows = out.reward.reshape(-1).astype(np.float32)
+        done_rows = np.repeat(done, N)
+        infos: List[Dict[str, Any]] = [{"a_base": a_base[j], "a_res": a_r[j], "TimeLimit.truncated": False}
+                                       for j in range(K * N)]
+        if done.any():
+            tl = out.truncated & ~out.terminated
+            for k in np.flatnonzero(done):
+                for i in range(N):
+                    inf = infos[k * N + i]
+                    inf["terminal_observation"] = out.final_obs[k, i].copy()
+                    inf["TimeLimit.truncated"] = bool(tl[k])
+                    inf["diverged"] = bool(out.terminated[k])
+                    inf["protocol_overflow"] = bool(out.overflow[k])
+        return out.obs.reshape(K * N, -1), rew_rows, done_rows, infos
+
+    def step_teams(self, a_res: np.ndarray, keep_state: bool = False) -> TeamStep:
+        """One step of every team with residuals ``a_res (K, N, I)``, as arrays.
+
+        Teams that end (diverge, are truncated, or their baseline refuses a message) are
+        reset at once, as in :meth:`step_wait`, which this feeds.
+
+        Parameters
+        ----------
+        a_res : ndarray, shape (K, N, I)
+            The learner's actions (residuals, or the normalised input in pure mode).
+        keep_state : bool
+            Whether to return the core's global state ``(K, S)`` of this step, taken
+            before the ended teams restart (for centralised critics).
+
+        Returns
+        -------
+        TeamStep
+        """
+        K, I = self.teams, self.core.input_dim
         prev_obs = self._obs
         act = self.controller.combine(a_res)
         last = self.controller.last
-        a_base = last["a_base"].reshape(K * N, I)
-        a_r = last["a_res"].reshape(K * N, I)
+        a_base = last["a_base"].copy()
+        a_r = last["a_res"].copy()
         obs, rew, term, trunc, cinfo = self.core.step(act)
+        state = np.asarray(self.core.state(), dtype=np.float32).copy() if keep_state else None
         steps_done = np.asarray(self.core.steps, dtype=np.int64).copy()
         if self._cost is not None:
             pos = position_error(np.asarray(cinfo["formation_error"]))
@@ -279,7 +353,7 @@ class FormationVecEnv(VecEnv):
             else:  # "hold": J's own continuation, the error held at its last value, no input
                 rew[term] -= self._cost.tracking_weight * pos[term] * n_left[term][:, None]
         if not done.any():
-            r = r_all
+            r = r_term = r_all
         else:
             ended = np.flatnonzero(done)
             if r_all is not None:
@@ -305,20 +379,8 @@ class FormationVecEnv(VecEnv):
             if r is None:
                 raise RuntimeError("the baseline refused the observation right after a reset")
         self._obs = r
-        rew_rows = (np.asarray(rew, dtype=np.float64) * self.reward_scale).reshape(-1).astype(np.float32)
-        done_rows = np.repeat(done, N)
-        infos: List[Dict[str, Any]] = [{"a_base": a_base[j], "a_res": a_r[j], "TimeLimit.truncated": False}
-                                       for j in range(K * N)]
-        if done.any():
-            tl = trunc & ~term
-            for k in np.flatnonzero(done):
-                for i in range(N):
-                    inf = infos[k * N + i]
-                    inf["terminal_observation"] = r_term[k, i].copy()
-                    inf["TimeLimit.truncated"] = bool(tl[k])
-                    inf["diverged"] = bool(term[k])
-                    inf["protocol_overflow"] = bool(overflow[k])
-        return r.reshape(K * N, -1), rew_rows, done_rows, infos
+        return TeamStep(obs=r, final_obs=r_term, reward=rew * self.reward_scale, terminated=term, truncated=trunc,
+                        overflow=overflow, a_base=a_base, a_res=a_r, info=cinfo, state=state)
 
     @property
     def _may_refuse(self) -> bool:

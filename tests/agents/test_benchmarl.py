@@ -31,7 +31,11 @@ SHORT = {"max_cycles": 12}
 
 
 def torchrl_env(name, config=None, seed=0):
-    task = FormationTask[name].get_task(dict(SHORT if config is None else config))
+    """The one-team TorchRL view of a task (the batched env has tests of its own)."""
+    config = dict(SHORT if config is None else config)
+    if name.endswith("_RESIDUAL"):
+        config.setdefault("batched", False)
+    task = FormationTask[name].get_task(config)
     return task, task.get_env_fun(num_envs=1, continuous_actions=True, seed=seed, device="cpu")()
 
 
