@@ -586,7 +586,8 @@ def _check_scale(scale) -> None:
 # --------------------------------------------------------------------------- experiments
 def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int = 0,
                    experiment_overrides: Optional[Mapping[str, Any]] = None, run: bool = True,
-                   baseline_start: Optional[bool] = None, callbacks: Sequence[Any] = ()):
+                   baseline_start: Optional[bool] = None, callbacks: Sequence[Any] = (), algorithm_config: Any = None,
+                   model_config: Any = None):
     """Build (and run) a BenchMARL experiment of MAPPO or IPPO on ``task``.
 
     Parameters
@@ -606,6 +607,11 @@ def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int
         (default): on the residual tasks only, where the zero action is the baseline.
     callbacks : sequence of benchmarl.experiment.callback.Callback
         More callbacks of the experiment.
+    algorithm_config : MappoConfig or IppoConfig, optional
+        The algorithm's config (default: ``algorithm``'s yaml defaults); it must be
+        ``algorithm``'s class.
+    model_config : benchmarl.models.ModelConfig, optional
+        The actor's and the critic's model (default: ``MlpConfig``'s yaml defaults).
 
     Returns
     -------
@@ -630,8 +636,15 @@ def run_experiment(task: FormationTaskClass, algorithm: str = "mappo", seed: int
         setattr(config, k, v)
     if baseline_start is None:
         baseline_start = task.settings.residual
-    experiment = Experiment(task=task, algorithm_config=algos[algorithm].get_from_yaml(),
-                            model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(),
+    if algorithm_config is None:
+        algorithm_config = algos[algorithm].get_from_yaml()
+    elif not isinstance(algorithm_config, algos[algorithm]):
+        raise TypeError(f"algorithm_config must be a {algos[algorithm].__name__} for {algorithm!r}, "
+                        f"got {type(algorithm_config).__name__}")
+    if model_config is None:
+        model_config = MlpConfig.get_from_yaml()
+    experiment = Experiment(task=task, algorithm_config=algorithm_config,
+                            model_config=model_config, critic_model_config=copy.deepcopy(model_config),
                             seed=int(seed), config=config, callbacks=([BaselineStart()] if baseline_start else []) + list(callbacks))
     if run:
         experiment.run()

@@ -68,11 +68,14 @@ def _scenario_of(env_kwargs: Mapping[str, Any]) -> str:
 
 
 def _label(meta: Mapping[str, Any], path: str, taken: set, qualify: bool = False) -> str:
-    """``"<algo> residual|pure RL"``, with ``(<run>/<checkpoint>)`` when ``qualify`` (several
+    """``"<algo> residual|pure RL"`` (``(rllib)``, ``(benchmarl)`` and BenchMARL's algorithm
+    for the other engines), with ``(<run>/<checkpoint>)`` when ``qualify`` (several
     checkpoints compared: every row names its run) or the plain label is taken."""
-    base = f"{meta['algo']} {'pure RL' if meta['mode'] == 'pure' else 'residual'}"
-    if (meta.get("training") or {}).get("engine") == "rllib":
-        base += " (rllib)"
+    training = meta.get("training") or {}
+    algo = training.get("algorithm", meta["algo"]) if training.get("engine") == "benchmarl" else meta["algo"]
+    base = f"{algo} {'pure RL' if meta['mode'] == 'pure' else 'residual'}"
+    if training.get("engine") in ("rllib", "benchmarl"):
+        base += f" ({training['engine']})"
     label = base
     if qualify or label in taken:
         label = f"{base} ({Path(path).parent.name}/{Path(path).name})"

@@ -42,7 +42,7 @@ from baselines.io import UsageError, default_mode, dumps_strict
 
 from .common import POLICY_NEUTRAL_OPTIONS, config_differences, core_env, core_of, family, make_core
 
-__all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent",
+__all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent", "ExportedPolicy",
            "read_metadata", "validate_manifest", "load_agent", "load_policy", "build_policy", "load_model", "convert_checkpoint",
            "is_checkpoint", "predictor", "RecurrentPredictor", "is_recurrent"]
 
@@ -422,6 +422,14 @@ def _policy_spec(model, algo: str) -> Dict[str, Any]:
         spec[k] = POLICY_OPTIONS[k](v)
     spec["use_sde"] = bool(getattr(model, "use_sde", False))
     return spec
+
+
+class ExportedPolicy:
+    """An SB3 policy trained by another library, with the face :func:`save_agent` reads
+    from an SB3 model: ``policy``, ``policy_kwargs``, ``use_sde``."""
+
+    def __init__(self, policy, policy_kwargs):
+        self.policy, self.policy_kwargs, self.use_sde = policy, policy_kwargs, False
 
 
 def save_agent(model, path, metadata: Mapping[str, Any]) -> str:

@@ -274,14 +274,6 @@ def _init_residual_head(algo, log_std_init: float) -> None:
     algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
 
 
-class _Exported:
-    """The face :func:`agents.loading.save_agent` reads from an SB3 model: ``policy``,
-    ``policy_kwargs``, ``use_sde``."""
-
-    def __init__(self, policy, policy_kwargs):
-        self.policy, self.policy_kwargs, self.use_sde = policy, policy_kwargs, False
-
-
 def sb3_policy(state: Mapping[str, np.ndarray], obs_dim: int, input_dim: int, net_arch: Sequence[int], log_std_init: float):
     """An SB3 ``ActorCriticPolicy`` holding the RLlib module's weights, and its kwargs."""
     import torch
@@ -303,10 +295,10 @@ def sb3_policy(state: Mapping[str, np.ndarray], obs_dim: int, input_dim: int, ne
 def export_checkpoint(state: Mapping[str, np.ndarray], path, meta: Mapping[str, Any], net_arch: Sequence[int],
                       log_std_init: float) -> str:
     """Write an RLlib module's state as a checkpoint directory (agents.loading format)."""
-    from .loading import save_agent
+    from .loading import ExportedPolicy, save_agent
 
     policy, kwargs = sb3_policy(state, meta["residual_obs_dim"], meta["input_dim"], net_arch, log_std_init)
-    return save_agent(_Exported(policy, kwargs), path, meta)
+    return save_agent(ExportedPolicy(policy, kwargs), path, meta)
 
 
 # --------------------------------------------------------------------------- training

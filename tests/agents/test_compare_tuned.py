@@ -74,3 +74,14 @@ def test_pure_rl_is_paired_with_the_zero_input_which_is_never_the_best_scripted(
     z = d["pure"]["vs_zero_input"]
     assert z["against"] == ZERO and z["mean"] == pytest.approx(-2.0) and z["ci95"] == pytest.approx(0.0)
     assert z["relative"] == pytest.approx(-2.0 / 7.0)
+
+
+def test_rows_name_the_engine_and_benchmarls_algorithm():
+    from agents.compare import _label
+
+    taken = set()
+    assert _label({"algo": "ppo", "mode": "residual"}, "a/best", taken) == "ppo residual"
+    assert _label({"algo": "ppo", "mode": "residual", "training": {"engine": "rllib"}}, "b/best", taken) == "ppo residual (rllib)"
+    mappo = {"algo": "ppo", "mode": "residual", "training": {"engine": "benchmarl", "algorithm": "mappo"}}
+    assert _label(mappo, "c/best", taken) == "mappo residual (benchmarl)"
+    assert _label(mappo, "d/best", taken) == "mappo residual (benchmarl) (d/best)"

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# MAPPO with a centralised critic (BenchMARL, agents.benchmarl_train) on the residual over the
+# TUNED fixed-time baseline, against the SB3 PPO residual of scripts/train_and_compare.sh on the
+# same held-out seeds: the same budget (1 M team steps = 3 M agent transitions), reward (the
+# comparison cost with the hold penalty), start (the baseline, log-std −3), GAE λ = 1 and
+# learning rate 1e-4; SEEDS training seeds per scenario; then ftform compare on the 20
+# held-out seeds (with the SB3 agents' best checkpoints where docs/results/agents has them),
+# ftform aggregate (rliable) and ftform curves.
+#   bash scripts/mappo_residual.sh [OUT] [FRAMES_SCALE]     (default OUT=docs/results/mappo, scale 1)
+#   SEEDS="0 1 2" SCENARIOS="qbot_realistic ideal" PY=.venv-marl/bin/python FTFORM=ftform bash scripts/mappo_residual.sh
+# PY runs the training (a venv with the marl extra), FTFORM the evaluation (the main venv:
+# compare, aggregate and curves need the plots and tune extras).  A seed whose run
+# directory holds a finished run (last/) is skipped; an interrupted one is retrained; the
+# comparison, the aggregate and the curves are replaced.  One training at a time.
+set -euo pipefail
+OUT=${1:-docs/results/mappo}
+SCALE=${2:-1}
+SEEDS=${SEEDS:-0 1 2}
+SCENARIOS=${SCENARIOS:-qbot_realistic}
+PY=${PY:-python}
+FTFORM=${FTFORM:-ftform}
+SB3=${SB3:-docs/results/agents}
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+mkdir -p "$OUT"
+# shellcheck source=scripts/train_run.sh
+. "$(dirname "$0")/train_run.sh"
+frames=$(steps 1000000)
+every=$(steps 100000)
+for sc in $SCENARIOS; do
+  short=${sc#qbot_}
+  for seed in $SEEDS; do
+    train_run "$OUT/mappo_residual_tuned_${short}_seed${seed}" "$PY" -m agents.benchmarl_train --scenario "$sc" \
+      --frames "$frames" --eval-every "$every" --seed "$seed" ${MAPPO_ARGS:-}
+  done
+  best=()
+  runs=()
+  for s in $SEEDS; do
+    best+=("$OUT/mappo_residual_tuned_${short}_seed$s/best")
+    runs+=("$OUT/mappo_residual_tuned_${short}_seed$s")
+  done
+  sb3=()
+  for s in 0 1 2; do
+    if [ -d "$SB3/ppo_residual_tuned_${short}_seed$s/best" ]; then sb3+=("$SB3/ppo_residual_tuned_${short}_seed$s/best"); fi
+  done
+  $FTFORM compare --scenario "$sc" --seeds 20 --out "$OUT/compare_$short" --overwrite --no-progress "${best[@]}" "${sb3[@]}"
+  $FTFORM aggregate "$OUT/compare_$short/compare.json" --out "$OUT/aggregate_$short" --overwrite
+  $FTFORM curves "${runs[@]}" --out "$OUT/curves_$short" --overwrite
+done
