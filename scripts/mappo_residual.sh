@@ -4,7 +4,8 @@
 # same held-out seeds: the same budget (1 M team steps = 3 M agent transitions), reward (the
 # comparison cost with the hold penalty), start (the baseline, log-std −3), GAE λ = 1 and
 # learning rate 1e-4; SEEDS training seeds per scenario; then ftform compare on the 20
-# held-out seeds (with the SB3 agents' best checkpoints where docs/results/agents has them),
+# held-out seeds (with the SB3 agents' best checkpoints where docs/results/agents has them;
+# the final checkpoints in compare_<scenario>_last),
 # ftform aggregate (rliable) and ftform curves.
 #   bash scripts/mappo_residual.sh [OUT] [FRAMES_SCALE]     (default OUT=docs/results/mappo, scale 1)
 #   SEEDS="0 1 2" SCENARIOS="qbot_realistic ideal" PY=.venv-marl/bin/python FTFORM=ftform bash scripts/mappo_residual.sh
@@ -43,6 +44,10 @@ for sc in $SCENARIOS; do
     if [ -d "$SB3/ppo_residual_tuned_${short}_seed$s/best" ]; then sb3+=("$SB3/ppo_residual_tuned_${short}_seed$s/best"); fi
   done
   $FTFORM compare --scenario "$sc" --seeds 20 --out "$OUT/compare_$short" --overwrite --no-progress "${best[@]}" "${sb3[@]}"
+  # the final checkpoints too: where training ends, not only its best evaluation
+  last=()
+  for s in $SEEDS; do last+=("$OUT/mappo_residual_tuned_${short}_seed$s/last"); done
+  $FTFORM compare --scenario "$sc" --seeds 20 --out "$OUT/compare_${short}_last" --overwrite --no-progress --no-plots "${last[@]}"
   $FTFORM aggregate "$OUT/compare_$short/compare.json" --out "$OUT/aggregate_$short" --overwrite
   $FTFORM curves "${runs[@]}" --out "$OUT/curves_$short" --overwrite
 done

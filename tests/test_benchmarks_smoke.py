@@ -37,6 +37,7 @@ EXPECTED = {
                                "env.step, core calls the bound entry point"], []),
     "bench_kernel_specialise": (["empty kernel, grouped arguments", "empty kernel, grouped arguments + 4 functions",
                                  "env.step (N = 3)"], []),
+    "bench_step_outputs": ([f"WMRBatch.step B={b}, {k} outputs" for b in (8, 32) for k in ("fresh", "reused")], []),
     "bench_sincos": (["WMRBatch.step B=4, hand-written sin/cos", "WMRBatch.step B=4, library sin/cos"], []),
     "bench_memory_import": (["import ftform_env (fresh process)", "import gymnasium, pettingzoo (fresh process)",
                              "first parallel_env() + reset + step in a fresh process (after import)",
@@ -101,7 +102,8 @@ def test_a_bad_count_exits_2_before_any_work(name, value, capsys):
 
 
 @pytest.mark.parametrize("name, flag", [("bench_kernel_dispatch", "--calls"), ("bench_kernel_specialise", "--calls"),
-                                        ("bench_parallel", "--threads"), ("bench_batched", "--sizes")])
+                                        ("bench_parallel", "--threads"), ("bench_batched", "--sizes"),
+                                        ("bench_step_outputs", "--sizes")])
 def test_a_zero_size_exits_2(name, flag, capsys):
     with pytest.raises(SystemExit) as e:
         load(name).main([flag, "0"])
