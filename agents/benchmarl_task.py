@@ -74,7 +74,7 @@ _TASKS: Dict[str, Tuple[str, str, bool]] = {
     for sc_name, sc in (("IDEAL", "ideal"), ("REALISTIC", "qbot_realistic"))
 }
 #: The options of the residual tasks beyond the env's.
-_RESIDUAL_OPTIONS = ("alpha", "batched", "baseline_params", "reward", "reward_scale", "divergence_penalty")
+_RESIDUAL_OPTIONS = ("alpha", "baseline_params", "reward", "reward_scale", "divergence_penalty")
 #: Env options a task config may not set: the task name fixes the scenario, and the
 #: wrapper renders nothing.
 _FIXED_OPTIONS = ("scenario", "render_mode")
@@ -108,8 +108,8 @@ class FormationTaskConfig:
         The episode length in control steps (BenchMARL's ``max_steps``).
     batched : bool
         Whether the TorchRL env is one batched env of all teams
-        (:class:`agents.torchrl_batched.FormationBatchedEnv`, residual tasks only) rather
-        than one env per team in BenchMARL's ``SerialEnv``.
+        (:class:`agents.torchrl_batched.FormationBatchedEnv`) rather than one env per
+        team in BenchMARL's ``SerialEnv``.
     baseline_params : str or None
         The fixed-time baseline's parameter preset (``"default"``, ``"tuned"``; None: the
         default) on residual tasks.
@@ -145,9 +145,9 @@ class FormationTaskConfig:
             A :class:`FormationTask` member name, e.g. ``"WMR_IDEAL_RESIDUAL"``.
         config : mapping, optional
             Env options of ``parallel_env`` (``max_cycles``, ``n_followers``, ``topology``,
-            ``team_reward`` …, all but ``scenario`` and ``render_mode``) and, on residual
-            tasks, ``alpha`` (one gain or one per physical input, >= 0; default 0.3) and
-            ``batched`` (bool, default True: all teams in one batched TorchRL env),
+            ``team_reward`` …, all but ``scenario`` and ``render_mode``), ``batched`` (bool,
+            default True: all teams in one batched TorchRL env) and, on residual
+            tasks, ``alpha`` (one gain or one per physical input, >= 0; default 0.3),
             ``baseline_params`` (``"default"`` or ``"tuned"``), and, batched only,
             ``reward`` (``"env"``, default, or ``"cost"``), ``reward_scale`` (> 0, default
             1) and ``divergence_penalty`` (``"none"``, default, ``"bound"`` or ``"hold"``).
@@ -174,7 +174,7 @@ class FormationTaskConfig:
         config = dict(config)
         config_cls = _env_config_cls(family)
         env_names = {f.name for f in dataclasses.fields(config_cls) if f.init} - set(_FIXED_OPTIONS)
-        allowed = env_names | (set(_RESIDUAL_OPTIONS) if residual else set())
+        allowed = env_names | {"batched"} | (set(_RESIDUAL_OPTIONS) if residual else set())
         unknown = sorted(str(k) for k in config if k not in allowed)
         if unknown:
             fixed = [k for k in unknown if k in _FIXED_OPTIONS]
@@ -192,9 +192,12 @@ class FormationTaskConfig:
                             + (f" ({'; '.join(notes)})" if notes else "")
                             + f"; valid options: {', '.join(sorted(allowed))}")
         alpha = None
-        learner: Dict[str, Any] = {}
+        batched = config.pop("batched", True)
+        if not isinstance(batched, bool):
+            raise TypeError(f"batched must be true or false, got {batched!r}")
+        learner: Dict[str, Any] = {"batched": batched}
         if residual:
-            learner = _learner_options(config)
+            learner.update(_learner_options(config, batched))
             raw = config.pop("alpha", DEFAULT_ALPHA)
             if isinstance(raw, bool) or isinstance(raw, str):
                 raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}")
@@ -217,13 +220,11 @@ class FormationTaskConfig:
                    max_cycles=int(env_config.max_cycles), **learner)
 
 
-def _learner_options(config: Dict[str, Any]) -> Dict[str, Any]:
+def _learner_options(config: Dict[str, Any], batched: bool) -> Dict[str, Any]:
     """Pop and check the residual task's own options (all but ``alpha``) from ``config``."""
     from .vec_adapter import DIVERGENCE_PENALTIES, REWARDS
 
-    out = {"batched": config.pop("batched", True)}
-    if not isinstance(out["batched"], bool):
-        raise TypeError(f"batched must be true or false, got {out['batched']!r}")
+    out: Dict[str, Any] = {}
     params = config.pop("baseline_params", None)
     if params is not None and not isinstance(params, str):
         raise TypeError(f"baseline_params must be a preset name ('default', 'tuned'), got {params!r}")
@@ -241,7 +242,7 @@ def _learner_options(config: Dict[str, Any]) -> Dict[str, Any]:
     if out["divergence_penalty"] == "hold" and out["reward"] != "cost":
         raise ValueError("divergence_penalty 'hold' holds the comparison cost's error term: it needs reward 'cost'")
     changed = [k for k, d in (("reward", "env"), ("reward_scale", 1.0), ("divergence_penalty", "none")) if out[k] != d]
-    if changed and not out["batched"]:
+    if changed and not batched:
         raise ValueError(f"{', '.join(changed)} need(s) the batched env (batched true): the one-team view's "
                          "rewards are the env's")
     return out
@@ -389,11 +390,11 @@ class FormationTaskClass(TaskClass):
         if settings.batched:
             from .torchrl_batched import FormationBatchedEnv
 
+            learner = {} if not settings.residual else dict(
+                baseline_params=settings.baseline_params, reward=settings.reward, reward_scale=settings.reward_scale,
+                divergence_penalty=settings.divergence_penalty)
             return lambda: FormationBatchedEnv(settings.env_options, settings.family, settings.alpha, int(num_envs),
-                                               seed=seed, device=device, group=GROUP,
-                                               baseline_params=settings.baseline_params, reward=settings.reward,
-                                               reward_scale=settings.reward_scale,
-                                               divergence_penalty=settings.divergence_penalty)
+                                               seed=seed, device=device, group=GROUP, **learner)
 
         def make() -> EnvBase:
             env = make_parallel_env(settings)

@@ -11,13 +11,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
-from typing import Any, Dict, Iterable, List, Mapping, Optional
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
 __all__ = [
     "DEFAULT_ENV",
     "EVAL_SEED_BASE",
+    "TeamSeeds",
     "HELDOUT_SEED_BASE",
     "POLICY_NEUTRAL_OPTIONS",
     "Family",
@@ -146,6 +147,45 @@ def episode_streams(base_seed: int, episode: int):
     if episode == 0:
         return spawn_streams(int(base_seed))
     return spawn_streams(np.random.SeedSequence([int(base_seed), int(episode)]))
+
+
+class TeamSeeds:
+    """The episode seeds of K teams on one batch core.
+
+    Team k seeded with s plays episode 0 = ``episode_streams(s, 0)`` (the PettingZoo env's
+    ``reset(seed=s)``), then episodes 1, 2 … of the same base seed at each restart; a team
+    restarted before it was ever seeded gets a base seed drawn from fresh entropy.
+
+    Parameters
+    ----------
+    teams : int
+        K.
+    """
+
+    def __init__(self, teams: int):
+        self.base = np.zeros(int(teams), dtype=np.int64)
+        self.episode = np.zeros(int(teams), dtype=np.int64)
+        self.seeded = False
+        self._entropy = np.random.default_rng()
+
+    def streams(self, ids, fresh_seeds: Optional[Sequence[Optional[int]]] = None) -> list:
+        """The RNG streams of the next episode of each team in ``ids``; ``fresh_seeds[j]``
+        (not None) starts team ``ids[j]`` over at episode 0 of that base seed."""
+        out = []
+        for j, k in enumerate(ids):
+            s = None if fresh_seeds is None else fresh_seeds[j]
+            if s is not None:
+                self.base[k] = int(s)
+                self.episode[k] = 0
+            elif not self.seeded:
+                self.base[k] = int(self._entropy.integers(0, 2**62))
+                self.episode[k] = 0
+            else:
+                self.episode[k] += 1
+            out.append(episode_streams(int(self.base[k]), int(self.episode[k])))
+        self.seeded = True
+        return out
+
 
 
 # --------------------------------------------------------------------------- fingerprints

@@ -59,7 +59,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .common import DEFAULT_ENV, check_json_kwargs, core_env, episode_streams, make_core
+from .common import DEFAULT_ENV, TeamSeeds, check_json_kwargs, core_env, make_core
 from .metrics import CostReward, position_error
 from .residual import ResidualController
 
@@ -188,10 +188,7 @@ class FormationVecEnv(VecEnv):
         obs_space = spaces.Box(-np.inf, np.inf, shape=(self.controller.obs_dim,), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(I,), dtype=np.float32)
         super().__init__(self.teams * self.n_agents, obs_space, act_space)
-        self._base_seed = np.zeros(self.teams, dtype=np.int64)
-        self._episode = np.zeros(self.teams, dtype=np.int64)
-        self._seeded = False
-        self._entropy = np.random.default_rng()
+        self.team_seeds = TeamSeeds(self.teams)
         self._cost = (CostReward(self.teams, self.n_agents, I, self.core.config.dt, self.core.horizon, tracking_weight=tracking_weight,
                                   chattering_weight=chattering_weight)
                       if reward == "cost" else None)
@@ -237,27 +234,11 @@ class FormationVecEnv(VecEnv):
         self._seeds = [int(seed) + k for k in range(self.teams) for _ in range(self.n_agents)]
         return self._seeds
 
-    def _team_streams(self, ids, fresh_seeds: Optional[Sequence[Optional[int]]] = None):
-        streams = []
-        for j, k in enumerate(ids):
-            s = None if fresh_seeds is None else fresh_seeds[j]
-            if s is not None:
-                self._base_seed[k] = int(s)
-                self._episode[k] = 0
-            elif not self._seeded:
-                self._base_seed[k] = int(self._entropy.integers(0, 2**62))
-                self._episode[k] = 0
-            else:
-                self._episode[k] += 1
-            streams.append(episode_streams(int(self._base_seed[k]), int(self._episode[k])))
-        return streams
-
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:
         ids = np.arange(self.teams)
         seeds = [self._seeds[k * self.n_agents] for k in ids]
-        streams = self._team_streams(ids, seeds)
-        self._seeded = True
+        streams = self.team_seeds.streams(ids, seeds)
         self.core.reset(None, streams)
         self.controller.reset()
         if self._cost is not None:
@@ -368,7 +349,7 @@ class FormationVecEnv(VecEnv):
                     r_term = prev_obs.copy()
                 r_term[overflow] = prev_obs[overflow]
             self.controller = pre  # the ended teams restart, the others observe once from here
-            self.core.reset(ended, self._team_streams(ended))
+            self.core.reset(ended, self.team_seeds.streams(ended))
             if ended.size == K:
                 self.controller.reset()
             else:

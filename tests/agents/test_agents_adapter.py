@@ -342,7 +342,7 @@ def test_adapter_defaults_and_attributes():
 def test_unseeded_resets_draw_large_base_seeds_and_start_at_episode_zero():
     venv = adapter(teams=4, max_cycles=5)
     venv.reset()
-    base = venv._base_seed.copy()
+    base = venv.team_seeds.base.copy()
     assert len(set(base.tolist())) == 4 and base.max() > 2**40
     for k in range(4):
         core = make_core(dict(DEFAULT_ENV, max_cycles=5), 1)

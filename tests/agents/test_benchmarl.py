@@ -33,8 +33,7 @@ SHORT = {"max_cycles": 12}
 def torchrl_env(name, config=None, seed=0):
     """The one-team TorchRL view of a task (the batched env has tests of its own)."""
     config = dict(SHORT if config is None else config)
-    if name.endswith("_RESIDUAL"):
-        config.setdefault("batched", False)
+    config.setdefault("batched", False)
     task = FormationTask[name].get_task(config)
     return task, task.get_env_fun(num_envs=1, continuous_actions=True, seed=seed, device="cpu")()
 

@@ -1,8 +1,8 @@
-"""The batched TorchRL env of the residual tasks (``agents.torchrl_batched``): TorchRL's
-spec check passes, team k steps exactly as the PettingZoo residual env reset with seed
-s + k (observations, rewards, state, infos, the episode end), teams restart through
-TorchRL's reset mask, misuse is refused by name, and the BenchMARL task gives the same
-specs batched or not.  Skipped where the marl extra is not installed (.ci/run runs them
+"""The batched TorchRL env of the tasks (``agents.torchrl_batched``): TorchRL's spec
+check passes, team k steps exactly as the PettingZoo env (plain or residual) reset with
+seed s + k (observations, rewards, state, infos, the episode end), teams restart
+through TorchRL's reset mask, misuse is refused by name, and the BenchMARL task gives
+the same specs batched or not.  Skipped where the marl extra is not installed (.ci/run runs them
 in a venv with .[marl])."""
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def actions(steps, K, N, I, seed=0):
     return [torch.rand(K, N, I, generator=g) * 2 - 1 for _ in range(steps)]
 
 
-@pytest.mark.parametrize("name", ["WMR_REALISTIC_RESIDUAL", "HMAS_IDEAL_RESIDUAL"])
+@pytest.mark.parametrize("name", ["WMR_REALISTIC_RESIDUAL", "HMAS_IDEAL_RESIDUAL", "WMR_REALISTIC", "HMAS_IDEAL"])
 def test_specs_check(name):
     _, env = batched(name)
     assert isinstance(env, FormationBatchedEnv) and env.batch_size == (3,)
@@ -40,14 +40,15 @@ def test_specs_check(name):
 
 
 @pytest.mark.parametrize("name, config", [("WMR_REALISTIC_RESIDUAL", {}), ("HMAS_REALISTIC_RESIDUAL", {}),
-                                          ("WMR_REALISTIC_RESIDUAL", {"baseline_params": "tuned"})])
+                                          ("WMR_REALISTIC_RESIDUAL", {"baseline_params": "tuned"}),
+                                          ("WMR_REALISTIC", {}), ("HMAS_IDEAL", {"message_dim": 2})])
 def test_team_k_is_the_pettingzoo_env_with_seed_s_plus_k(name, config):
     """Every team, to the end of its episode (truncated at max_cycles = 12), gives what the
     residual PettingZoo env reset with seed 5 + k gives for the same actions (on the
-    tuned baseline too)."""
+    tuned baseline too; the plain task with messages in its action)."""
     task, env = batched(name, num_envs=3, seed=5, **config)
     K, N = 3, env.n_agents
-    acts = actions(12, K, N, env.vec.core.input_dim, seed=2)
+    acts = actions(12, K, N, env.full_action_spec_unbatched[GROUP, "action"].shape[-1], seed=2)
     td = env.reset()
     start = td[GROUP, "observation"].numpy()
     steps = []
@@ -120,7 +121,7 @@ def test_reset_mask_and_misuse():
         env.reset(nxt.clone().set("_reset", torch.tensor([[False], [True], [False], [False]])))
     bad = zero.clone()
     bad[2, 1, 0] = float("nan")
-    with pytest.raises(ValueError, match=r"non-finite residual action at \(team, agent\) \[\[2, 1\]\]"):
+    with pytest.raises(ValueError, match=r"non-finite action at \(team, agent\) \[\[2, 1\]\]"):
         env.step(nxt.set((GROUP, "action"), bad))
     # a full reset restarts every team, also while they run
     assert not env.reset()["done"].any()
@@ -135,7 +136,7 @@ def test_constructor_checks():
 
 
 def test_task_specs_do_not_depend_on_batching():
-    for name in ("WMR_IDEAL_RESIDUAL", "HMAS_REALISTIC_RESIDUAL"):
+    for name in ("WMR_IDEAL_RESIDUAL", "HMAS_REALISTIC_RESIDUAL", "WMR_REALISTIC", "HMAS_IDEAL"):
         task_b, env_b = batched(name, num_envs=4)
         task_1 = FormationTask[name].get_task({"max_cycles": 12, "batched": False})
         env_1 = task_1.get_env_fun(num_envs=4, continuous_actions=True, seed=5, device="cpu")()
@@ -152,12 +153,37 @@ def test_task_specs_do_not_depend_on_batching():
 
 
 def test_batched_option_is_validated():
-    with pytest.raises(TypeError, match="batched applies to the residual tasks only"):
-        FormationTask.WMR_IDEAL.get_task({"batched": True})
     with pytest.raises(TypeError, match="batched must be true or false"):
         FormationTask.WMR_IDEAL_RESIDUAL.get_task({"batched": "yes"})
+    with pytest.raises(TypeError, match="batched must be true or false"):
+        FormationTask.HMAS_IDEAL.get_task({"batched": 1})
     assert FormationTask.WMR_IDEAL_RESIDUAL.get_task().settings.batched
-    assert not FormationTask.WMR_IDEAL.get_task().settings.batched
+    assert FormationTask.WMR_IDEAL.get_task().settings.batched
+    assert not FormationTask.WMR_IDEAL.get_task({"batched": False}).settings.batched
+    s = FormationTask.WMR_IDEAL.get_task().settings
+    with pytest.raises(ValueError, match="reward apply to the residual task only"):
+        FormationBatchedEnv(s.env_options, s.family, None, 2, reward="cost")
+
+
+def test_plain_task_restarts_a_running_team_alone():
+    """On the plain task TorchRL may restart any team: the others go on untouched."""
+    _, env = batched("WMR_IDEAL", num_envs=2, max_cycles=3)
+    zero = torch.zeros(2, env.n_agents, 2)
+    td = env.reset()
+    first = td[GROUP, "observation"].clone()
+    td = env.step(td.set((GROUP, "action"), zero))["next"]
+    moved = td[GROUP, "observation"].clone()
+    td = env.reset(td.set("_reset", torch.tensor([[False], [True]])))
+    assert torch.equal(td[GROUP, "observation"][0], moved[0])  # team 0 untouched
+    assert not torch.equal(td[GROUP, "observation"][1], moved[1])  # team 1 in its next episode
+    assert not torch.equal(td[GROUP, "observation"][1], first[1])
+    ends = []
+    for _ in range(3):
+        td = env.step(td.set((GROUP, "action"), zero))["next"]
+        ends.append(td["truncated"].reshape(-1).tolist())
+        if td["done"].any():
+            td = env.reset(td.set("_reset", td["done"].clone()))
+    assert ends == [[False, False], [True, False], [False, True]]
 
 
 def test_benchmark_smoke(capsys):
@@ -171,9 +197,10 @@ def test_benchmark_smoke(capsys):
     spec.loader.exec_module(mod)
     res = mod.main(["--smoke"])
     out = capsys.readouterr().out
-    for row in ("FormationBatchedEnv, K=2", "SerialEnv of one-team views, K=2"):
-        assert f"| {row} |" in out and all(math.isfinite(v) and v > 0 for v in res.samples[row])
-    assert "| batched / serial, K=2 |" in out
+    for task in ("wmr_realistic_residual", "wmr_realistic"):
+        for row in (f"{task}: FormationBatchedEnv, K=2", f"{task}: SerialEnv of one-team views, K=2"):
+            assert f"| {row} |" in out and all(math.isfinite(v) and v > 0 for v in res.samples[row])
+        assert f"| {task}: batched / serial, K=2 |" in out
 
 
 def test_tuned_baseline_is_not_the_default():
