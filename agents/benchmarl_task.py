@@ -17,11 +17,14 @@ baseline's input, :class:`agents.wrappers.ResidualParallelEnv`)::
 the :class:`FormationTaskClass` that a ``benchmarl.experiment.Experiment`` takes.  The
 env is the one ``ftform train`` trains on (:func:`agents.common.make_env_kwargs`: the
 paper's three robots in a triangle, ``message_dim`` for the baseline's messages), with
-``message_dim = 0`` on the plain tasks unless given.  TorchRL's ``PettingZooWrapper``
-(:class:`FormationTorchRLEnv`, with a vectorised step) wraps it with the followers in
-one group ``"agents"``, the env's ``state()`` as ``"state"`` (MAPPO's centralised
-critic reads it) and the env's infos under ``("agents", "info")``.  The rewards are
-the env's.  :class:`BaselineStart` (a BenchMARL callback) starts a residual policy at
+``message_dim = 0`` on the plain tasks unless given.  BenchMARL's ``num_envs`` teams run
+in one batched TorchRL env (:class:`agents.torchrl_batched.FormationBatchedEnv`, the
+default) or, with ``batched: false``, each in TorchRL's ``PettingZooWrapper``
+(:class:`FormationTorchRLEnv`, with a vectorised step) inside BenchMARL's ``SerialEnv``;
+both have the followers in one group ``"agents"``, the env's ``state()`` as ``"state"``
+(MAPPO's centralised critic reads it) and the env's infos under ``("agents", "info")``.
+The rewards are the env's (on batched residual tasks, optionally the comparison
+cost's, as ``ftform train`` has them).  :class:`BaselineStart` (a BenchMARL callback) starts a residual policy at
 the baseline, as ``ftform train`` does; :func:`run_experiment` adds it on the residual
 tasks.
 

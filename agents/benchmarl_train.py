@@ -158,7 +158,6 @@ class _Run:
             export_actor(params, self.out / "best", dict(self.meta, timesteps=steps, eval_cost=r["cost"]), self.log_std_init)
         self.history.append(rec)
         self.last_eval = frames
-        self.last_params = params
         write_json(self.out / "eval.json", self.history)
         if self.progress:
             print(f"frames {frames}: eval J {r['cost']:.4g} (best {self.best:.4g})", file=sys.stderr, flush=True)
@@ -204,8 +203,7 @@ def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed:
             raise ValueError(f"{k} must be an integer >= 1, got {hp[k]!r}")
     if hp["frames_per_batch"] % hp["teams"]:
         raise ValueError(f"frames_per_batch ({hp['frames_per_batch']}) must be a multiple of teams ({hp['teams']})")
-    for k in ("frames", "eval_seeds", "eval_every"):
-        v = locals()[k]
+    for k, v in (("frames", frames), ("eval_seeds", eval_seeds), ("eval_every", eval_every)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{k} must be an integer >= 1, got {v!r}")
     torch.set_num_threads(1)

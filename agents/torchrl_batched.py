@@ -65,7 +65,7 @@ class _Residual:
         pass
 
     def observation(self):
-        return self.vec._obs
+        return self.vec.observations
 
     def step(self, a, keep_state):
         out = self.vec.step_teams(a, keep_state=keep_state)

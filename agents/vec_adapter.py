@@ -364,6 +364,12 @@ class FormationVecEnv(VecEnv):
                         overflow=overflow, a_base=a_base, a_res=a_r, info=cinfo, state=state)
 
     @property
+    def observations(self) -> Optional[np.ndarray]:
+        """The residual observations ``(K, N, R)`` the learner acts on next (None before
+        the first reset)."""
+        return self._obs
+
+    @property
     def _may_refuse(self) -> bool:
         """Whether the baseline sends messages it may refuse (``message_bound``)."""
         base = self.controller.baseline
