@@ -9,6 +9,8 @@
 # ftform aggregate (rliable) and ftform curves.
 #   bash scripts/mappo_residual.sh [OUT] [FRAMES_SCALE]     (default OUT=docs/results/mappo, scale 1)
 #   SEEDS="0 1 2" SCENARIOS="qbot_realistic ideal" PY=.venv-marl/bin/python FTFORM=ftform bash scripts/mappo_residual.sh
+# MAPPO_ARGS: more flags of agents.benchmarl_train (e.g. "--teams 2 --frames-per-batch 200");
+# COMPARE_SEEDS: the held-out episodes of the comparison (default 20).
 # PY runs the training (a venv with the marl extra), FTFORM the evaluation (the main venv:
 # compare, aggregate and curves need the plots and tune extras).  A seed whose run
 # directory holds a finished run (last/) is skipped; an interrupted one is retrained; the
@@ -21,6 +23,7 @@ SCENARIOS=${SCENARIOS:-qbot_realistic}
 PY=${PY:-python}
 FTFORM=${FTFORM:-ftform}
 SB3=${SB3:-docs/results/agents}
+COMPARE_SEEDS=${COMPARE_SEEDS:-20}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
 # shellcheck source=scripts/train_run.sh
@@ -31,7 +34,7 @@ for sc in $SCENARIOS; do
   short=${sc#qbot_}
   for seed in $SEEDS; do
     train_run "$OUT/mappo_residual_tuned_${short}_seed${seed}" "$PY" -m agents.benchmarl_train --scenario "$sc" \
-      --frames "$frames" --eval-every "$every" --seed "$seed" ${MAPPO_ARGS:-}
+      --frames "$frames" --eval-every "$every" --seed "$seed" ${MAPPO_ARGS:-}  # word-split on purpose
   done
   best=()
   runs=()
@@ -43,11 +46,11 @@ for sc in $SCENARIOS; do
   for s in 0 1 2; do
     if [ -d "$SB3/ppo_residual_tuned_${short}_seed$s/best" ]; then sb3+=("$SB3/ppo_residual_tuned_${short}_seed$s/best"); fi
   done
-  $FTFORM compare --scenario "$sc" --seeds 20 --out "$OUT/compare_$short" --overwrite --no-progress "${best[@]}" "${sb3[@]}"
+  $FTFORM compare --scenario "$sc" --seeds "$COMPARE_SEEDS" --out "$OUT/compare_$short" --overwrite --no-progress "${best[@]}" "${sb3[@]}"
   # the final checkpoints too: where training ends, not only its best evaluation
   last=()
   for s in $SEEDS; do last+=("$OUT/mappo_residual_tuned_${short}_seed$s/last"); done
-  $FTFORM compare --scenario "$sc" --seeds 20 --out "$OUT/compare_${short}_last" --overwrite --no-progress --no-plots "${last[@]}"
+  $FTFORM compare --scenario "$sc" --seeds "$COMPARE_SEEDS" --out "$OUT/compare_${short}_last" --overwrite --no-progress --no-plots "${last[@]}"
   $FTFORM aggregate "$OUT/compare_$short/compare.json" --out "$OUT/aggregate_$short" --overwrite
   $FTFORM curves "${runs[@]}" --out "$OUT/curves_$short" --overwrite
 done
