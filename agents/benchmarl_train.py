@@ -1,8 +1,9 @@
-"""MAPPO on the WMR residual task with BenchMARL, as a run ``ftform compare`` evaluates
-(needs the ``marl`` extra).
+"""MAPPO (or IPPO) on the WMR residual task with BenchMARL, as a run ``ftform compare``
+evaluates (needs the ``marl`` extra).
 
 The learner is BenchMARL's MAPPO (a centralised critic on the env's global state, one
-actor shared by the followers) on the batched residual task
+actor shared by the followers), or IPPO (the same with a critic per agent, on its own
+observation), on the batched residual task
 (:class:`agents.torchrl_batched.FormationBatchedEnv`) with the settings of the SB3
 residual it is compared with (``scripts/train_and_compare.sh``'s
 ``ppo_residual_tuned_*``): the residual on the tuned fixed-time baseline, the
@@ -51,10 +52,12 @@ from baselines.io import OutputExistsError, UsageError, claim_out_dir, write_jso
 from .benchmarl_task import GROUP, BaselineStart, FormationTask, run_experiment
 from .common import EVAL_SEED_BASE
 
-__all__ = ["MAPPO_DEFAULTS", "TRAIN_RESULTS", "train_mappo", "export_actor", "actor_state", "main"]
+__all__ = ["DEFAULTS", "ALGORITHMS", "TRAIN_RESULTS", "train_benchmarl", "export_actor", "actor_state", "main"]
 
-#: The MAPPO settings (the SB3 residual's where they have a counterpart).
-MAPPO_DEFAULTS: Dict[str, Any] = dict(lr=1e-4, gamma=0.99, lmbda=1.0, clip_epsilon=0.2, entropy_coef=0.0,
+#: The algorithms a run may use.
+ALGORITHMS = ("mappo", "ippo")
+#: The settings (the SB3 residual's where they have a counterpart), for both algorithms.
+DEFAULTS: Dict[str, Any] = dict(lr=1e-4, gamma=0.99, lmbda=1.0, clip_epsilon=0.2, entropy_coef=0.0,
                                       n_minibatch_iters=10, minibatch_size=2000, frames_per_batch=20_000, teams=20,
                                       net_arch=[64, 64], log_std_init=-3.0)
 #: What a run writes into its directory (``--overwrite`` replaces exactly these).
@@ -163,11 +166,11 @@ class _Run:
             print(f"frames {frames}: eval J {r['cost']:.4g} (best {self.best:.4g})", file=sys.stderr, flush=True)
 
 
-def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed: int = 0, out=None,
-                hyperparams: Optional[Mapping[str, Any]] = None, eval_seeds: int = 8, eval_every: int = 100_000,
-                baseline_params: str = "tuned", progress: bool = True, overwrite: bool = False,
-                command: Optional[Sequence[str]] = None) -> Dict[str, Any]:
-    """Train MAPPO on the residual task; returns the final config (also ``out/config.json``).
+def train_benchmarl(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed: int = 0, out=None,
+                    hyperparams: Optional[Mapping[str, Any]] = None, eval_seeds: int = 8, eval_every: int = 100_000,
+                    baseline_params: str = "tuned", progress: bool = True, overwrite: bool = False,
+                    command: Optional[Sequence[str]] = None, algorithm: str = "mappo") -> Dict[str, Any]:
+    """Train MAPPO or IPPO on the residual task; returns the final config (also ``out/config.json``).
 
     Parameters
     ----------
@@ -179,24 +182,27 @@ def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed:
     out : path
         The run directory (refused if it holds a run, unless ``overwrite``).
     hyperparams : mapping, optional
-        Overrides of :data:`MAPPO_DEFAULTS` (unknown keys raise ``ValueError``).
+        Overrides of :data:`DEFAULTS` (unknown keys raise ``ValueError``).
     eval_seeds, eval_every : int
         Evaluation episodes (seeds ``EVAL_SEED_BASE + i``) and their spacing in frames.
     baseline_params : str
         The fixed-time baseline's preset under the residual.
+    algorithm : {"mappo", "ippo"}
     """
-    from benchmarl.algorithms import MappoConfig
+    from benchmarl.algorithms import IppoConfig, MappoConfig
     from benchmarl.models.mlp import MlpConfig
 
     from .common import versions
     from .train import agent_metadata
 
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
     if scenario not in _SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(_SCENARIOS)}, got {scenario!r}")
-    hp = dict(MAPPO_DEFAULTS)
+    hp = dict(DEFAULTS)
     unknown = sorted(set(hyperparams or {}) - set(hp))
     if unknown:
-        raise ValueError(f"unknown MAPPO hyperparameter(s) {unknown}; known: {sorted(hp)}")
+        raise ValueError(f"unknown {algorithm.upper()} hyperparameter(s) {unknown}; known: {sorted(hp)}")
     hp.update(hyperparams or {})
     for k in ("frames_per_batch", "teams", "n_minibatch_iters", "minibatch_size"):
         if isinstance(hp[k], bool) or not isinstance(hp[k], int) or hp[k] < 1:
@@ -213,13 +219,13 @@ def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed:
     (out / "benchmarl").mkdir()
     env = task.get_env_fun(1, True, 0, "cpu")()
     vec = env.vec
-    meta = agent_metadata(vec, "ppo", {"training": {"engine": "benchmarl", "algorithm": "mappo", "scenario": scenario,
+    critic = "centralised on the state" if algorithm == "mappo" else "per agent on its observation"
+    meta = agent_metadata(vec, "ppo", {"training": {"engine": "benchmarl", "algorithm": algorithm, "scenario": scenario,
                                                     "seed": int(seed), "reward": "cost", "divergence_penalty": "hold",
-                                                    "critic": "centralised on the state, not exported",
-                                                    "hyperparameters": hp}})
+                                                    "critic": f"{critic}, not exported", "hyperparameters": hp}})
     seeds = [EVAL_SEED_BASE + i for i in range(int(eval_seeds))]
     run = _Run(out, vec, meta, seeds, int(eval_every), int(frames), float(hp["log_std_init"]), progress)
-    algo = MappoConfig.get_from_yaml()
+    algo = (MappoConfig if algorithm == "mappo" else IppoConfig).get_from_yaml()
     algo.use_tanh_normal = False
     algo.lmbda, algo.clip_epsilon, algo.entropy_coef = float(hp["lmbda"]), float(hp["clip_epsilon"]), float(hp["entropy_coef"])
     model = MlpConfig.get_from_yaml()
@@ -230,13 +236,13 @@ def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed:
                      on_policy_minibatch_size=int(hp["minibatch_size"]), lr=float(hp["lr"]), gamma=float(hp["gamma"]),
                      evaluation=False, loggers=["csv"], create_json=False, checkpoint_at_end=False, checkpoint_interval=0,
                      save_folder=str((out / "benchmarl").resolve()))
-    config = {"engine": "benchmarl", "algo": "mappo", "mode": "residual", "scenario": scenario, "env": "wmr",
+    config = {"engine": "benchmarl", "algo": algorithm, "mode": "residual", "scenario": scenario, "env": "wmr",
               "env_kwargs": dict(vec.env_kwargs), "alpha": [float(a) for a in vec.alpha], "baseline": vec.controller.baseline_spec,
               "reward": "cost", "divergence_penalty": "hold", "seed": int(seed), "frames_requested": int(frames),
               "hyperparameters": hp, "eval_seeds": seeds, "eval_every_frames": int(eval_every),
               "versions": versions(), "command": list(command) if command is not None else None}
     write_json(out / "config.json", config)
-    experiment = run_experiment(task, "mappo", int(seed), overrides, run=False, baseline_start=False,
+    experiment = run_experiment(task, algorithm, int(seed), overrides, run=False, baseline_start=False,
                                 callbacks=[BaselineStart(math.exp(hp["log_std_init"])), _EvalCheckpoint(run)],
                                 algorithm_config=algo, model_config=model)
     t0 = time.perf_counter()
@@ -253,10 +259,12 @@ def train_mappo(scenario: str = "qbot_realistic", frames: int = 1_000_000, seed:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``python -m agents.benchmarl_train``: one MAPPO residual run (exit 2 on a usage error)."""
+    """``python -m agents.benchmarl_train``: one MAPPO or IPPO residual run (exit 2 on a usage error)."""
     p = argparse.ArgumentParser(prog="python -m agents.benchmarl_train",
-                                description="MAPPO (BenchMARL) on the WMR residual task over the tuned fixed-time "
-                                            "baseline; writes checkpoints that ftform compare evaluates.")
+                                description="MAPPO or IPPO (BenchMARL) on the WMR residual task over the tuned "
+                                            "fixed-time baseline; writes checkpoints that ftform compare evaluates.")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default="mappo",
+                   help="mappo: a centralised critic on the state; ippo: a critic per agent (default mappo)")
     p.add_argument("--scenario", choices=sorted(_SCENARIOS), default="qbot_realistic")
     p.add_argument("--frames", type=bounded_int(1), default=1_000_000, help="team steps to train (default 1 000 000)")
     p.add_argument("--seed", type=seed_int, default=0)
@@ -264,23 +272,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="replace the run in --out")
     p.add_argument("--eval-every", type=bounded_int(1), default=100_000, help="frames between evaluations (default 100 000)")
     p.add_argument("--eval-seeds", type=bounded_int(1), default=8)
-    p.add_argument("--teams", type=bounded_int(1), default=MAPPO_DEFAULTS["teams"], help="teams in the batched env")
-    p.add_argument("--frames-per-batch", type=bounded_int(1), default=MAPPO_DEFAULTS["frames_per_batch"])
-    p.add_argument("--epochs", type=bounded_int(1), default=MAPPO_DEFAULTS["n_minibatch_iters"])
-    p.add_argument("--minibatch", type=bounded_int(1), default=MAPPO_DEFAULTS["minibatch_size"])
-    p.add_argument("--lr", type=positive_float, default=MAPPO_DEFAULTS["lr"])
+    p.add_argument("--teams", type=bounded_int(1), default=DEFAULTS["teams"], help="teams in the batched env")
+    p.add_argument("--frames-per-batch", type=bounded_int(1), default=DEFAULTS["frames_per_batch"])
+    p.add_argument("--epochs", type=bounded_int(1), default=DEFAULTS["n_minibatch_iters"])
+    p.add_argument("--minibatch", type=bounded_int(1), default=DEFAULTS["minibatch_size"])
+    p.add_argument("--lr", type=positive_float, default=DEFAULTS["lr"])
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     hp = {"teams": args.teams, "frames_per_batch": args.frames_per_batch, "n_minibatch_iters": args.epochs,
           "minibatch_size": args.minibatch, "lr": args.lr}
     try:
-        cfg = train_mappo(args.scenario, args.frames, args.seed, args.out, hp, args.eval_seeds, args.eval_every,
-                          progress=not args.no_progress, overwrite=args.overwrite,
-                          command=["python", "-m", "agents.benchmarl_train"] + list(sys.argv[1:] if argv is None else argv))
+        cfg = train_benchmarl(args.scenario, args.frames, args.seed, args.out, hp, args.eval_seeds, args.eval_every,
+                              progress=not args.no_progress, overwrite=args.overwrite, algorithm=args.algorithm,
+                              command=["python", "-m", "agents.benchmarl_train"] + list(sys.argv[1:] if argv is None else argv))
     except (OutputExistsError, UsageError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"mappo residual {args.scenario} seed {args.seed}: {cfg['trained_frames']} frames in {cfg['wall_time_s']:.0f} s; "
+    print(f"{args.algorithm} residual {args.scenario} seed {args.seed}: {cfg['trained_frames']} frames in {cfg['wall_time_s']:.0f} s; "
           f"eval J {cfg['baseline_eval_cost']:.4g} at the start, best {cfg['best_eval']['cost']:.4g}, "
           f"last {cfg['last_eval']['cost']:.4g}; {cfg['out']}")
     return 0

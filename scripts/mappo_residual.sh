@@ -9,6 +9,7 @@
 # ftform aggregate (rliable) and ftform curves.
 #   bash scripts/mappo_residual.sh [OUT] [FRAMES_SCALE]     (default OUT=docs/results/mappo, scale 1)
 #   SEEDS="0 1 2" SCENARIOS="qbot_realistic ideal" PY=.venv-marl/bin/python FTFORM=ftform bash scripts/mappo_residual.sh
+# ALGO=ippo: IPPO (a critic per agent) instead of MAPPO, the same settings otherwise;
 # MAPPO_ARGS: more flags of agents.benchmarl_train (e.g. "--teams 2 --frames-per-batch 200");
 # COMPARE_SEEDS: the held-out episodes of the comparison (default 20).
 # PY runs the training (a venv with the marl extra), FTFORM the evaluation (the main venv:
@@ -24,6 +25,7 @@ PY=${PY:-python}
 FTFORM=${FTFORM:-ftform}
 SB3=${SB3:-docs/results/agents}
 COMPARE_SEEDS=${COMPARE_SEEDS:-20}
+ALGO=${ALGO:-mappo}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 mkdir -p "$OUT"
 # shellcheck source=scripts/train_run.sh
@@ -33,14 +35,14 @@ every=$(steps 100000)
 for sc in $SCENARIOS; do
   short=${sc#qbot_}
   for seed in $SEEDS; do
-    train_run "$OUT/mappo_residual_tuned_${short}_seed${seed}" "$PY" -m agents.benchmarl_train --scenario "$sc" \
+    train_run "$OUT/${ALGO}_residual_tuned_${short}_seed${seed}" "$PY" -m agents.benchmarl_train --algorithm "$ALGO" --scenario "$sc" \
       --frames "$frames" --eval-every "$every" --seed "$seed" ${MAPPO_ARGS:-}  # word-split on purpose
   done
   best=()
   runs=()
   for s in $SEEDS; do
-    best+=("$OUT/mappo_residual_tuned_${short}_seed$s/best")
-    runs+=("$OUT/mappo_residual_tuned_${short}_seed$s")
+    best+=("$OUT/${ALGO}_residual_tuned_${short}_seed$s/best")
+    runs+=("$OUT/${ALGO}_residual_tuned_${short}_seed$s")
   done
   sb3=()
   for s in 0 1 2; do
@@ -49,7 +51,7 @@ for sc in $SCENARIOS; do
   $FTFORM compare --scenario "$sc" --seeds "$COMPARE_SEEDS" --out "$OUT/compare_$short" --overwrite --no-progress "${best[@]}" "${sb3[@]}"
   # the final checkpoints too: where training ends, not only its best evaluation
   last=()
-  for s in $SEEDS; do last+=("$OUT/mappo_residual_tuned_${short}_seed$s/last"); done
+  for s in $SEEDS; do last+=("$OUT/${ALGO}_residual_tuned_${short}_seed$s/last"); done
   $FTFORM compare --scenario "$sc" --seeds "$COMPARE_SEEDS" --out "$OUT/compare_${short}_last" --overwrite --no-progress --no-plots "${last[@]}"
   $FTFORM aggregate "$OUT/compare_$short/compare.json" --out "$OUT/aggregate_$short" --overwrite
   $FTFORM curves "${runs[@]}" --out "$OUT/curves_$short" --overwrite

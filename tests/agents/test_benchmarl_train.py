@@ -14,7 +14,7 @@ pytest.importorskip("benchmarl", exc_type=ImportError)
 torch = pytest.importorskip("torch", exc_type=ImportError)
 
 from agents.benchmarl_task import GROUP, FormationTask, run_experiment  # noqa: E402
-from agents.benchmarl_train import actor_state, export_actor, main, train_mappo  # noqa: E402
+from agents.benchmarl_train import actor_state, export_actor, main, train_benchmarl  # noqa: E402
 from agents.loading import load_agent, load_policy, predictor  # noqa: E402
 from baselines.io import OutputExistsError  # noqa: E402
 
@@ -58,7 +58,7 @@ def test_exported_actor_is_the_benchmarl_actor(tmp_path):
 
 def test_tiny_run_writes_history_and_checkpoints(tmp_path, capsys):
     out = tmp_path / "run"
-    cfg = train_mappo("qbot_realistic", frames=400, seed=0, out=out, hyperparams=TINY, eval_seeds=1, eval_every=200,
+    cfg = train_benchmarl("qbot_realistic", frames=400, seed=0, out=out, hyperparams=TINY, eval_seeds=1, eval_every=200,
                       progress=False)
     hist = json.loads((out / "eval.json").read_text())
     assert [h["frames"] for h in hist] == [0, 200, 400]
@@ -71,7 +71,7 @@ def test_tiny_run_writes_history_and_checkpoints(tmp_path, capsys):
     assert agent.controller.baseline_spec["params_name"] == "tuned"
     assert (out / "best").is_dir() and (out / "benchmarl").is_dir()
     with pytest.raises(OutputExistsError, match="--overwrite"):
-        train_mappo("qbot_realistic", frames=200, out=out, hyperparams=TINY, eval_seeds=1, progress=False)
+        train_benchmarl("qbot_realistic", frames=200, out=out, hyperparams=TINY, eval_seeds=1, progress=False)
     assert main(["--out", str(out), "--frames", "200", "--teams", "2", "--frames-per-batch", "200", "--eval-seeds", "1",
                  "--epochs", "1", "--minibatch", "100", "--no-progress"]) == 2
     assert "--overwrite" in capsys.readouterr().err
@@ -79,6 +79,7 @@ def test_tiny_run_writes_history_and_checkpoints(tmp_path, capsys):
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"hyperparams": {"lr_": 1e-3}}, "unknown MAPPO hyperparameter"),
+    ({"algorithm": "qmix"}, "algorithm must be one of"),
     ({"hyperparams": {"teams": 3, "frames_per_batch": 200}}, "multiple of teams"),
     ({"hyperparams": {"teams": 0}}, "teams must be an integer >= 1"),
     ({"frames": 0}, "frames must be an integer >= 1"),
@@ -86,12 +87,22 @@ def test_tiny_run_writes_history_and_checkpoints(tmp_path, capsys):
 ])
 def test_bad_settings_are_refused_before_anything_is_written(tmp_path, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        train_mappo(out=tmp_path / "x", progress=False, **kwargs)
+        train_benchmarl(out=tmp_path / "x", progress=False, **kwargs)
     assert not (tmp_path / "x").exists()
 
 
 def test_command_line_checks(capsys):
-    for argv in (["--frames", "0", "--out", "x"], ["--lr", "-1", "--out", "x"], ["--scenario", "moon", "--out", "x"]):
+    for argv in (["--frames", "0", "--out", "x"], ["--lr", "-1", "--out", "x"], ["--scenario", "moon", "--out", "x"],
+                 ["--algorithm", "qmix", "--out", "x"]):
         with pytest.raises(SystemExit) as e:
             main(argv)
         assert e.value.code == 2
+
+
+def test_ippo_run_has_a_critic_per_agent(tmp_path):
+    out = tmp_path / "ippo"
+    cfg = train_benchmarl("ideal", frames=200, out=out, hyperparams=TINY, eval_seeds=1, eval_every=200, progress=False,
+                          algorithm="ippo")
+    assert cfg["algo"] == "ippo"
+    agent = load_agent(out / "last")
+    assert agent.metadata["training"]["algorithm"] == "ippo" and "per agent" in agent.metadata["training"]["critic"]
