@@ -132,7 +132,7 @@ class FormationTaskConfig:
     env_options: Dict[str, Any]
     alpha: Optional[Tuple[float, ...]]
     max_cycles: int
-    batched: bool = False
+    batched: bool = True
     baseline_params: Optional[str] = None
     reward: str = "env"
     reward_scale: float = 1.0
@@ -181,12 +181,12 @@ class FormationTaskConfig:
         unknown = sorted(str(k) for k in config if k not in allowed)
         if unknown:
             fixed = [k for k in unknown if k in _FIXED_OPTIONS]
-            alpha = [k for k in _RESIDUAL_OPTIONS if k in unknown]
+            residual_only = [k for k in _RESIDUAL_OPTIONS if k in unknown]
             notes = []
             if fixed:
                 notes.append(f"{', '.join(fixed)} is fixed by the task")
-            if alpha:
-                notes.append(f"{', '.join(alpha)} applies to the residual tasks only")
+            if residual_only:
+                notes.append(f"{', '.join(residual_only)} applies to the residual tasks only")
             hints = []
             for k in unknown:
                 close = difflib.get_close_matches(k, sorted(allowed), n=1)
