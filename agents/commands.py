@@ -63,8 +63,6 @@ def _cmd_train_rllib(args) -> int:
         if bad:
             raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the default fixed-time "
                              f"baseline, the cost reward and the bound penalty, one team per env runner episode)")
-    if args.tracking_weight <= 0:
-        raise UsageError(f"--tracking-weight must be > 0 with --engine rllib, got {args.tracking_weight:g}")
     from baselines.tasks import require_ray
 
     require_ray()
@@ -271,9 +269,9 @@ def add_commands(sub) -> None:
                         "action), one number or one per input, finite >= 0; default %(default)s: 0.3 (residual), "
                         "1 (pure RL: the whole range)")
     s.add_argument("--reward", choices=["cost", "env"], default="cost", help="comparison-cost density or the env reward")
-    s.add_argument("--tracking-weight", type=nonnegative_float, default=1.0, metavar="W",
+    s.add_argument("--tracking-weight", type=positive_float, default=1.0, metavar="W",
                    help="weight w of the position error in the cost-shaped training reward (1: the density of J), "
-                        "finite >= 0")
+                        "finite > 0")
     s.add_argument("--chattering-weight", type=nonnegative_float, default=1.0, metavar="C",
                    help="weight c of the chattering term in the cost-shaped training reward (1: the density of J; 0: "
                         "left out, an ablation), finite >= 0")

@@ -343,7 +343,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
                         ("eval_every", eval_every, 1), ("seed", seed, 0)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-    for name, v, strict in (("tracking_weight", tracking_weight, False), ("reward_scale", reward_scale, True),
+    for name, v, strict in (("tracking_weight", tracking_weight, True), ("reward_scale", reward_scale, True),
                             ("chattering_weight", chattering_weight, False)):
         if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (strict and v == 0):
             raise ValueError(f"{name} must be a finite number {'>' if strict else '>='} 0, got {v!r}")

@@ -42,6 +42,7 @@ BAD_VALUES = [
     (["train", "--alpha", "nan"], "--alpha"),
     (["train", "--alpha", "-0.1"], "--alpha"),
     (["train", "--tracking-weight", "-1"], "--tracking-weight"),
+    (["train", "--tracking-weight", "0"], "--tracking-weight"),
     (["train", "--eval-seeds", "0"], "--eval-seeds"),
     (["train", "--eval-every", "0"], "--eval-every"),
     (["train", "--env-kwargs", "[1]"], "--env-kwargs"),

@@ -129,7 +129,7 @@ def test_import_ftform_env_and_the_sweep_layer_load_no_ray():
     (["--engine", "rllib", "--chattering-weight", "0"], "--chattering-weight is not available"),
     (["--engine", "rllib", "--num-env-runners", "-1"], "must be an integer >= 0"),
     (["--engine", "rllib", "--address", "nowhere"], "expected auto, HOST:PORT or ray://HOST:PORT"),
-    (["--engine", "rllib", "--tracking-weight", "0"], "--tracking-weight must be > 0 with --engine rllib"),
+    (["--engine", "rllib", "--tracking-weight", "0"], "--tracking-weight: must be > 0"),
 ])
 def test_train_engine_flags(tmp_path, capsys, argv, match):
     code, err = _run(["train", "--out", str(tmp_path / "t"), "--timesteps", "10", *argv], capsys)
