@@ -225,7 +225,7 @@ class FormationTaskConfig:
 
 def _learner_options(config: Dict[str, Any], batched: bool) -> Dict[str, Any]:
     """Pop and check the residual task's own options (all but ``alpha``) from ``config``."""
-    from .vec_adapter import DIVERGENCE_PENALTIES, REWARDS
+    from .vec_adapter import check_reward_options
 
     out: Dict[str, Any] = {}
     params = config.pop("baseline_params", None)
@@ -233,17 +233,12 @@ def _learner_options(config: Dict[str, Any], batched: bool) -> Dict[str, Any]:
         raise TypeError(f"baseline_params must be a preset name ('default', 'tuned'), got {params!r}")
     out["baseline_params"] = params
     out["reward"] = config.pop("reward", "env")
-    if out["reward"] not in REWARDS:
-        raise ValueError(f"reward must be one of {REWARDS}, got {out['reward']!r}")
+    out["divergence_penalty"] = config.pop("divergence_penalty", "none")
+    check_reward_options(out["reward"], out["divergence_penalty"])
     scale = config.pop("reward_scale", 1.0)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (0 < scale < math.inf):
         raise ValueError(f"reward_scale must be a finite number > 0, got {scale!r}")
     out["reward_scale"] = float(scale)
-    out["divergence_penalty"] = config.pop("divergence_penalty", "none")
-    if out["divergence_penalty"] not in DIVERGENCE_PENALTIES:
-        raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES}, got {out['divergence_penalty']!r}")
-    if out["divergence_penalty"] == "hold" and out["reward"] != "cost":
-        raise ValueError("divergence_penalty 'hold' holds the comparison cost's error term: it needs reward 'cost'")
     changed = [k for k, d in (("reward", "env"), ("reward_scale", 1.0), ("divergence_penalty", "none")) if out[k] != d]
     if changed and not batched:
         raise ValueError(f"{', '.join(changed)} need(s) the batched env (batched true): the one-team view's "

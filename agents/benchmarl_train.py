@@ -49,7 +49,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from baselines.cliargs import bounded_int, positive_float, seed_int
 from baselines.io import OutputExistsError, UsageError, claim_out_dir, write_json
 
-from .benchmarl_task import GROUP, BaselineStart, FormationTask, run_experiment
+from .benchmarl_task import BaselineStart, FormationTask, run_experiment
 from .common import EVAL_SEED_BASE
 
 __all__ = ["DEFAULTS", "ALGORITHMS", "TRAIN_RESULTS", "train_benchmarl", "export_actor", "actor_state", "main"]
@@ -84,18 +84,13 @@ def sb3_policy_from_actor(params: Sequence[np.ndarray], obs_dim: int, input_dim:
     The MLP's hidden layers become ``mlp_extractor.policy_net``, the location half of its
     last layer ``action_net``; the value head is zero (``net_arch["vf"] = []``; the
     centralised critic reads the state, which an agent does not have)."""
-    from .loading import build_policy
+    from .loading import ppo_policy_from_state
 
     hidden = [int(w.shape[0]) for w in params[0:-2:2]]
     last_w, last_b = params[-2], params[-1]
     if last_w.shape[0] != 2 * input_dim or params[0].shape[1] != obs_dim:
         raise ValueError(f"the actor maps {params[0].shape[1]} inputs to {last_w.shape[0]} outputs; expected "
                          f"{obs_dim} -> 2 x {input_dim} (location and scale)")
-    net_arch = {"pi": hidden, "vf": []}
-    spec = {"algo": "ppo", "residual_obs_dim": int(obs_dim), "input_dim": int(input_dim),
-            "policy": {"class": "ActorCriticPolicy", "net_arch": net_arch, "activation": "tanh",
-                       "log_std_init": float(log_std_init)}}
-    policy = build_policy(spec)
     state = {}
     for j in range(len(hidden)):
         state[f"mlp_extractor.policy_net.{2 * j}.weight"] = params[2 * j]
@@ -105,9 +100,7 @@ def sb3_policy_from_actor(params: Sequence[np.ndarray], obs_dim: int, input_dim:
     state["value_net.weight"] = np.zeros((1, obs_dim), np.float32)
     state["value_net.bias"] = np.zeros((1,), np.float32)
     state["log_std"] = np.full((input_dim,), float(log_std_init), np.float32)
-    policy.load_state_dict({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in state.items()}, strict=True)
-    policy.set_training_mode(False)
-    return policy, {"net_arch": net_arch, "activation_fn": torch.nn.Tanh, "log_std_init": float(log_std_init)}
+    return ppo_policy_from_state(state, obs_dim, input_dim, {"pi": hidden, "vf": []}, log_std_init)
 
 
 def export_actor(params: Sequence[np.ndarray], path, meta: Mapping[str, Any], log_std_init: float) -> str:

@@ -42,7 +42,7 @@ from baselines.io import UsageError, default_mode, dumps_strict
 
 from .common import POLICY_NEUTRAL_OPTIONS, config_differences, core_env, core_of, family, make_core
 
-__all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent", "ExportedPolicy",
+__all__ = ["CheckpointError", "CheckpointNotFoundError", "UntrustedCheckpointError", "MANIFEST", "WEIGHTS", "FORMAT", "save_agent", "ExportedPolicy", "ppo_policy_from_state",
            "read_metadata", "validate_manifest", "load_agent", "load_policy", "build_policy", "load_model", "convert_checkpoint",
            "is_checkpoint", "predictor", "RecurrentPredictor", "is_recurrent"]
 
@@ -422,6 +422,23 @@ def _policy_spec(model, algo: str) -> Dict[str, Any]:
         spec[k] = POLICY_OPTIONS[k](v)
     spec["use_sde"] = bool(getattr(model, "use_sde", False))
     return spec
+
+
+def ppo_policy_from_state(state: Mapping[str, np.ndarray], obs_dim: int, input_dim: int, net_arch: Mapping[str, Any],
+                          log_std_init: float):
+    """An SB3 ``ActorCriticPolicy`` (tanh) holding ``state`` (SB3's tensor names), in
+    evaluation mode, and its ``policy_kwargs``: how a policy trained by another library
+    becomes a checkpoint (:class:`ExportedPolicy`).  A missing or extra tensor raises."""
+    import torch
+
+    net_arch = {"pi": list(net_arch["pi"]), "vf": list(net_arch["vf"])}
+    spec = {"algo": "ppo", "residual_obs_dim": int(obs_dim), "input_dim": int(input_dim),
+            "policy": {"class": "ActorCriticPolicy", "net_arch": net_arch, "activation": "tanh",
+                       "log_std_init": float(log_std_init)}}
+    policy = build_policy(spec)
+    policy.load_state_dict({k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in state.items()}, strict=True)
+    policy.set_training_mode(False)
+    return policy, {"net_arch": net_arch, "activation_fn": torch.nn.Tanh, "log_std_init": float(log_std_init)}
 
 
 class ExportedPolicy:

@@ -276,20 +276,10 @@ def _init_residual_head(algo, log_std_init: float) -> None:
 
 def sb3_policy(state: Mapping[str, np.ndarray], obs_dim: int, input_dim: int, net_arch: Sequence[int], log_std_init: float):
     """An SB3 ``ActorCriticPolicy`` holding the RLlib module's weights, and its kwargs."""
-    import torch
+    from .loading import ppo_policy_from_state
 
-    from .loading import build_policy
-
-    kwargs = {"net_arch": {"pi": list(net_arch), "vf": list(net_arch)}, "activation_fn": torch.nn.Tanh,
-              "log_std_init": float(log_std_init)}
-    spec = {"algo": "ppo", "residual_obs_dim": int(obs_dim), "input_dim": int(input_dim),
-            "policy": {"class": "ActorCriticPolicy", "net_arch": kwargs["net_arch"], "activation": "tanh",
-                       "log_std_init": float(log_std_init)}}
-    policy = build_policy(spec)
-    tensors = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in sb3_state_dict(state, len(net_arch)).items()}
-    policy.load_state_dict(tensors, strict=True)
-    policy.set_training_mode(False)
-    return policy, kwargs
+    return ppo_policy_from_state(sb3_state_dict(state, len(net_arch)), obs_dim, input_dim,
+                                 {"pi": list(net_arch), "vf": list(net_arch)}, log_std_init)
 
 
 def export_checkpoint(state: Mapping[str, np.ndarray], path, meta: Mapping[str, Any], net_arch: Sequence[int],

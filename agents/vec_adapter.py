@@ -63,7 +63,7 @@ from .common import DEFAULT_ENV, TeamSeeds, check_json_kwargs, core_env, make_co
 from .metrics import CostReward, position_error
 from .residual import ResidualController
 
-__all__ = ["FormationVecEnv", "TeamStep", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
+__all__ = ["FormationVecEnv", "TeamStep", "check_reward_options", "CentralizedResidualEnv", "make_centralized_vec_env", "REWARDS", "DIVERGENCE_PENALTIES"]
 
 REWARDS = ("env", "cost")
 DIVERGENCE_PENALTIES = ("bound", "hold", "none")
@@ -120,6 +120,17 @@ def _protocol_overflow(e: Exception) -> bool:
     return isinstance(e, ValueError) and "message_bound" in str(e)
 
 
+def check_reward_options(reward: str, divergence_penalty: Optional[str]) -> None:
+    """``ValueError`` naming a reward or divergence penalty :class:`FormationVecEnv` does not
+    take (``"hold"`` needs ``reward="cost"``); None is the penalty's default."""
+    if reward not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+    if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
+        raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES} or None, got {divergence_penalty!r}")
+    if divergence_penalty == "hold" and reward != "cost":
+        raise ValueError("divergence_penalty='hold' holds the comparison cost's error term: it needs reward='cost'")
+
+
 class TeamStep(NamedTuple):
     """One step of every team of a :class:`FormationVecEnv` (:meth:`~FormationVecEnv.step_teams`).
 
@@ -164,10 +175,7 @@ class FormationVecEnv(VecEnv):
                  chattering_weight: float = 1.0,
                  divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None,
                  prev_input: bool = True, body_frame: bool = False):
-        if reward not in REWARDS:
-            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        if divergence_penalty is not None and divergence_penalty not in DIVERGENCE_PENALTIES:
-            raise ValueError(f"divergence_penalty must be one of {DIVERGENCE_PENALTIES} or None, got {divergence_penalty!r}")
+        check_reward_options(reward, divergence_penalty)
         self.divergence_penalty = divergence_penalty
         self.tracking_weight = float(tracking_weight)
         self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
@@ -195,8 +203,6 @@ class FormationVecEnv(VecEnv):
         self._actions: Optional[np.ndarray] = None
         self._obs: Optional[np.ndarray] = None
         self.protocol_overflows = 0  # team episodes ended because the baseline refused a message
-        if self.divergence_penalty == "hold" and reward != "cost":
-            raise ValueError("divergence_penalty='hold' holds the comparison cost's error term: it needs reward='cost'")
         if self.divergence_penalty is None:  # the bound where the reward has one (HMAS env reward: none)
             self.divergence_penalty = "bound" if self._has_cost_bound() else "none"
         self._penalty_per_step = self.step_cost_bound() if self.divergence_penalty == "bound" else 0.0

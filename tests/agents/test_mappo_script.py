@@ -2,15 +2,14 @@
 compares the checkpoints with the tuned baselines (and the SB3 agents it finds), aggregates
 and draws the curves.  Needs the marl and tune extras (.ci/run's marl venv has both)."""
 import json
-import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from .script_env import ROOT, script_env
+
 SCRIPT = ROOT / "scripts" / "mappo_residual.sh"
 
 
@@ -19,13 +18,9 @@ def test_mappo_script_smoke(tmp_path):
     pytest.importorskip("benchmarl", exc_type=ImportError)
     pytest.importorskip("rliable", exc_type=ImportError)
     pytest.importorskip("matplotlib")
-    ftform = tmp_path / "ftform"
-    ftform.write_text(f"#!/bin/sh\nexec {sys.executable} -m agents.cli \"$@\"\n")
-    ftform.chmod(0o755)
-    env = dict(os.environ, FTFORM=str(ftform), PY=sys.executable, SEEDS="0", SCENARIOS="ideal", COMPARE_SEEDS="2",
-               SB3=str(tmp_path / "no_sb3_runs"),
-               MAPPO_ARGS="--teams 2 --frames-per-batch 200 --epochs 1 --minibatch 100 --eval-seeds 1",
-               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])), MPLBACKEND="Agg")
+    env = script_env(tmp_path, PY=sys.executable, SEEDS="0", SCENARIOS="ideal", COMPARE_SEEDS="2",
+                     SB3=str(tmp_path / "no_sb3_runs"),
+                     MAPPO_ARGS="--teams 2 --frames-per-batch 200 --epochs 1 --minibatch 100 --eval-seeds 1")
     out = tmp_path / "mappo"
     r = subprocess.run(["bash", str(SCRIPT), str(out), "0.0004"], env=env, cwd=ROOT, capture_output=True, text=True,
                        timeout=600)

@@ -4,12 +4,11 @@ import json
 import os
 import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from .script_env import ROOT, script_env
+
 SCRIPT = ROOT / "scripts" / "pure_rl.sh"
 
 
@@ -17,11 +16,7 @@ SCRIPT = ROOT / "scripts" / "pure_rl.sh"
 def test_pure_rl_script_smoke(tmp_path):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("matplotlib")
-    ftform = tmp_path / "ftform"
-    ftform.write_text(f"#!/bin/sh\nexec {sys.executable} -m agents.cli \"$@\"\n")
-    ftform.chmod(0o755)
-    env = dict(os.environ, FTFORM=str(ftform), SEEDS="0", SCENARIOS="ideal", EVAL_SEEDS="1", COMPARE_SEEDS="2",
-               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])), MPLBACKEND="Agg")
+    env = script_env(tmp_path, SEEDS="0", SCENARIOS="ideal", EVAL_SEEDS="1", COMPARE_SEEDS="2")
     out = tmp_path / "pure"
     r = subprocess.run(["bash", str(SCRIPT), str(out), "0.000001"], env=env, cwd=ROOT, capture_output=True, text=True,
                        timeout=600)

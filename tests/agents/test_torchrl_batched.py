@@ -228,7 +228,7 @@ def test_cost_reward_options_reach_the_env():
     ({"reward": "costs"}, ValueError, "reward must be one of"),
     ({"reward_scale": 0}, ValueError, "reward_scale must be a finite number > 0"),
     ({"reward_scale": float("nan")}, ValueError, "reward_scale"),
-    ({"divergence_penalty": "hold"}, ValueError, "needs reward 'cost'"),
+    ({"divergence_penalty": "hold"}, ValueError, "needs reward='cost'"),
     ({"divergence_penalty": "always"}, ValueError, "divergence_penalty must be one of"),
     ({"reward": "cost", "batched": False}, ValueError, r"reward need\(s\) the batched env"),
     ({"baseline_params": "tunned"}, UnknownPresetError, "unknown parameter preset 'tunned'"),
