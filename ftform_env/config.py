@@ -17,6 +17,7 @@ from .channels import GraphSchedule
 from .conditions import (ActuatorConfig, CollisionConfig, LinkConfig, MismatchConfig, ObstacleConfig, SensingConfig, SwitchingConfig,
                          check_hmas_reference_feasible, check_reference_feasible, make_collision, make_obstacles, resolve_conditions)
 from .disturbances import Disturbance, make_disturbance
+from .model_table import get_model
 from .threads import check_num_threads
 from .references import HMASReference, WMRReference, formation_offsets, make_hmas_reference, make_wmr_reference
 from .topology import Topology
@@ -151,8 +152,6 @@ class TeamConfig:
         self.offsets = formation_offsets(self.formation, self.topology.n, self.formation_scale, dim)
         if self.render_mode is not None and (not isinstance(self.render_mode, str) or self.render_mode not in ("rgb_array", "human")):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {self.render_mode!r}")
-        from .model_registry import get_model
-
         model = get_model(self.model_name)
         resolve_conditions(self, model)
         collision_given = self.collision is not None

@@ -18,8 +18,9 @@ import importlib
 import re
 import sys
 import types
-from typing import Dict, Tuple
+from typing import Dict
 
+from .model_table import MODELS, get_model, model_names
 from .robot_model import RobotModel
 
 __all__ = ["BUILTIN_MODELS", "register_model", "get_model", "model_names", "v0_module"]
@@ -30,21 +31,8 @@ BUILTIN_MODELS = (
     "ftform_env.hmas:HMAS",
 )
 
-_MODELS: Dict[str, RobotModel] = {}
+_MODELS: Dict[str, RobotModel] = MODELS  # the one table (``ftform_env.model_table``)
 _MODULES: Dict[str, types.ModuleType] = {}
-
-
-def get_model(name: str) -> RobotModel:
-    """The registered model called ``name`` (``KeyError`` naming the registered ones)."""
-    try:
-        return _MODELS[name]
-    except (KeyError, TypeError):
-        raise KeyError(f"no robot model {name!r} is registered; registered: {sorted(_MODELS)}") from None
-
-
-def model_names() -> Tuple[str, ...]:
-    """Names of the registered models, in registration order."""
-    return tuple(_MODELS)
 
 
 def v0_module(name: str) -> types.ModuleType:
