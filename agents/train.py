@@ -191,6 +191,7 @@ _HP_RANGES = {
     "max_grad_norm": ("float", 0.0, None), "vf_coef": ("float", 0.0, None), "log_std_init": ("float", None, None),
     "lstm_hidden_size": ("int", 1, 4096), "n_lstm_layers": ("int", 1, 8),
     "shared_lstm": ("bool", None, None), "enable_critic_lstm": ("bool", None, None),
+    "normalize_advantage": ("bool", None, None),
 }
 
 
@@ -233,7 +234,8 @@ def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]]
         hp["learning_starts"] = SAC_LEARNING_STARTS[mode]
     hp["log_std_init"] = initial_log_std(mode)
     for k, v in dict(overrides or {}).items():
-        if k not in hp and k not in ("use_sde", "sde_sample_freq", "learning_starts", "target_entropy", "policy_delay"):
+        if k not in hp and k not in ("use_sde", "sde_sample_freq", "learning_starts", "target_entropy", "policy_delay",
+                                     *(("normalize_advantage",) if algo in ON_POLICY else ())):
             raise ValueError(f"unknown {algo} hyperparameter {k!r}; known: {sorted(hp)}")
         _check_hp(k, v)
         hp[k] = v
@@ -408,12 +410,15 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           chattering_weight: float = 1.0,
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
           overwrite: bool = False, divergence_penalty: str = "bound",
-          baseline_params: Optional[str] = None, prev_input: bool = True, body_frame: bool = False) -> Dict[str, Any]:
+          baseline_params: Optional[str] = None, prev_input: bool = True, body_frame: bool = False,
+          callbacks: Sequence[Any] = ()) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
     refused (:class:`baselines.io.OutputExistsError`) unless ``overwrite``.  Bad values
-    raise ``ValueError`` naming the parameter before anything is written."""
+    raise ``ValueError`` naming the parameter before anything is written.
+    ``callbacks``: further SB3 callbacks, run after the evaluation's (a study's probes of
+    the training; they are not recorded in ``config.json``)."""
     import torch
 
     from .loading import save_agent
@@ -519,7 +524,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     try:
         if mode == "residual":
             config["baseline_eval_cost"] = _baseline_cost(venv, seeds)
-        cbs = _callbacks(out, venv, algo, seeds, int(eval_every), int(timesteps), progress, meta_extra, history)
+        cbs = _callbacks(out, venv, algo, seeds, int(eval_every), int(timesteps), progress, meta_extra, history) + list(callbacks)
         t0 = time.perf_counter()
         model.learn(total_timesteps=int(timesteps), callback=cbs, tb_log_name=algo, progress_bar=False)
         wall = time.perf_counter() - t0
