@@ -64,6 +64,7 @@ from .interface import dispatch
 from .leader_prediction import predict_chain as _predict_chain
 from .leader_prediction import predict_leader
 from .leader_observer import OBSERVER_MESSAGE_DIM, LeaderObserverParams, observer_step
+from .leader_relay import RELAY_MESSAGE_DIM, WMRLeaderRelay, min_hop, relay_hops
 from .params import HMASParams, WMRParams
 from .wmr_transform import check_turning, transformed_state, x5_drift
 
@@ -389,28 +390,6 @@ class _DistributedPolicy:
         self._fresh[:] = False
 
 
-def _min_hop(a, hop):
-    """The min-hop relay's choice of in-neighbours (HMAS relay and WMR distributed mode).
-
-    a (B, N, K) the slots' link weights a_ij, hop (B, N, K) the hop counts their messages
-    carry (0: no estimate).  Returns (w, h_min, have): w (B, N, K) the a_ij-weights
-    normalised over the slots with a_ij > 0, hop ≥ 1 and the smallest hop, h_min (B, N)
-    that hop (inf where none) and have (B, N) whether any slot qualifies."""
-    ok = (a > 0) & (hop >= 1.0)
-    hop_ok = np.where(ok, hop, np.inf)
-    hmin = hop_ok.min(axis=-1) if a.shape[-1] else np.full(a.shape[:-1], np.inf)
-    wts = np.where(ok & (hop_ok == hmin[..., None]), a, 0.0)
-    wsum = wts.sum(axis=-1)
-    have = wsum > 0
-    return wts / np.where(have, wsum, 1.0)[..., None], hmin, have
-
-
-def _relay_hops(direct, have, hmin):
-    """Hop counts of the relay: 1 for a follower with the leader's own packet, 1 + the
-    smallest in-neighbour hop otherwise, 0 without an estimate."""
-    return np.where(direct, 1.0, np.where(have, hmin + 1.0, 0.0))
-
-
 class FixedTimeHMASPolicy(_DistributedPolicy):
     """Fixed-time protocol (9)/(10) with observer (5)/(6) for ``hmas_formation_v0``.
 
@@ -470,13 +449,13 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
         mc = m * c
         msg = nb[..., mc: mc + mc + c + 1]
         hop_j = msg[..., mc + c]
-        wn, hmin, have = _min_hop(self._a, hop_j)
+        wn, hmin, have = min_hop(self._a, hop_j)
         wn = wn[..., None, None]
         q_nb = _predict_chain(msg[..., :mc].reshape(B, self.n, self.K, m, c), msg[..., mc: mc + c],
                               1.0 + nb[..., -1], self.dt)
         q_hat = np.where(pinned[..., None, None], q_lead, np.sum(wn * q_nb, axis=2))
         u_hat = np.where(pinned[..., None], lu, np.sum(wn[..., 0] * msg[..., mc: mc + c], axis=2))
-        return q_hat, u_hat, _relay_hops(pinned, have, hmin)
+        return q_hat, u_hat, relay_hops(pinned, have, hmin)
 
     def _protocol(self, obs):
         L, B, m, c = self.layout, obs.shape[0], self.m, self.dim
@@ -572,7 +551,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     tracks_broadcast = True
     modes = WMR_MODES
     #: floats of one relay message: the leader packet (8) and the hop count
-    RELAY_MESSAGE_DIM = 9
+    RELAY_MESSAGE_DIM = RELAY_MESSAGE_DIM
 
     def __init__(self, env, params: Union[WMRParams, str, None] = None, mode: Optional[str] = None, observer=True,
                  linear=False, relaxation: float = 1.0, input_filter_tau: Optional[float] = None,
@@ -648,23 +627,16 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         return self._law_act(obs)
 
     def _held_leader(self, obs):
-        """(packet (B,N,8) in the own blocks' frame, own block in that frame with the world
-        heading θ_i, age (B,N), holds (B,N) bool) of each follower's observation."""
-        L = self.layout
-        ref = obs[..., L["reference"]]
-        th0 = np.arctan2(ref[..., 1], ref[..., 0])
-        age = obs[..., L["leader_age"]][..., 0]
-        own = obs[..., L["own"]].copy()
-        lp = L.get("leader_position")
-        if lp is not None and lp.stop - lp.start == 2:  # pinned access: own blocks in the world frame
-            pos = obs[..., lp]
-        else:  # broadcast access: own blocks relative to the held leader (p0 = 0, θ_i = (θ_i − θ0) + θ0)
-            pos = np.zeros(obs.shape[:2] + (2,))
-            own[..., 2] = _wrap(own[..., 2] + th0)
-        packet = np.concatenate([pos, th0[..., None], ref[..., 2:7]], axis=-1)
-        holds = (obs[..., L["pinned"]][..., 0] > 0) & (age >= 0)
-        self._world_frame = lp is not None and lp.stop - lp.start == 2
-        return packet, own, age, holds
+        """(packet, own, age, holds) of :meth:`baselines.leader_relay.WMRLeaderRelay.held_leader`."""
+        relay = self._relay()
+        self._world_frame = relay.world_frame
+        return relay.held_leader(obs)
+
+    def _relay(self):
+        relay = getattr(self, "_leader_relay", None)
+        if relay is None or relay.predict != self.leader_prediction:
+            self._leader_relay = WMRLeaderRelay(self.spec, self.leader_prediction)
+        return self._leader_relay
 
     def _advance_held_leader(self, obs):
         """Broadcast-access observation with each follower's leader packet advanced over its
@@ -697,45 +669,13 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
             out[..., n0:n0 + self.K * per] = nb.reshape(obs.shape[0], self.n, -1)
         return out
 
-    def _relay_estimate(self, obs):
-        """The min-hop relay: (estimate (B,N,8), hop (B,N); 0: no estimate) and the own
-        blocks in the estimate's frame (world heading)."""
-        packet, own, age, holds = self._held_leader(obs)
-        predict = self.leader_prediction
-        lead = predict_leader(packet, age, self.dt) if predict else packet
-        B, D = obs.shape[0], self.RELAY_MESSAGE_DIM
-        if self.K:
-            per = self.layout["neighbor_size"]
-            nb = self._neighbors(obs, per)
-            msg = nb[..., 5:5 + D]
-            a, lag = nb[..., per - 2], nb[..., per - 1]
-            hop_j = msg[..., D - 1]
-            wn, hmin, have = _min_hop(a, hop_j)
-            est_j = predict_leader(msg[..., :8], 1.0 + lag, self.dt) if predict else msg[..., :8]
-            if not self._world_frame:
-                # broadcast access: positions are relative to each follower's held leader, a
-                # frame that moves with the leader, so a relayed position is not advanced
-                est_j[..., :2] = msg[..., :2]
-            avg = np.sum(wn[..., None] * est_j, axis=2)
-            # headings: the circular mean (the messages carry θ̂0 wrapped)
-            avg[..., 2] = np.arctan2(np.sum(wn * np.sin(est_j[..., 2]), axis=2), np.sum(wn * np.cos(est_j[..., 2]), axis=2))
-        else:
-            have, hmin, avg = np.zeros((B, self.n), dtype=bool), np.full((B, self.n), np.inf), np.zeros((B, self.n, 8))
-        est = np.where(holds[..., None], lead, avg)
-        return est, _relay_hops(holds, have, hmin), own
-
     def _relay_act(self, obs):
         """mode='distributed': relay, then the H = I law on the estimate, then the message."""
-        est, hop, own = self._relay_estimate(obs)
-        valid = hop > 0
-        v1 = valid[..., None]
-        out = self._act_on_estimate(obs, est, valid, own)
-        msg = np.concatenate([est[..., :2], _wrap(est[..., 2:3]), est[..., 3:8], hop[..., None]], axis=-1)
-        msg = np.where(v1, msg, 0.0)
-        if np.any(np.abs(msg) > self.spec.message_bound):
-            raise ValueError(f"protocol message |leader estimate| = {np.abs(msg).max():.3g} exceeds the env's "
-                             f"message_bound = {self.spec.message_bound:g}; build the env with a larger message_bound")
-        out[..., 2:2 + self.RELAY_MESSAGE_DIM] = msg
+        relay = self._relay()
+        self._world_frame = relay.world_frame
+        est, hop, own = relay.estimate(obs)
+        out = self._act_on_estimate(obs, est, hop > 0, own)
+        out[..., 2:2 + RELAY_MESSAGE_DIM] = relay.message(est, hop)
         self.last.update(leader_estimate=est, hop=hop)
         return out
 
@@ -743,19 +683,8 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         """The H = I law on each follower's own block ``own`` (frame of ``est``, world
         heading) against its leader estimate ``est`` (B, N, 8); rows not ``valid`` apply
         no input (their observer and surface integrals are left as at rest)."""
-        L = self.layout
         v1 = valid[..., None]
-        syn = obs.copy()
-        o, r = L["own"].start, L["reference"].start
-        syn[..., o:o + 2] = np.where(v1, own[..., :2] - est[..., :2], 0.0)
-        syn[..., o + 2] = np.where(valid, _wrap(own[..., 2] - est[..., 2]), 0.0)
-        syn[..., r] = np.where(valid, np.cos(est[..., 2]), 1.0)
-        syn[..., r + 1] = np.where(valid, np.sin(est[..., 2]), 0.0)
-        # (no estimate: any turning leader; the action is discarded below)
-        fill = np.zeros(5)
-        fill[0] = max(1.0, 2.0 * self.params.omega0_min)
-        syn[..., r + 2:r + 7] = np.where(v1, est[..., 3:8], fill)
-        syn[..., L["pinned"]] = 1.0
+        syn = self._relay().law_observation(obs, est, valid, own, max(1.0, 2.0 * self.params.omega0_min))
         out = self._law_act(syn)
         if not np.all(valid):
             inv = ~valid
@@ -921,7 +850,8 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
             TH0, have_th0 = np.arctan2(obs[..., rf + 1], obs[..., rf]), True
         else:  # small batches: libm atan2 in the kernel
             TH0, have_th0 = Fw, False
-        if K.wmr_geom(obs, fresh, sigma, I1, I2, ip, fp, X, E, T, Z, Fw, e12, e345, s, xs, TH0, have_th0):
+        prm, state, geo = (ip, fp), (sigma, I1, I2), (Z, Fw, e12, e345, s, xs)
+        if K.wmr_geom(obs, fresh, prm, state, (X, E, T), geo, TH0, have_th0):
             return super()._act_unfiltered(obs)  # raises the reference's error (nothing was changed)
         if new_state:
             self._state, self._fresh = st, fresh
@@ -935,16 +865,16 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         w, out = e((B, n, 2)), e((B, n, self.input_dim + self.message_dim))
         u, ua, a = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
         if self.mode == "jacobi":
-            mx = K.wmr_finish(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g, Fw, sigma, I1, I2, fresh, w, out, u, ua, a)
+            mx = K.wmr_finish(obs, fresh, prm, (PW, ERF, EX), geo, (r, d_hat, g), state, (w, out, u, ua, a))
         else:
-            K.wmr_laws(obs, ip, fp, PW, ERF, EX, Z, e12, e345, s, r, d_hat, g)
+            K.wmr_laws(obs, prm, (PW, ERF, EX), geo, (r, d_hat, g))
             if self.mode == "centralized":
                 N, c = n, 2
                 sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
                 w[...] = sol.reshape(N, B, c).transpose(1, 0, 2)
             else:
                 w[...] = r
-            K.wmr_post(ip, fp, w, d_hat, Fw, g, sigma, I1, I2, out, u, ua, a)
+            K.wmr_post(prm, geo, (r, d_hat, g), state, (w, out, u, ua, a))
             if self.closure == "local":
                 out[..., 2:] = 0.0  # nothing to send (a relay's message is added by the caller)
             fresh[:] = False

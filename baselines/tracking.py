@@ -3,9 +3,17 @@ loop, and the leader-age predictor (docs/derivation.md, section E).
 
 Each follower tracks its own slot, the leader translated by δ_i (eq 16), which moves as a
 unicycle with the leader's rates: speed v_r = v0, turn rate ω_r = ω0, heading θ0.  No
-disturbance observer, no messages, no graph: every follower closes the law on the leader
-packet it holds (as the fixed-time law's ``broadcast`` mode does, docs/derivation.md §D), so
-it needs the env's ``leader_access="broadcast"`` (the default) and refuses ``"pinned"``.
+disturbance observer.  Two modes, named for where the leader state comes from:
+
+* ``mode="broadcast"`` (default under ``leader_access="broadcast"``): every follower closes
+  the law on the leader packet it holds (as the fixed-time law's ``broadcast`` mode does,
+  docs/derivation.md §D); no messages, no graph.
+* ``mode="distributed"`` (default under ``leader_access="pinned"``): the min-hop relay of
+  the leader state over the directed graph (:class:`baselines.leader_relay.WMRLeaderRelay`,
+  the one the fixed-time law's ``distributed`` mode runs), then the same law on each
+  follower's estimate.  It sends the 9-float relay message (``message_dim >= 9``); a
+  follower without an estimate yet applies no input.
+
 It needs no turning leader (nothing is divided by ω0), only v0 > 0 for the cross-track
 error to converge.
 
@@ -79,11 +87,15 @@ from ftform_env.benchmarks import NotApplicable
 from .experiments import QBOT_LIMITS
 from .interface import dispatch
 from .leader_prediction import predict_leader
+from .leader_relay import RELAY_MESSAGE_DIM, WMRLeaderRelay
 
-__all__ = ["TrackingParams", "TrackingWMRPolicy", "resolve_tracking", "LAW"]
+__all__ = ["TrackingParams", "TrackingWMRPolicy", "resolve_tracking", "LAW", "TRACKING_MODES"]
 
 #: the law's name in the preset files and in ``ftform tune --law``
 LAW = "tracking"
+
+#: where the leader state comes from (module doc)
+TRACKING_MODES = ("broadcast", "distributed")
 
 #: |u| of a commanded acceleration, as a fraction of its limit, from which the conditional
 #: integration counts it as held at the limit
@@ -257,11 +269,16 @@ class TrackingWMRPolicy:
         The env (anything with ``control_spec()``: a PettingZoo env, a view, a core).
     params : TrackingParams or str or None
         The gains, or a preset name (:func:`resolve_tracking`); None: ``TrackingParams.default()``.
+    mode : {"broadcast", "distributed"} or None
+        Where the leader state comes from (module doc); None: ``"distributed"`` under
+        ``leader_access="pinned"``, else ``"broadcast"``.
 
     Notes
     -----
     ``act`` takes (B, N, O) observations and returns (B, N, 2 + message_dim) normalised
-    actions (messages zero: the law sends nothing).  ``last`` holds the step's ``u`` (the
+    actions (messages zero in ``"broadcast"`` mode; the relay message in the first 9 slots
+    in ``"distributed"`` mode, where ``last`` also holds ``leader_estimate`` (B, N, 8) and
+    ``hop`` (B, N)).  ``last`` holds the step's ``u`` (the
     law's command [rad/s², m/s²] after the acceleration limits, before the input filter),
     ``u_applied`` (what is sent, physical), ``a`` (normalised), ``integral_term``
     (B, N, 2) [k_ωi ∫(ω_c − ω), k_vi ∫(v_c − v)] for the next step, ``tracking_error``
@@ -271,16 +288,26 @@ class TrackingWMRPolicy:
 
     input_dim = 2
 
-    def __init__(self, env, params: Union[TrackingParams, str, None] = None):
+    def __init__(self, env, params: Union[TrackingParams, str, None] = None, mode: Optional[str] = None):
         from ftform_env.control_spec import control_spec_of
 
         self.spec = spec = control_spec_of(env)
         if spec.family != "wmr":
             raise NotApplicable(f"{type(self).__name__} drives the WMR env, got a {spec.family} env")
         access = getattr(spec, "leader_access", "broadcast")
-        if access != "broadcast":
-            raise NotApplicable(f"{type(self).__name__} closes the law on the leader packet every follower holds; "
-                                f"it needs leader_access='broadcast', the env has {access!r}")
+        if mode is None:
+            mode = "distributed" if access == "pinned" else "broadcast"
+        if mode not in TRACKING_MODES:
+            raise ValueError(f"mode must be one of {TRACKING_MODES}, got {mode!r}")
+        if access != "broadcast" and mode == "broadcast":
+            raise ValueError(f"mode='broadcast' closes the law on the leader packet every follower holds, but the env "
+                             f"has leader_access={access!r}; use mode='distributed' (the leader state relayed over the graph)")
+        if mode == "distributed" and spec.message_dim < RELAY_MESSAGE_DIM:
+            raise ValueError(f"{type(self).__name__} in mode='distributed' sends its leader estimate and hop count and "
+                             f"needs message_dim >= {RELAY_MESSAGE_DIM}; build the env with message_dim={RELAY_MESSAGE_DIM} "
+                             f"(got {spec.message_dim})")
+        #: where the leader state comes from (module doc)
+        self.mode = mode
         if isinstance(params, str):
             params = resolve_tracking(params, scenario=spec.scenario)
         self.params = TrackingParams.default() if params is None else params
@@ -300,6 +327,7 @@ class TrackingWMRPolicy:
         self._I_max = np.where(ki > 0, kbar / np.where(ki > 0, ki, 1.0), 0.0)
         self._state: Optional[Dict[str, np.ndarray]] = None
         self.last: Dict[str, np.ndarray] = {}
+        self._relay = WMRLeaderRelay(spec, P.predict) if mode == "distributed" else None
 
     # ------------------------------------------------------------------ interface
     def reset(self, seed: Optional[int] = None, ids=None) -> None:
@@ -349,6 +377,26 @@ class TrackingWMRPolicy:
             raise ValueError(f"observations must have shape (B, {self.n}, {L['size']}), got {obs.shape}")
         if not np.all(np.isfinite(obs)):
             raise ValueError("non-finite observation given to the policy")
+        if self._relay is None:
+            return self._law(obs)
+        relay = self._relay
+        est, hop, own = relay.estimate(obs)
+        valid = hop > 0
+        out = self._law(relay.law_observation(obs, est, valid, own, 1.0))
+        if not np.all(valid):  # no estimate yet: no input, integrators and filter at rest
+            inv = ~valid
+            out[inv, :2] = 0.0
+            self._state["I"][inv] = 0.0
+            self._state["filt"][inv] = 0.0
+            for k in ("u", "u_applied", "a", "integral_term"):
+                self.last[k][inv] = 0.0
+        out[..., 2:2 + RELAY_MESSAGE_DIM] = relay.message(est, hop)
+        self.last.update(leader_estimate=est, hop=hop)
+        return out
+
+    def _law(self, obs: np.ndarray) -> np.ndarray:
+        """The law on broadcast-access observations (checked by :meth:`act`)."""
+        L, P = self.layout, self.params
         B = obs.shape[0]
         if self._state is None or self._state["I"].shape[0] != B:
             self._state = {"I": np.zeros((B, self.n, 2)), "filt": np.zeros((B, self.n, 2))}
