@@ -139,3 +139,23 @@ def test_ring_and_chain_differ_by_more_than_one_percent():
 
 
 STEPS = 800  # 8 s: measured +1.9 % (3 s: +0.6 %, 12 s: +2.6 %, 20 s over 10 seeds: +1.2 %)
+
+
+def test_the_graph_changes_the_observer_laws_j_over_a_whole_episode():
+    """Under pinned access the fixed-time leader observer reaches consensus on the leader
+    over the graph: from a prior that knows nothing of the leader (initial_estimate="zero"),
+    a deeper graph and the ring's closing edge cost more than 1 % of J over the 20 s
+    episode (docs/results/leader_access: star 0.90, chain 1.06, ring 1.57 on 10 seeds)."""
+    zero = LeaderObserverParams(initial_estimate="zero")
+
+    def cost(topo):
+        kw = dict(PAPER_SETUP, topology=topo, n_followers=6, formation="polygon", max_cycles=2000,
+                  leader_access="pinned", message_dim=OBSERVER_MESSAGE_DIM)
+        rows = episode_metrics(rollout(lambda e: FixedTimeWMRPolicy(e, mode="observer", observer_params=zero), kw,
+                                       [1_000_000, 1_000_001], trajectory_team=None))
+        return float(np.mean([r["cost"] for r in rows]))
+
+    star = cost(Topology.from_edges(6, [(0, k) for k in range(1, 6)], pinned=[0]))
+    chain, ring = cost(Topology.chain(6)), cost(Topology.ring(6))
+    assert chain > 1.01 * star, (star, chain)     # depth 2 -> 6
+    assert ring > 1.01 * chain, (chain, ring)     # the same depth, one closing edge
