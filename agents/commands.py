@@ -207,7 +207,7 @@ def _cmd_tune(args) -> int:
         doc = tune(law=law, scenario=args.scenario, trials=args.trials, seeds=args.seeds, seed_base=args.seed_base,
                    eval_seeds=args.eval_seeds, eval_seed_base=args.eval_seed_base, out=out, storage=args.storage,
                    sampler_seed=args.sampler_seed, preset_dir=args.preset_dir, overwrite=args.overwrite,
-                   progress=not args.no_progress, steps=args.steps, limits=not args.no_limits)
+                   progress=not args.no_progress, steps=args.steps, limits=not args.no_limits, task=args.task)
         from .tune import markdown
 
         print(markdown(doc))
@@ -362,6 +362,11 @@ def add_commands(sub) -> None:
     s.add_argument("--law", choices=["fixed-time", "linear", "tracking", "both"], default="fixed-time",
                    help="which scripted law (both: fixed-time and linear, one study each, results in --out/<law>)")
     s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
+    from .tune import tune_tasks
+
+    s.add_argument("--task", choices=tune_tasks(), default=None, metavar="TASK",
+                   help="tune on this WMR task of ftform-bench v1 (its env options and horizon) instead of "
+                        "--scenario; the preset is named after the task (tuned:<TASK>); one of " + ", ".join(tune_tasks()))
     s.add_argument("--trials", type=positive_int, default=60, metavar="N",
                    help="trials this worker runs (integer >= 1); a shared study sums every worker's")
     s.add_argument("--seeds", type=positive_int, default=8, metavar="N",

@@ -46,11 +46,12 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from baselines.io import RunDir, UsageError, dumps_strict, write_json, write_text
+from baselines.registry import tuned_laws
 
 from .common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions
 from .metrics import SAT_LEVEL, episode_metrics, rollout, summarize
@@ -59,7 +60,9 @@ __all__ = ["LAWS", "TUNE_RESULTS", "LIMIT_SHARE_MAX", "search_space", "params_fr
            "default_params", "evaluate", "tune", "storage_url", "study_name", "suggest_sample", "limit_share",
            "limits_violation", "params_to_dict"]
 
-LAWS = ("fixed-time", "linear", "tracking")
+#: the laws with a search space: those of the registered controllers that load a tuned
+#: preset (:func:`baselines.registry.tuned_laws`: fixed-time, linear, tracking)
+LAWS = tuned_laws()
 TUNE_RESULTS = ("tune.json", "tune.md")
 #: the largest share of control steps (mean over the selection episodes) at which a feasible
 #: sample's command may sit at or beyond a QBot acceleration limit
@@ -286,9 +289,14 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
          seed_base: int = EVAL_SEED_BASE, eval_seeds: int = 20, eval_seed_base: int = HELDOUT_SEED_BASE,
          out="out/tune", storage: Optional[str] = None, sampler_seed: int = 0, preset_dir=None,
          overwrite: bool = False, progress: bool = True, steps: Optional[int] = None,
-         warm_start: bool = True, limits: bool = True) -> Dict[str, Any]:
+         warm_start: bool = True, limits: bool = True, task: Optional[str] = None) -> Dict[str, Any]:
     """Run ``trials`` trials of this worker on the study of (law, scenario); returns the
     document written to ``out/tune.json`` (over ALL trials of the study, every worker's).
+
+    ``task`` (``--task``): tune on a WMR task of ftform-bench v1 instead of a scenario, with
+    the task's env options and horizon (its obstacles, links, leader access, actuators);
+    the preset is then named after the task (``<preset_dir>/<task>.json``, loadable as
+    ``params="tuned:<task>"``), and ``scenario`` is ignored.
 
     ``steps`` shortens the episodes (tests); ``eval_seeds = 0`` skips the evaluation;
     ``limits=False`` (``--no-limits``) tunes without the QBot-limit constraints, as the
@@ -307,9 +315,11 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
     run = RunDir(out, TUNE_RESULTS, "tune", overwrite=overwrite)
     run.check()
     pdir = Path(preset_dir) if preset_dir is not None else None
+    if task is not None:
+        scenario = task
     if pdir is not None:
         _check_preset_slot(pdir, scenario, law, overwrite)
-    env_kwargs = make_env_kwargs(scenario, "wmr")
+    env_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, "wmr")
     if steps is not None:
         env_kwargs["max_cycles"] = int(steps)
     space = search_space(law)
@@ -351,6 +361,9 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
         if warm_start:
             study.enqueue_trial(default_sample(law), user_attrs={"warm_start": "default"})
             study.enqueue_trial(_smooth_sample(law), user_attrs={"warm_start": "smoothed default"})
+            if task is not None:  # a task starts from the law's scenario presets too
+                for scen, sample in scenario_preset_samples(law, space):
+                    study.enqueue_trial(sample, user_attrs={"warm_start": f"preset {scen}"})
 
     def objective(trial):
         sample = suggest_sample(trial, space)
@@ -401,7 +414,7 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
         raise RuntimeError(f"no trial of study {study.study_name} completed ({doc['trials']})")
     best_params, best_tau = params_from_sample(doc["best"]["sample"], law)
     if ev:
-        ev_kwargs = make_env_kwargs(scenario, "wmr")
+        ev_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, "wmr")
         if steps is not None:
             ev_kwargs["max_cycles"] = int(steps)
         d = evaluate(law, default_params(law), 0.0, ev_kwargs, ev)
@@ -419,6 +432,40 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
     if pdir is not None:
         doc["preset_file"] = os.fspath(write_preset(pdir, doc, overwrite=overwrite))
     return doc
+
+
+def scenario_preset_samples(law: str, space: Mapping[str, Any]):
+    """``[(scenario, sample)]`` of the committed scenario presets of ``law`` whose study
+    recorded its best sample in this search space (the warm starts of a task's study)."""
+    from baselines.presets import PRESET_DIR, load_preset
+
+    out = []
+    for scen in ("ideal", "qbot_realistic"):
+        try:
+            entry = load_preset(scen, law, PRESET_DIR)
+        except Exception:  # noqa: BLE001 - no such preset: nothing to start from
+            continue
+        sample = (entry.get("best") or {}).get("sample")
+        if isinstance(sample, dict) and set(sample) == set(space):
+            out.append((scen, dict(sample)))
+    return out
+
+
+def tune_tasks() -> Tuple[str, ...]:
+    """The ids ``--task`` accepts: the WMR tasks of ftform-bench v1."""
+    from ftform_env.benchmarks import draft_tasks
+
+    return tuple(rec[0] for rec in draft_tasks("v1") if rec[1] == "wmr")
+
+
+def task_env_kwargs(task: str) -> Dict[str, Any]:
+    """The env options (with ``max_cycles``) of the v1 WMR task ``task``."""
+    from ftform_env.benchmarks import draft_tasks
+
+    for tid, fam, _desc, kw, _seeds, _sel in draft_tasks("v1"):
+        if tid == task and fam == "wmr":
+            return dict(kw)
+    raise UsageError(f"--task must be one of {', '.join(tune_tasks())} (the WMR tasks of ftform-bench v1), got {task!r}")
 
 
 def _brief(s: Mapping[str, Mapping[str, float]]) -> Dict[str, Dict[str, float]]:
