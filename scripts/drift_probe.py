@@ -35,8 +35,9 @@ RUNS = ROOT / "docs" / "results" / "agents"
 
 
 def probe(run: Path, which: str, transient_s: float, steady_s: float, seeds: Optional[int] = None,
-          steps: Optional[int] = None) -> Dict[str, Any]:
-    """The row of one checkpoint (``which`` = ``"best"`` or ``"last"``) of ``run``."""
+          steps: Optional[int] = None, seed_list: Optional[Sequence[int]] = None) -> Dict[str, Any]:
+    """The row of one checkpoint (``which`` = ``"best"`` or ``"last"``) of ``run``, on the
+    first ``seeds`` of the run's evaluation seeds, or on ``seed_list`` when given."""
     from safetensors.numpy import load_file
 
     from agents.loading import load_agent, read_metadata
@@ -44,7 +45,7 @@ def probe(run: Path, which: str, transient_s: float, steady_s: float, seeds: Opt
 
     cfg = json.loads((run / "config.json").read_text())
     meta = read_metadata(run / which)
-    eval_seeds = list(cfg["eval_seeds"])[: seeds or None]
+    eval_seeds = list(cfg["eval_seeds"] if seed_list is None else seed_list)[: seeds or None]
     record: List[np.ndarray] = []
 
     def factory(env):

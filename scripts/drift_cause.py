@@ -1,0 +1,389 @@
+#!/usr/bin/env python3
+"""What drives the drift of residual PPO on a tuned baseline: one factor at a time.
+
+Each variant is one ``ftform train`` run (:func:`agents.train.train`) of residual PPO on
+the ideal paper task over the tuned fixed-time baseline (``baseline_params="tuned"``,
+``divergence_penalty="hold"``, training seed 0: the setting of the committed probes of
+``scripts/residual_probes.sh``), at PPO's defaults of :data:`agents.train.DEFAULT_HYPERPARAMS`
+except for ONE factor.  A probe callback records, per PPO rollout,
+
+* the critic: SB3's ``train/explained_variance`` (of the rollout's values against its
+  λ-returns, before the update) and ``train/value_loss``;
+* the update: ``train/approx_kl``, ``train/clip_fraction``, ``train/std``;
+* the advantages as GAE computed them (before any normalisation): mean and standard
+  deviation;
+* the gradient's signal-to-noise ratio: g0 and g1 are the policy gradients (the
+  surrogate's gradient at ratio 1 over the actor's weights, advantages normalised) of
+  teams 0 … K/2−1 and of teams K/2 … K−1 on the same rollout.  The halves are independent,
+  so g0·g1 estimates |E g|² without bias and |g0 − g1|²/2 the noise tr Σ/n of one half's
+  estimate; their ratio (summed over a window of rollouts) is the gradient SNR, about 0
+  when the update is noise (the cosine of g0 and g1 is not used: the per-sample
+  gradients share a few directions, so it is near ±1 even for noise);
+* the residual the policy applies on the rollout's observations: the mean |clip(μ)|;
+* the episode step at which the rollout starts (the teams reset together, so every
+  rollout of ``n_steps`` covers one window of the 2000-step episode).
+
+Factors (``VARIANTS``): ``default``; ``shuffled_adv`` (a control: the advantages permuted
+across the rollout, so they say nothing about the actions: what such an update does is
+noise alone); ``no_adv_norm`` (``normalize_advantage=False``: steps in the units of the
+reward); ``fixed_adv_scale`` (no per-batch normalisation, the advantages multiplied by
+one constant, 1 / their standard deviation on the first rollout); ``lr_3e-5``;
+``lr_linear`` (3e-4 decaying linearly to 0); ``gamma_0.999``; ``n_steps_2048`` (one rollout
+spans a whole episode); ``critic_pretrain`` (the actor frozen for the first quarter of the
+run); ``head_decay`` (an anchor of the residual towards 0: the residual head's weights
+shrunk by 10 % before each update).
+
+Each run's ``best`` and ``last`` checkpoints are then run on ``--heldout`` seeds
+(``agents.common.HELDOUT_SEED_BASE`` + i, never used in training or checkpoint selection)
+with :func:`drift_probe.probe`: J, the residual position error, and the mean |a_res| over
+the transient and the steady state.
+
+Usage::
+
+    python scripts/drift_cause.py --out docs/results/drift_cause     # ≈ 2–3 min per variant
+
+The runs go to ``--work`` (default ``out/drift_cause``; a variant whose run is complete there
+is not retrained).  ``--out`` receives ``drift_cause.json``, ``drift_cause.md`` and
+``drift_cause.png`` (refused if present, unless ``--overwrite``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+#: The setting every variant shares (the committed probes' setting).
+BASE = dict(algo="ppo", scenario="ideal", baseline_params="tuned", divergence_penalty="hold")
+
+#: name -> (factor, hyperparameter overrides, probe options, what it tests)
+VARIANTS: Dict[str, Dict[str, Any]] = {
+    "default": dict(hp={}, probe={}, what="PPO defaults (lr 3e-4, log σ −2, γ 0.995, λ 0.95, n_steps 256, "
+                                          "advantages normalised per minibatch)"),
+    "shuffled_adv": dict(hp={}, probe={"advantages": "shuffle"},
+                         what="control: the advantages permuted across the rollout (an update of noise alone)"),
+    "no_adv_norm": dict(hp={"normalize_advantage": False}, probe={},
+                        what="advantages not normalised (steps in reward units)"),
+    "fixed_adv_scale": dict(hp={"normalize_advantage": False}, probe={"advantages": "fixed_scale"},
+                            what="advantages × one constant (1 / their std on the first rollout), no per-batch normalisation"),
+    "lr_3e-5": dict(hp={"learning_rate": 3e-5}, probe={}, what="learning rate 3e-5"),
+    "lr_linear": dict(hp={}, probe={"lr": "linear"}, what="learning rate 3e-4 decaying linearly to 0"),
+    "gamma_0.999": dict(hp={"gamma": 0.999}, probe={}, what="γ = 0.999 (horizon 1000 steps = 10 s)"),
+    "n_steps_2048": dict(hp={"n_steps": 2048}, probe={}, what="n_steps 2048: one rollout spans a whole 2000-step episode"),
+    "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
+    "head_decay": dict(hp={}, probe={"head_decay": 0.1}, what="anchor to a_res = 0: the residual head shrunk by 10 % before each update"),
+}
+
+
+def make_probe(options: Dict[str, Any], total: int, rows: int, n_agents: int, max_cycles: int, log: List[Dict[str, Any]],
+               seed: int = 0):
+    """The SB3 callback that records the training (see the module doc) and applies the
+    variant's ``options``: ``advantages`` ("shuffle" | "fixed_scale"), ``lr`` ("linear"),
+    ``freeze_actor`` (a fraction of the run), ``head_decay`` (a shrink factor per update)."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    rng = np.random.default_rng(seed)
+    unknown = set(options) - {"advantages", "lr", "freeze_actor", "head_decay"}
+    if unknown:
+        raise ValueError(f"unknown probe options {sorted(unknown)}")
+
+    class Probe(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.scale: Optional[float] = None
+            self.frozen = False
+            self.pending: Optional[Dict[str, Any]] = None
+
+        def actor_params(self):
+            pol = self.model.policy
+            return [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters(), pol.log_std]
+
+        def _on_training_start(self):
+            if options.get("lr") == "linear":
+                base = float(self.model.learning_rate)
+                self.model.lr_schedule = lambda progress_remaining: base * progress_remaining
+            if options.get("freeze_actor"):
+                for p in self.actor_params():
+                    p.requires_grad_(False)
+                self.frozen = True
+
+        def flush(self):
+            """Attach what the last update logged to the record of its rollout."""
+            if self.pending is None:
+                return
+            vals = self.model.logger.name_to_value
+            for k in ("explained_variance", "value_loss", "approx_kl", "clip_fraction", "std", "policy_gradient_loss",
+                      "learning_rate"):
+                if f"train/{k}" in vals:
+                    self.pending[k] = float(vals[f"train/{k}"])
+            log.append(self.pending)
+            self.pending = None
+
+        def _on_rollout_start(self):
+            self.flush()
+            if self.frozen and self.num_timesteps >= options["freeze_actor"] * total:
+                for p in self.actor_params():
+                    p.requires_grad_(True)
+                self.frozen = False
+
+        def _on_step(self):
+            return True
+
+        def gradient_halves(self, buf) -> Dict[str, float]:
+            """The policy gradients g0, g1 of the two team halves: ``grad_dot`` = g0·g1, an
+            unbiased estimate of |E g|² (the halves are independent), and ``grad_noise`` =
+            |g0 − g1|² / 2, of the noise tr Σ / n of one half's estimate."""
+            pol = self.model.policy
+            obs = torch.as_tensor(buf.observations)
+            act = torch.as_tensor(buf.actions)
+            adv = torch.as_tensor(buf.advantages)
+            half = (rows // n_agents) // 2 * n_agents  # split between teams: independent halves
+            grads = []
+            params = [p for p in self.actor_params() if p is not pol.log_std]
+            flags = [p.requires_grad for p in params]
+            for p in params:  # measured while the critic pre-training freezes the actor too
+                p.requires_grad_(True)
+            for sl in (slice(0, half), slice(half, rows)):
+                o = obs[:, sl].reshape(-1, obs.shape[-1])
+                a = act[:, sl].reshape(-1, act.shape[-1])
+                A = adv[:, sl].reshape(-1)
+                A = (A - A.mean()) / (A.std() + 1e-8)
+                with torch.enable_grad():
+                    logp = pol.get_distribution(o).log_prob(a)
+                    g = torch.autograd.grad(-(A * logp).mean(), params, allow_unused=True)
+                grads.append(torch.cat([(x if x is not None else torch.zeros_like(p)).reshape(-1)
+                                        for x, p in zip(g, params)]).double())
+            for p, f in zip(params, flags):
+                p.requires_grad_(f)
+            g0, g1 = grads
+            return {"grad_dot": float(g0 @ g1), "grad_noise": float(((g0 - g1) ** 2).sum() / 2)}
+
+        def _on_rollout_end(self):
+            buf = self.model.rollout_buffer
+            adv = buf.advantages
+            n_steps = adv.shape[0]
+            rec = {"timesteps": int(self.num_timesteps), "episode_step": int(((self.num_timesteps // rows) - n_steps) % max_cycles),
+                   "adv_mean": float(adv.mean()), "adv_std": float(adv.std()),
+                   "reward_mean": float(buf.rewards.mean()), "reward_std": float(buf.rewards.std()),
+                   "return_std": float(buf.returns.std())}
+            with torch.no_grad():
+                mu = self.model.policy.get_distribution(torch.as_tensor(buf.observations.reshape(-1, buf.observations.shape[-1])))
+                rec["mean_abs_mu"] = float(mu.distribution.mean.clamp(-1, 1).abs().mean())
+            rec.update(self.gradient_halves(buf))
+            mode = options.get("advantages")
+            if mode == "shuffle":
+                flat = adv.reshape(-1)
+                buf.advantages = flat[rng.permutation(flat.size)].reshape(adv.shape)
+            elif mode == "fixed_scale":
+                if self.scale is None:
+                    self.scale = 1.0 / max(float(adv.std()), 1e-12)
+                buf.advantages = adv * self.scale
+                rec["adv_scale"] = self.scale
+            if options.get("head_decay"):
+                with torch.no_grad():
+                    for p in self.model.policy.action_net.parameters():
+                        p.mul_(1.0 - float(options["head_decay"]))
+            rec["actor_frozen"] = self.frozen
+            self.pending = rec
+
+        def _on_training_end(self):
+            self.flush()
+
+    return Probe()
+
+
+def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: int, teams: Optional[int],
+                max_cycles: Optional[int], heldout: int, progress: bool) -> Dict[str, Any]:
+    """Train variant ``name`` into ``work/name`` (unless complete there) and probe it."""
+    from agents.common import HELDOUT_SEED_BASE, make_core, make_env_kwargs
+    from agents.train import DEFAULT_TEAMS, hyperparameters, run_status, train
+    from drift_probe import probe
+
+    v = VARIANTS[name]
+    run = work / name
+    diag_path = run / "diagnostics.json"
+    env_over = {} if max_cycles is None else {"max_cycles": int(max_cycles)}
+    if run_status(run) != "complete" or not diag_path.is_file():
+        kw = make_env_kwargs(BASE["scenario"], "wmr", env_over)
+        core = make_core(kw, 1, "wmr")
+        n_agents = core.n
+        k = int(teams or DEFAULT_TEAMS["ppo"])
+        hp = hyperparameters("ppo", "residual", v["hp"])
+        log: List[Dict[str, Any]] = []
+        cb = make_probe(v["probe"], int(timesteps), k * n_agents, n_agents, int(core.config.max_cycles), log, seed)
+        t0 = time.perf_counter()
+        train(**BASE, timesteps=int(timesteps), seed=int(seed), out=run, teams=k, env_overrides=env_over or None,
+              hyperparams=v["hp"], eval_every=int(eval_every), progress=progress, tensorboard=False, overwrite=True,
+              callbacks=[cb], command=["scripts/drift_cause.py", name])
+        diag = {"variant": name, "hyperparameters": hp, "probe": v["probe"], "rollouts": log,
+                "study_wall_s": time.perf_counter() - t0}
+        diag_path.write_text(json.dumps(diag, indent=1) + "\n")
+    cfg = json.loads((run / "config.json").read_text())
+    diag = json.loads(diag_path.read_text())
+    history = json.loads((run / "eval.json").read_text())
+    seeds = [HELDOUT_SEED_BASE + i for i in range(int(heldout))]
+    held = {w: probe(run, w, 5.0, 10.0, seed_list=seeds, steps=max_cycles) for w in ("best", "last")}
+    return {"what": v["what"], "hyperparameters": diag["hyperparameters"], "probe": diag["probe"],
+            "timesteps": cfg["trained_timesteps"], "wall_time_s": cfg["wall_time_s"],
+            "baseline_eval_cost": cfg.get("baseline_eval_cost"),
+            "eval": [{"timesteps": h["timesteps"], "J": h["cost"], "iae": h["metrics"]["iae"],
+                      "chattering": h["metrics"]["chattering"]} for h in history],
+            "rollouts": diag["rollouts"], "heldout_seeds": [seeds[0], seeds[-1]] if seeds else [], "heldout": held}
+
+
+def summary_row(r: Dict[str, Any]) -> Dict[str, Any]:
+    """The table numbers of one variant: held-out J and |a_res| of best and last, and the
+    training means of the critic and update diagnostics over the first and last 20 % of
+    the rollouts."""
+    ro = r["rollouts"]
+    m = max(1, len(ro) // 5)
+
+    def snr(part):
+        noise = sum(x["grad_noise"] for x in part)
+        return sum(x["grad_dot"] for x in part) / noise if noise > 0 else float("nan")
+
+    def avg(key, part):
+        xs = [x[key] for x in part if key in x and np.isfinite(x[key])]
+        return float(np.mean(xs)) if xs else float("nan")
+
+    b, l = r["heldout"]["best"], r["heldout"]["last"]
+    ev = r["eval"]
+    return {"J_eval_0": ev[0]["J"], "J_eval_best": min(e["J"] for e in ev), "J_eval_last": ev[-1]["J"],
+            "best_timesteps": b["timesteps"], "J_best": b["J"], "J_last": l["J"], "drift": l["J"] / b["J"] - 1.0,
+            "abs_res_best": b["mean_abs_residual_steady"], "abs_res_last": l["mean_abs_residual_steady"],
+            "abs_res_transient_last": l["mean_abs_residual_transient"],
+            "ev_first": avg("explained_variance", ro[:m]), "ev_last": avg("explained_variance", ro[-m:]),
+            "vloss_first": avg("value_loss", ro[:m]), "vloss_last": avg("value_loss", ro[-m:]),
+            "snr_first": snr(ro[:m]), "snr_last": snr(ro[-m:]),
+            "adv_std_first": avg("adv_std", ro[:m]), "adv_std_last": avg("adv_std", ro[-m:]),
+            "kl_mean": avg("approx_kl", ro)}
+
+
+def markdown(doc: Dict[str, Any]) -> str:
+    lines = [f"Residual PPO on the ideal paper task over the tuned fixed-time baseline, one factor changed per row, "
+             f"{doc['timesteps']} timesteps, training seed {doc['seed']}; J of `best` and `last` on held-out seeds "
+             f"{doc['heldout_seeds'][0]} … {doc['heldout_seeds'][1]}, mean |a_res| over the last 10 s; the critic's "
+             f"explained variance, the policy gradient's signal-to-noise ratio (two team halves) and the advantages' std "
+             f"averaged over the first → last 20 % of the rollouts (`{doc['command']}`):", "",
+             "| variant | J best (at) | J last | last / best − 1 | \\|a_res\\| best → last | explained var. | value loss | "
+             "gradient SNR | adv. std | mean approx. KL |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in doc["variants"].items():
+        s = r["summary"]
+        lines.append(f"| {name} | {s['J_best']:.4f} ({s['best_timesteps'] / 1e6:.2f} M) | {s['J_last']:.4f} | "
+                     f"{100 * s['drift']:+.1f} % | {s['abs_res_best']:.3f} → {s['abs_res_last']:.3f} | "
+                     f"{s['ev_first']:.2f} → {s['ev_last']:.2f} | {s['vloss_first']:.2e} → {s['vloss_last']:.2e} | "
+                     f"{s['snr_first']:.3f} → {s['snr_last']:.3f} | {s['adv_std_first']:.2e} → {s['adv_std_last']:.2e} | "
+                     f"{s['kl_mean']:.4f} |")
+    lines += ["", "| variant | what changes |", "|---|---|"]
+    lines += [f"| {name} | {r['what']} |" for name, r in doc["variants"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def figure(doc: Dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), sharex=True)
+    for name, r in doc["variants"].items():
+        t = [e["timesteps"] / 1e6 for e in r["eval"]]
+        (line,) = axes[0, 0].plot(t, [e["J"] for e in r["eval"]], marker=".", label=name)
+        ro = r["rollouts"]
+        tr = [x["timesteps"] / 1e6 for x in ro]
+        kw = dict(color=line.get_color(), lw=0.8)
+        axes[0, 1].plot(tr, [x["mean_abs_mu"] for x in ro], **kw)
+        axes[1, 0].plot(tr, [x.get("explained_variance", np.nan) for x in ro], **kw)
+        w = max(1, min(10, len(ro)))  # rollouts per point of the SNR
+        dot = np.convolve([x["grad_dot"] for x in ro], np.ones(w), "valid")
+        noise = np.convolve([x["grad_noise"] for x in ro], np.ones(w), "valid")
+        axes[1, 1].plot(tr[w - 1:], dot / noise, **kw)
+    base = next(iter(doc["variants"].values()))["eval"][0]["J"]
+    axes[0, 0].axhline(base, color="k", ls="--", lw=0.8, label="baseline (timestep 0)")
+    axes[0, 0].set(ylabel="evaluation J (8 evaluation seeds)", title="J against timesteps")
+    axes[0, 0].legend(fontsize=7)
+    axes[0, 1].set(ylabel="mean |clip(μ)| on the rollout", title="residual applied during training")
+    axes[1, 0].set(ylabel="explained variance", xlabel="timesteps [M]", title="critic: explained variance of the λ-returns")
+    axes[1, 0].set_ylim(-1, 1)
+    axes[1, 1].set(ylabel="g0·g1 / (|g0 − g1|² / 2), 10 rollouts", xlabel="timesteps [M]",
+                   title="policy-gradient signal-to-noise ratio (two team halves)")
+    axes[1, 1].axhline(0, color="k", lw=0.5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def study(variants: Sequence[str], work: Path, timesteps: int, eval_every: int, seed: int = 0, teams: Optional[int] = None,
+          max_cycles: Optional[int] = None, heldout: int = 20, progress: bool = True, command: str = "") -> Dict[str, Any]:
+    from agents.common import HELDOUT_SEED_BASE
+
+    out: Dict[str, Any] = {}
+    for i, name in enumerate(variants):
+        print(f"[{i + 1}/{len(variants)}] {name} ({time.strftime('%H:%M:%S')})", file=sys.stderr, flush=True)
+        r = run_variant(name, work, timesteps, eval_every, seed, teams, max_cycles, heldout, progress)
+        r["summary"] = summary_row(r)
+        s = r["summary"]
+        print(f"    J best {s['J_best']:.4f} last {s['J_last']:.4f} ({100 * s['drift']:+.1f} %), |a_res| "
+              f"{s['abs_res_best']:.3f} -> {s['abs_res_last']:.3f}, EV {s['ev_first']:.2f} -> {s['ev_last']:.2f}, "
+              f"SNR {s['snr_first']:.3f} -> {s['snr_last']:.3f}, {r['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
+        out[name] = r
+    return {"setting": BASE, "timesteps": int(timesteps), "eval_every": int(eval_every), "seed": int(seed),
+            "teams": teams, "max_cycles": max_cycles, "heldout_seeds": [HELDOUT_SEED_BASE, HELDOUT_SEED_BASE + heldout - 1],
+            "command": command, "variants": out}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from baselines.cliargs import HelpFormatter, out_dir, positive_int, seed_int
+
+    def variant_list(text: str) -> List[str]:
+        names = [x for x in text.split(",") if x]
+        bad = [x for x in names if x not in VARIANTS]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(f"unknown variant(s) {bad or text!r}; known: {', '.join(VARIANTS)}")
+        return names
+
+    p = argparse.ArgumentParser(prog="drift_cause.py", formatter_class=HelpFormatter, description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", type=out_dir, default=ROOT / "docs" / "results" / "drift_cause", metavar="DIR",
+                   help="where drift_cause.json, .md and .png go")
+    p.add_argument("--work", type=out_dir, default=ROOT / "out" / "drift_cause", metavar="DIR",
+                   help="training runs (a variant complete there is not retrained)")
+    p.add_argument("--variants", type=variant_list, default=list(VARIANTS), metavar="A,B,…",
+                   help=f"comma-separated variants, of: {', '.join(VARIANTS)}")
+    p.add_argument("--timesteps", type=positive_int, default=1_228_800, help="timesteps per run (integer >= 1)")
+    p.add_argument("--eval-every", type=positive_int, default=122_880, metavar="N",
+                   help="evaluation period in timesteps (integer >= 1)")
+    p.add_argument("--seed", type=seed_int, default=0, help="training seed (integer >= 0)")
+    p.add_argument("--teams", type=positive_int, default=None, help="teams per rollout (default: ftform train's)")
+    p.add_argument("--max-cycles", type=positive_int, default=None, metavar="STEPS",
+                   help="episode length in steps (default: the task's, 2000)")
+    p.add_argument("--heldout", type=positive_int, default=20, metavar="N", help="held-out seeds per checkpoint (integer >= 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    names = ("drift_cause.json", "drift_cause.md", "drift_cause.png")
+    if not args.overwrite and any((out / f).exists() for f in names):
+        p.error(f"--out {out} already holds the study's results; pass --overwrite to replace them")
+    cmd = "python scripts/drift_cause.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    doc = study(args.variants, Path(args.work), args.timesteps, args.eval_every, args.seed, args.teams, args.max_cycles,
+                args.heldout, progress=not args.no_progress, command=cmd.strip())
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "drift_cause.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    (out / "drift_cause.md").write_text(markdown(doc))
+    figure(doc, out / "drift_cause.png")
+    print(markdown(doc))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""scripts/drift_cause.py on a tiny budget: the probe records the critic and the update,
+each variant's factor is applied, and the command line refuses bad input."""
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("drift_cause", ROOT / "scripts" / "drift_cause.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def doc(tmp_path_factory):
+    work = tmp_path_factory.mktemp("drift_cause")
+    mod = _script()
+    # 2 teams × 3 agents × 256 steps = 1536 transitions per rollout, 4 rollouts
+    return mod, work, mod.study(["fixed_adv_scale", "lr_linear", "critic_pretrain", "shuffled_adv"], work, timesteps=6144,
+                                eval_every=3072, teams=2, max_cycles=200, heldout=1, progress=False)
+
+
+def test_records_and_factors(doc):
+    mod, work, d = doc
+    assert list(d["variants"]) == ["fixed_adv_scale", "lr_linear", "critic_pretrain", "shuffled_adv"]
+    for name, r in d["variants"].items():
+        ro = r["rollouts"]
+        assert len(ro) == 4, name
+        for x in ro:
+            for k in ("explained_variance", "value_loss", "approx_kl", "adv_std", "grad_dot", "grad_noise", "mean_abs_mu"):
+                assert np.isfinite(x[k]), (name, k)
+            assert x["grad_noise"] >= 0
+        assert [x["timesteps"] for x in ro] == [1536, 3072, 4608, 6144]
+        # the episode window of each rollout (the teams reset together every 200 steps)
+        assert [x["episode_step"] for x in ro] == [0, 56, 112, 168]
+        s = r["summary"]
+        assert s["J_eval_best"] <= s["J_eval_0"] and s["best_timesteps"] <= r["timesteps"]
+        assert s["J_last"] == pytest.approx(r["heldout"]["last"]["J"])
+        assert r["heldout"]["best"]["alpha"] == [0.3, 0.3]
+    fixed = d["variants"]["fixed_adv_scale"]
+    assert fixed["hyperparameters"]["normalize_advantage"] is False
+    assert json.loads((work / "fixed_adv_scale" / "config.json").read_text())["sb3_resolved"]["normalize_advantage"] is False
+    scales = [x["adv_scale"] for x in fixed["rollouts"]]
+    assert scales == pytest.approx([1.0 / fixed["rollouts"][0]["adv_std"]] * 4, rel=1e-5)
+    lrs = [x["learning_rate"] for x in d["variants"]["lr_linear"]["rollouts"]]
+    assert lrs == pytest.approx([3e-4 * (1 - k / 4) for k in range(1, 5)])
+    assert all(x["learning_rate"] == pytest.approx(3e-4) for x in d["variants"]["shuffled_adv"]["rollouts"])
+    # the actor is frozen for the first quarter: the first update moves only the critic
+    pre = d["variants"]["critic_pretrain"]["rollouts"]
+    assert pre[0]["actor_frozen"] and pre[0]["approx_kl"] == 0.0 and pre[1]["mean_abs_mu"] == 0.0
+    assert not pre[1]["actor_frozen"] and pre[1]["approx_kl"] > 0 and pre[2]["mean_abs_mu"] > 0
+
+
+def test_outputs_and_rerun(doc, tmp_path):
+    mod, work, d = doc
+    md = mod.markdown(dict(d, command="python scripts/drift_cause.py"))
+    assert md.count("\n| ") >= 2 * len(d["variants"]) + 2 and "critic_pretrain" in md
+    mod.figure(d, tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 1000
+    # a complete run is not retrained: the same records come back
+    again = mod.run_variant("lr_linear", work, 6144, 3072, 0, 2, 200, 1, False)
+    assert again["rollouts"] == d["variants"]["lr_linear"]["rollouts"]
+
+
+def test_command_line_errors(tmp_path, capsys):
+    mod = _script()
+    (tmp_path / "drift_cause.json").write_text("{}")
+    for argv, flag in ((["--variants", "nope"], "--variants"), (["--timesteps", "0"], "--timesteps"),
+                       ([], "--overwrite")):
+        with pytest.raises(SystemExit) as e:
+            mod.main(["--out", str(tmp_path), "--work", str(tmp_path / "w"), *argv])
+        assert e.value.code == 2
+        assert flag in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()
+
+
+def test_normalize_advantage_hyperparameter():
+    from agents.train import hyperparameters
+
+    assert hyperparameters("ppo", "residual", {"normalize_advantage": False})["normalize_advantage"] is False
+    with pytest.raises(ValueError, match="normalize_advantage must be true or false"):
+        hyperparameters("ppo", "residual", {"normalize_advantage": 0})
+    with pytest.raises(ValueError, match="unknown sac hyperparameter 'normalize_advantage'"):
+        hyperparameters("sac", "residual", {"normalize_advantage": False})
