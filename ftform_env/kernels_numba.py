@@ -500,12 +500,17 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
                 R[r, tb] = row[5 * nT + r]
 
 
-@njit(cache=True)
-def _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF):
+@njit(cache=True, inline="always")
+def _chunk_actuate(a, b0, nb, params, team, out, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
     ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
-    input‖²; messages clipped to the bound.  (Written out: a call per agent with these
+    input‖²; messages clipped to the bound.  ``params``, ``team`` and ``out`` are the step
+    kernel's own tuples (inlined: handed on, not rebuilt, so no reference counts of
+    arrays the threads share are touched).  (Written out: a call per agent with these
     many array arguments would cost more than the work.)"""
+    fp, ip = params[0], params[1]
+    msg, cmd, app, lag, gains = team[2], team[3], team[4], team[5], team[6]
+    i_cmd, i_app = out[7], out[8]
     N = ip[IP_N]
     I = ip[IP_I]
     M = ip[IP_M]
@@ -796,7 +801,7 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
+        _chunk_actuate(a, b0, nb, params, team, out, U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -935,16 +940,18 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
             for r in range(5):
                 lp[b, 3 + r] = R[r, tb]
         if ip[IP_OBS] != 0:
-            _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, KL[0], KL[1])
+            _wmr_obs((b0, nb), own, msg, lp, gidx, ip, si, sf, obs, KL)  # KL[0], KL[1]: sin, cos θ0
     return 0
 
 
 @njit(cache=True)
-def _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, SNL, CSL):
-    """Observations of teams b0 … b0+nb−1 under ideal links and sensing
-    (``WMRBatch._observe`` with ``leader_received`` = the packet, link ages 0);
-    ``links`` = (own, msg, lp, gidx), ``graph`` = (ip, si, sf); SNL[tb], CSL[tb] = sin,
-    cos of θ0."""
+def _wmr_obs(chunk, own, msg, lp, gidx, ip, si, sf, obs, SC):
+    """Observations of teams b0 … b0+nb−1, ``chunk`` = (b0, nb), under ideal links and
+    sensing (``WMRBatch._observe`` with ``leader_received`` = the packet, link ages 0);
+    ``links`` = (own, msg, lp, gidx), ``graph`` = (ip, si, sf); SC[0, tb], SC[1, tb] =
+    sin, cos of θ0."""
+    b0, nb = chunk
+    SNL, CSL = SC[0], SC[1]
     N = ip[IP_N]
     K = ip[IP_K]
     M = ip[IP_M]
@@ -998,12 +1005,11 @@ def _wmr_obs(b0, nb, own, msg, lp, gidx, ip, si, sf, obs, SNL, CSL):
 def wmr_observe(own, msg, lp, gidx, ip, si, sf, obs):
     """The last step's observation again (from the stored own blocks and packets)."""
     B = obs.shape[0]
-    sn = np.empty(B)
-    cs = np.empty(B)
+    sc = np.empty((2, B))
     for b in range(B):
-        sn[b] = lp[b, 2]
-    lanes_sincos(sn.copy(), sn, cs, B)
-    _wmr_obs(0, B, own, msg, lp, gidx, ip, si, sf, obs, sn, cs)
+        sc[0, b] = lp[b, 2]
+    lanes_sincos(sc[0].copy(), sc[0], sc[1], B)
+    _wmr_obs((0, B), own, msg, lp, gidx, ip, si, sf, obs, sc)
 
 
 # ------------------------------------------------------------------ HMAS
@@ -1105,7 +1111,7 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, b0, nb, fp, ip, msg, cmd, app, lag, gains, i_cmd, i_app, U, EFF)
+        _chunk_actuate(a, b0, nb, params, team, out, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):

@@ -386,26 +386,47 @@ def test_missing_numba_falls_back_to_numpy():
     assert out.stdout.split()[-2:] == ["numpy", "False"]
 
 
-def test_the_kernels_take_at_most_ten_parameters():
-    """The step and observe kernels (and the kernel factory's) take grouped arguments;
-    only the chunk helpers handed the arrays every thread shares take them one by one
-    (tuples of them built inside the kernel cost the threaded step: docs/benchmarks.md,
-    "Kernel arguments"), and they stay few."""
+KERNEL_FILES = ("ftform_env/kernels_numba.py", "ftform_env/kernel_factory.py", "baselines/_kernels_numba.py")
+KERNEL_MODULES = ("ftform_env.kernels_numba", "baselines._kernels_numba")
+
+
+def _wide_functions(source, limit=10):
+    """``{name: parameter count}`` of the functions in ``source`` taking more than ``limit``."""
     import ast
+
+    return {n.name: len(n.args.args) + len(n.args.kwonlyargs) + (n.args.vararg is not None)
+            for n in ast.walk(ast.parse(source))
+            if isinstance(n, ast.FunctionDef)
+            and len(n.args.args) + len(n.args.kwonlyargs) + (n.args.vararg is not None) > limit}
+
+
+def test_the_kernels_take_at_most_ten_parameters():
+    """Every function of the kernel modules, in ftform_env and baselines alike, the
+    compiled ones and the kernel factory's generated ones, takes at most ten parameters
+    (grouped into tuples where more arrays travel together)."""
+    import importlib
+    import inspect
     import pathlib
 
-    import ftform_env
+    from numba.core.registry import CPUDispatcher
 
-    pkg = pathlib.Path(ftform_env.__file__).parent
-    helpers = {"kernels_numba.py:_chunk_actuate": 14, "kernels_numba.py:_wmr_obs": 12}
+    root = pathlib.Path(__file__).resolve().parents[2]
     wide = {}
-    for name in ("kernels_numba.py", "kernel_factory.py"):
-        for node in ast.walk(ast.parse((pkg / name).read_text())):
-            if isinstance(node, ast.FunctionDef):
-                key = f"{name}:{node.name}"
-                if len(node.args.args) > helpers.get(key, 10):
-                    wide[key] = len(node.args.args)
-    assert not wide, f"compiled functions with more parameters than allowed: {wide}"
-    public = [n for n in ast.parse((pkg / "kernels_numba.py").read_text()).body
-              if isinstance(n, ast.FunctionDef) and n.name.endswith(("_step", "_observe"))]
-    assert len(public) == 4 and all(len(n.args.args) <= 10 for n in public)
+    for name in KERNEL_FILES:
+        wide.update({f"{name}:{k}": v for k, v in _wide_functions((root / name).read_text()).items()})
+    assert not wide, f"functions with more than ten parameters: {wide}"
+    seen = {}
+    for modname in KERNEL_MODULES:
+        mod = importlib.import_module(modname)
+        for attr, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == modname:
+                seen[f"{modname}.{attr}"] = len(inspect.signature(obj.py_func).parameters)
+    assert {"ftform_env.kernels_numba.wmr_step", "ftform_env.kernels_numba._chunk_actuate",
+            "baselines._kernels_numba.wmr_geom", "baselines._kernels_numba.wmr_finish"} <= set(seen)
+    assert max(seen.values()) <= 10, {k: v for k, v in seen.items() if v > 10}
+
+
+def test_the_parameter_count_check_sees_a_wide_function():
+    src = "def ok(a, b):\n    pass\n\ndef wide(a, b, c, d, e, f, g, h, i, j, k):\n    def inner(*a, x, y): pass\n"
+    assert _wide_functions(src) == {"wide": 11}
+    assert _wide_functions(src, limit=2) == {"wide": 11, "inner": 3}
