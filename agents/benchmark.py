@@ -322,6 +322,9 @@ def benchmark(policy: str, out, suite_version: str = "v0", tasks: Optional[Seque
             _log(progress, f"[{k}/{len(selected)}] {task.id}: {len(task.seeds)} episodes x {task.horizon} steps …")
             res = evaluate_task(spec, task)
         results[task.id] = {**task.describe(), **res}
+        if seed_base is not None:  # the anchors' episodes on these seeds (seed_table compares them with the suite's)
+            results[task.id]["anchor_costs"] = {key: [float(e["cost"]) for e in run["episodes"]]
+                                                for key, run in anchor_runs[task.id].items()}
         if res["status"] == "scored":
             _log(progress, f"[{k}/{len(selected)}] {task.id}: J = {res['summary']['cost']['mean']:.4g}, "
                            f"score {res['score']:.2f} ({res['wall_s']:.1f} s)")
@@ -538,17 +541,29 @@ def seed_table(doc: Mapping[str, Any], other: Mapping[str, Any], zero: Mapping[s
                reference: Mapping[str, Any]) -> str:
     """A markdown table: per task, the anchors of ``other`` (a ``--seed-base`` run) against
     the suite's, each suite anchor with its 95 % t-interval over the suite's seeds (from the
-    ``zero`` and ``reference`` runs), and the policy's score on both seed sets."""
-    from .metrics import t_interval
+    ``zero`` and ``reference`` runs), the relative difference of the two seed sets' means
+    with its 95 % Welch interval (where ``other`` holds the anchors' episodes,
+    ``anchor_costs``; "holds" when the interval contains 0), and the policy's score on both
+    seed sets."""
+    from .metrics import t_interval, welch_interval
 
-    rows = ["| task | J zero: suite [95 % CI] | J zero: other seeds | J reference: suite [95 % CI] | "
-            "J reference: other seeds | score on the suite's seeds | score on the other seeds |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| task | J zero: suite [95 % CI] | J zero: other seeds | difference [95 % CI] | "
+            "J reference: suite [95 % CI] | J reference: other seeds | difference [95 % CI] | "
+            "score on the suite's seeds | score on the other seeds |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for tid, r in other["tasks"].items():
         cells = []
         for run, key in ((zero, "cost_zero"), (reference, "cost_reference")):
-            m, hw = t_interval(np.array([e["cost"] for e in run["tasks"][tid]["episodes"]]))
+            a = np.array([e["cost"] for e in run["tasks"][tid]["episodes"]])
+            m, hw = t_interval(a)
             cells += [f"{m:.4g} [{m - hw:.4g}, {m + hw:.4g}]", f"{r['anchors'][key]:.4g}"]
+            b = r.get("anchor_costs", {}).get(key)
+            if b is None:
+                cells.append("n/a")
+            else:
+                d, dhw = welch_interval(np.asarray(b, dtype=float), a)
+                verdict = "holds" if abs(d) <= dhw else "differs"
+                cells.append(f"{100 * d / m:+.1f} % [{100 * (d - dhw) / m:+.1f}, {100 * (d + dhw) / m:+.1f}] ({verdict})")
         s_suite = doc["tasks"][tid].get("score")
         cells += [f"{s_suite:.2f}" if s_suite is not None else "n/a",
                   f"{r['score']:.2f}" if r["status"] == "scored" else "n/a"]

@@ -303,6 +303,24 @@ def t_interval(x: Sequence[float], level: float = 0.95):
     return mean, hw
 
 
+def welch_interval(a: Sequence[float], b: Sequence[float], level: float = 0.95):
+    """(mean(a) − mean(b), half-width) of the Welch two-sample t-interval (unequal
+    variances, Welch–Satterthwaite degrees of freedom); nan with fewer than 2 samples in
+    either."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.size < 2 or b.size < 2:
+        return float("nan"), float("nan")
+    from scipy.stats import t as student
+
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    se2 = va + vb
+    d = float(a.mean() - b.mean())
+    if se2 == 0.0:
+        return d, 0.0
+    dof = se2 ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
+    return d, float(student.ppf(0.5 + level / 2, dof) * math.sqrt(se2))
+
+
 def summarize(rows: Sequence[Mapping[str, float]], keys: Optional[Sequence[str]] = None) -> Dict[str, Dict[str, float]]:
     """{metric: {mean, ci95, n}} over episodes (divergence: the rate, with its t-interval);
     ``keys`` default: METRIC_KEYS and the APPLIED_KEYS and SAFETY_KEYS every row has."""
