@@ -5,8 +5,10 @@ POLICY is, in this order of lookup:
 
 0. ``reference``: on every task, that task's own 100-point reference policy
    (``Task.reference_policy``; it scores exactly 100 where the anchors were measured);
-1. a registered scripted baseline (``baselines.registry``: ``zero``, ``fixed_time``,
-   ``fixed_time:tuned``, ``linear``, ``linear:tuned``, …);
+1. a registered controller (:func:`baselines.registry.names`: the shipped baselines
+   ``zero``, ``fixed_time``, ``fixed_time:tuned``, ``linear``, ``linear:tuned``, …, and
+   every ``baselines.register(name, factory, supports=…)``); a task it does not support
+   is not applicable, with the reason;
 2. a checkpoint directory of ``ftform train`` (:func:`agents.loading.load_agent`; no
    pickle is loaded).  It runs on the tasks whose env family and sizes (followers,
    observation, input, action) match its manifest; the others are not applicable;
@@ -92,14 +94,29 @@ class PolicySpec:
     info: Dict[str, Any] = field(default_factory=dict)
 
 
+def _build_registered(name: str, task, env):
+    """The registered controller ``name`` built for ``task``'s env; a factory that raises
+    (other than NotApplicable) is a :class:`PolicyCallError` naming the task."""
+    from baselines.registry import make
+
+    try:
+        return make(name, env)
+    except (NotApplicable, BenchmarkPolicyError):
+        raise
+    except Exception as e:
+        raise PolicyCallError(f"controller {name!r}: its factory raised {type(e).__name__}: {e}", task=task.id) from e
+
+
 def _baseline_spec(text: str) -> Optional[PolicySpec]:
     from baselines.registry import BASELINES
 
-    b = BASELINES.get(text)
-    if b is None:
+    c = BASELINES.get(text)
+    if c is None:
         return None
-    return PolicySpec(text, "baseline", lambda task, env: b(env), {"description": b.description, "law": b.law,
-                                                                      "params": b.params})
+    info: Dict[str, Any] = {"description": c.description}
+    if c.law is not None:  # a shipped law records its law and parameter set
+        info.update(law=c.law, params=c.params)
+    return PolicySpec(text, "baseline", lambda task, env: _build_registered(text, task, env), info)
 
 
 #: The POLICY that runs each task's own reference policy.
@@ -107,9 +124,7 @@ REFERENCE = "reference"
 
 
 def _reference_spec() -> PolicySpec:
-    from baselines.registry import BASELINES
-
-    return PolicySpec(REFERENCE, "reference", lambda task, env: BASELINES[task.reference_policy](env),
+    return PolicySpec(REFERENCE, "reference", lambda task, env: _build_registered(task.reference_policy, task, env),
                       {"description": "each task's own 100-point reference policy (Task.reference_policy)"})
 
 
@@ -184,7 +199,7 @@ def _factory_spec(text: str) -> PolicySpec:
 
 def resolve_policy(text: str, trust: bool = False) -> PolicySpec:
     """Resolve the POLICY argument (see the module doc); :class:`PolicyLoadError` if nothing fits."""
-    from baselines.registry import BASELINES
+    from baselines.registry import names
 
     if not isinstance(text, str) or not text.strip():
         raise PolicyLoadError("POLICY must be a baseline name, a checkpoint directory or module:factory")
@@ -201,8 +216,8 @@ def resolve_policy(text: str, trust: bool = False) -> PolicySpec:
         try:
             return _factory_spec(text)
         except PolicyLoadError as e:
-            raise PolicyLoadError(f"{e} (and it is no registered baseline: {', '.join(BASELINES)})") from None
-    raise PolicyLoadError(f"POLICY {text!r} is no registered baseline ({', '.join(BASELINES)}), no existing "
+            raise PolicyLoadError(f"{e} (and it is no registered baseline: {', '.join(names())})") from None
+    raise PolicyLoadError(f"POLICY {text!r} is no registered baseline ({', '.join(names())}), no existing "
                           "checkpoint directory and no module:factory")
 
 

@@ -1,37 +1,55 @@
-"""The scripted baselines by name: one table of ``name -> factory(env) -> policy``.
+"""The scripted controllers by name: an open registry of ``name -> factory(env) -> policy``.
 
-Every factory takes the env a policy is built from (a PettingZoo env or any object with
-``.core``) and returns a policy with the baselines' calling convention
-(``reset(seed=None, ids=None)``, ``__call__`` on a dict, an (N, O) or a (B, N, O) array,
-``act((B, N, O)) -> (B, N, A)``).  The family (WMR or HMAS) is read from the env:
+A controller is registered with one line::
+
+    from baselines import register
+    register("proportional", make_proportional, supports=("wmr",), description="…")
+
+and from then on ``baselines.make("proportional", env)`` builds it, ``baselines.names(env)``
+lists it for the envs it supports, ``ftform compare`` runs it as a row and ``ftform
+benchmark proportional`` scores it (docs/extending.md, "A new controller").
+
+A factory takes the env a policy is built from (a PettingZoo env or any object with
+``.core``) and returns a policy with the baselines' calling convention:
+``reset(seed=None, ids=None)`` and ``act((B, N, O)) -> (B, N, A)`` (``__call__`` on a
+dict through :func:`baselines.interface.dispatch` is optional; the rollouts of ``ftform
+compare`` and ``ftform benchmark`` call ``act``).  ``supports`` says which envs it applies
+to: None (every env), a model family or a tuple of them (``ControlSpec.family``), or a
+callable ``supports(spec) -> bool`` of the env's :class:`ftform_env.control_spec.ControlSpec`
+that may raise :class:`ftform_env.benchmarks.NotApplicable` with its own reason.  Building
+it for an env it does not support raises ``NotApplicable`` saying why.
+
+The built-in entries (the family, WMR or HMAS, is read from the env):
 
 ==============================  =============================================================
 name                            policy
 ==============================  =============================================================
 ``zero``                        :class:`ZeroPolicy`: zero input and zero messages (the uncontrolled team)
 ``fixed_time``                  the distributed fixed-time law, default parameters
-``fixed_time:tuned``            WMR: ``params="tuned"``, the preset of the env's scenario
-``fixed_time:tuned:<scenario>`` WMR: the preset tuned for ``<scenario>`` (``ideal``, ``qbot_realistic``)
-``fixed_time:alternate``        WMR: ``WMRParams.alternate()``
-``fixed_time:aggressive``       WMR: ``WMRParams.aggressive()``
-``fixed_time:jacobi:aggressive`` WMR: the one-round Jacobi closure with ``WMRParams.aggressive()`` (a reference)
 ``linear``                      the linear consensus law (same observer), default parameters
+``fixed_time:tuned``            WMR: ``params="tuned"``, the preset of the env's scenario
 ``linear:tuned``                WMR: ``params="tuned"`` of the linear law
-``linear:tuned:<scenario>``     WMR: the linear preset tuned for ``<scenario>``
 ``tracking``                    WMR: the Kanayama + rate-PI tracking law with the leader-age
                                 predictor (:mod:`baselines.tracking`), default parameters
 ``tracking:tuned``              WMR: its preset tuned for the env's scenario
-``tracking:tuned:<scenario>``   WMR: its preset tuned for ``<scenario>``
+``<law>:tuned:<scenario>``      WMR: the preset of ``fixed_time``, ``linear`` or ``tracking``
+                                tuned for ``<scenario>`` (``ideal``, ``qbot_realistic``)
+``fixed_time:alternate``        WMR: ``WMRParams.alternate()``
+``fixed_time:aggressive``       WMR: ``WMRParams.aggressive()``
+``fixed_time:jacobi:aggressive`` WMR: the one-round Jacobi closure with ``WMRParams.aggressive()`` (a reference)
 ==============================  =============================================================
 
 A name that does not apply to the env (a WMR parameter set on the HMAS, a tuned preset
 that does not exist) raises :class:`ftform_env.benchmarks.NotApplicable` saying why, never
-a silent substitute.  An unknown name raises :class:`UnknownBaselineError`.
+a silent substitute.  An unknown name raises :class:`UnknownBaselineError` listing the
+registered ones.  The scripted laws behind the built-in entries are themselves a table,
+``(family, law) -> policy class`` (:func:`law_class`, :func:`register_law`).
 """
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -39,27 +57,75 @@ from ftform_env.benchmarks import NotApplicable
 
 from .interface import dispatch
 
-__all__ = ["LAWS", "Baseline", "ZeroPolicy", "UnknownBaselineError", "BASELINES", "baseline_names", "get_baseline",
-           "make_baseline", "law_class"]
+__all__ = ["LAWS", "BUILTIN_LAWS", "NAMED_PARAMS_FAMILIES", "Controller", "Baseline", "ZeroPolicy",
+           "UnknownBaselineError", "BASELINES", "SHIPPED", "register", "make", "names", "get", "laws", "register_law",
+           "tuned_laws", "law_class", "baseline_names", "get_baseline", "make_baseline"]
+
+#: (model family, law, "module:class") of the shipped scripted laws, imported on first use
+BUILTIN_LAWS = (("wmr", "fixed-time", "baselines.policies:FixedTimeWMRPolicy"),
+                ("wmr", "linear", "baselines.policies:LinearConsensusWMRPolicy"),
+                ("hmas", "fixed-time", "baselines.policies:FixedTimeHMASPolicy"),
+                ("hmas", "linear", "baselines.policies:LinearConsensusPolicy"),
+                ("wmr", "tracking", "baselines.tracking:TrackingWMRPolicy"))
+
+#: (family, law) -> policy class, or its "module:class" until first use
+_LAW_TABLE: Dict[Tuple[str, str], Any] = {(f, law): where for f, law, where in BUILTIN_LAWS}
+
+#: the robot models with named and tuned parameter sets (:mod:`baselines.presets` holds WMRParams)
+NAMED_PARAMS_FAMILIES = ("wmr",)
+
+#: a POLICY word of ``ftform benchmark`` (each task's own reference), never a controller name
+_RESERVED = ("reference",)
 
 
-#: the laws a registered baseline may run
-LAWS = ("zero", "fixed-time", "linear", "tracking")
+def laws() -> Tuple[str, ...]:
+    """``"zero"`` and every law of the law table (:func:`register_law`), in table order."""
+    return ("zero",) + tuple(dict.fromkeys(law for _, law in _LAW_TABLE))
+
+
+#: the shipped laws a :class:`Baseline` may run
+LAWS = laws()
 
 
 class UnknownBaselineError(LookupError):
-    """A baseline name that is not in :data:`BASELINES`."""
+    """A controller name that is not registered."""
 
 
 def _spec(env):
-    """What a baseline may know about the plant (``env.control_spec()``)."""
-    from ftform_env.control_spec import control_spec_of
+    """What a controller may know about the plant (``env.control_spec()``; a ControlSpec as is)."""
+    from ftform_env.control_spec import ControlSpec, control_spec_of
 
-    return control_spec_of(env)
+    return env if isinstance(env, ControlSpec) else control_spec_of(env)
 
 
-def _family(env) -> str:
-    return _spec(env).family
+def law_class(family: str, law: str):
+    """The policy class of a scripted ``law`` (``"fixed-time"``, ``"linear"``, ``"tracking"``)
+    for a robot model ``family`` (``"wmr"``, ``"hmas"``); ``NotApplicable`` for a model without it."""
+    try:
+        cls = _LAW_TABLE[(family, law)]
+    except (KeyError, TypeError):
+        raise NotApplicable(f"no scripted {law!r} law for the {family!r} robot model") from None
+    if isinstance(cls, str):
+        module, _, attr = cls.partition(":")
+        cls = _LAW_TABLE[(family, law)] = getattr(importlib.import_module(module), attr)
+    return cls
+
+
+def register_law(family: str, law: str, cls, overwrite: bool = False) -> None:
+    """Add the policy class of ``law`` for the robot model ``family`` to :func:`law_class`'s
+    table (``cls(env, mode=…)`` builds it; the ``<law>`` entries of the registry then apply
+    to that model).  A taken (family, law) is a ``ValueError`` unless ``overwrite``."""
+    for what, value in (("family", family), ("law", law)):
+        if not isinstance(value, str) or not value:
+            raise TypeError(f"register_law: {what} must be a non-empty string, got {value!r}")
+    if law == "zero":
+        raise ValueError("register_law: 'zero' is the zero input of every model, not a law to register")
+    if not callable(cls):
+        raise TypeError(f"register_law: cls must be a policy class, got {type(cls).__name__}")
+    if (family, law) in _LAW_TABLE and not overwrite:
+        raise ValueError(f"register_law: the {law!r} law of the {family!r} model is registered already; "
+                         "pass overwrite=True to replace it")
+    _LAW_TABLE[(family, law)] = cls
 
 
 class ZeroPolicy:
@@ -84,7 +150,8 @@ class ZeroPolicy:
 
 @dataclass(frozen=True)
 class Baseline:
-    """A registered scripted baseline.
+    """The factory of a shipped scripted baseline: a law of :func:`law_class` with a
+    parameter set and a closure.
 
     Parameters
     ----------
@@ -93,7 +160,7 @@ class Baseline:
     description : str
         One line for tables and ``ftform benchmark --help``.
     law : str
-        ``"zero"``, ``"fixed-time"``, ``"linear"`` or ``"tracking"``.
+        ``"zero"`` or a law of :func:`laws` (``"fixed-time"``, ``"linear"``, ``"tracking"``).
     params : str or None
         The WMR parameter-set name (``"default"``, ``"alternate"``, ``"aggressive"``,
         ``"tuned"``, ``"tuned:<scenario>"``); None: the family's default.
@@ -108,30 +175,34 @@ class Baseline:
     mode: Optional[str] = None
 
     def __post_init__(self):
-        if self.law not in LAWS:
-            raise ValueError(f"Baseline {self.name}: law must be one of {LAWS}, got {self.law!r}")
+        if self.law not in laws():
+            raise ValueError(f"Baseline {self.name}: law must be one of {laws()}, got {self.law!r}")
+
+    @property
+    def tuned(self) -> bool:
+        """Whether it loads a tuned preset (``params`` ``"tuned"`` or ``"tuned:<scenario>"``)."""
+        return self.params is not None and self.params.startswith("tuned")
 
     def preset(self, env) -> Optional[Tuple[str, str]]:
         """``(scenario, law)`` of the tuned preset this baseline loads on ``env`` (None if none)."""
-        if self.params is None or not self.params.startswith("tuned"):
+        if not self.tuned:
             return None
         scen = self.params.split(":", 1)[1] if ":" in self.params else _spec(env).scenario
         return scen, self.law
 
-    def __call__(self, env):
-        """Build the policy for ``env`` (NotApplicable if this baseline has no meaning there)."""
+    def check(self, env) -> bool:
+        """True where this baseline has a meaning (its ``supports``), else NotApplicable saying why."""
         if self.law == "zero":
-            return ZeroPolicy(env)
-        extra = {} if self.mode is None else {"mode": self.mode}
-        cls = law_class(_family(env), self.law)
-        if _family(env) == "hmas":
-            if self.params is not None:
-                raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the WMR env "
-                                    "only (no tuned or named HMAS preset)")
-            return cls(env, **extra)
+            return True
+        spec = _spec(env)
+        law_class(spec.family, self.law)
         if self.params is None:
-            return cls(env, **extra)
-        pre = self.preset(env)
+            return True
+        if spec.family not in NAMED_PARAMS_FAMILIES:
+            where = " / ".join(f.upper() for f in NAMED_PARAMS_FAMILIES)
+            raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the {where} env "
+                                f"only (no tuned or named {spec.family.upper()} preset)")
+        pre = self.preset(spec)
         if pre is not None:
             from .presets import UnknownPresetError, load_preset
 
@@ -139,70 +210,259 @@ class Baseline:
                 load_preset(*pre)
             except UnknownPresetError as e:
                 raise NotApplicable(f"baseline {self.name!r}: {e}") from None
+        return True
+
+    def __call__(self, env):
+        """Build the policy for ``env`` (NotApplicable if this baseline has no meaning there)."""
+        self.check(env)
+        if self.law == "zero":
+            return ZeroPolicy(env)
+        extra = {} if self.mode is None else {"mode": self.mode}
+        cls = law_class(_spec(env).family, self.law)
+        if self.params is None:
+            return cls(env, **extra)
         return cls(env, params=self.params, **extra)
 
 
-def law_class(family: str, law: str):
-    """The policy class of a scripted ``law`` (``"fixed-time"``, ``"linear"``, ``"tracking"``)
-    for a robot model ``family`` (``"wmr"``, ``"hmas"``); ``NotApplicable`` for a model without it."""
-    from . import policies as p
-    from .tracking import TrackingWMRPolicy
+@dataclass(frozen=True)
+class Controller:
+    """A registered controller (see :func:`register`).
 
-    classes = {("wmr", "fixed-time"): p.FixedTimeWMRPolicy, ("wmr", "linear"): p.LinearConsensusWMRPolicy,
-               ("hmas", "fixed-time"): p.FixedTimeHMASPolicy, ("hmas", "linear"): p.LinearConsensusPolicy,
-               ("wmr", "tracking"): TrackingWMRPolicy}
+    Attributes
+    ----------
+    name : str
+        The registry name (``ftform benchmark NAME``).
+    factory : callable
+        ``factory(env) -> policy``.
+    supports : None, tuple of str or callable
+        Every env; the model families it applies to; or ``supports(spec) -> bool`` of the
+        env's ControlSpec (it may raise NotApplicable with its reason).
+    description : str
+        One line for tables and the benchmark's ``policy`` record.
+    compare : str or None
+        Its row label in ``ftform compare`` (None: no row).
+    """
+
+    name: str
+    factory: Callable[[Any], Any]
+    supports: Any = None
+    description: str = ""
+    compare: Optional[str] = None
+
+    def reason(self, env) -> Optional[str]:
+        """Why this controller does not apply to ``env`` (None: it applies)."""
+        if self.supports is None:
+            return None
+        spec = _spec(env)
+        if isinstance(self.supports, tuple):
+            if spec.family in self.supports:
+                return None
+            return (f"controller {self.name!r} supports the {', '.join(self.supports)} robot model"
+                    f"{'s' if len(self.supports) > 1 else ''}, not {spec.family!r}")
+        try:
+            ok = self.supports(spec)
+        except NotApplicable as e:
+            return str(e)
+        return None if ok else (f"controller {self.name!r} does not support this env (the {spec.family!r} model, "
+                                f"scenario {spec.scenario!r})")
+
+    def applies(self, env) -> bool:
+        """Whether :meth:`reason` is None."""
+        return self.reason(env) is None
+
+    def __call__(self, env):
+        """The policy for ``env``: ``factory(env)``, or NotApplicable saying why not."""
+        why = self.reason(env)
+        if why is not None:
+            raise NotApplicable(why)
+        return self.factory(env)
+
+    # what a shipped baseline's factory says of itself (None / False for another factory)
+    @property
+    def law(self) -> Optional[str]:
+        return getattr(self.factory, "law", None)
+
+    @property
+    def params(self) -> Optional[str]:
+        return getattr(self.factory, "params", None)
+
+    @property
+    def mode(self) -> Optional[str]:
+        return getattr(self.factory, "mode", None)
+
+    @property
+    def tuned(self) -> bool:
+        """Whether it loads a tuned preset (``ftform compare --no-tuned`` leaves it out)."""
+        return bool(getattr(self.factory, "tuned", False))
+
+    def preset(self, env) -> Optional[Tuple[str, str]]:
+        """``(scenario, law)`` of the tuned preset it loads on ``env`` (None if none)."""
+        fn = getattr(self.factory, "preset", None)
+        return fn(env) if callable(fn) else None
+
+
+#: name -> Controller, in registration order
+_REGISTRY: Dict[str, Controller] = {}
+
+
+def _supports(name: str, supports):
+    if supports is None or callable(supports):
+        return supports
+    fams = (supports,) if isinstance(supports, str) else supports
     try:
-        return classes[(family, law)]
-    except KeyError:
-        raise NotApplicable(f"no scripted {law!r} law for the {family!r} robot model") from None
+        fams = tuple(fams)
+    except TypeError:
+        fams = None
+    if not fams or not all(isinstance(f, str) and f for f in fams):
+        raise TypeError(f"register({name!r}): supports must be None, a model family, a tuple of families or a "
+                        f"callable supports(spec) -> bool, got {supports!r}")
+    return fams
 
 
-def _table() -> Dict[str, Baseline]:
-    rows = [Baseline("zero", "zero input and zero messages (the uncontrolled team)", "zero")]
-    for law, key in (("fixed-time", "fixed_time"), ("linear", "linear")):
-        what = "distributed fixed-time law" if law == "fixed-time" else "linear consensus law (same observer)"
-        rows += [
-            Baseline(key, f"the {what}, default parameters", law),
-            Baseline(f"{key}:tuned", f"the {what}, the tuned preset of the env's scenario (WMR)", law, "tuned"),
-            Baseline(f"{key}:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario (WMR)", law,
-                     "tuned:ideal"),
-            Baseline(f"{key}:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic (WMR)", law,
-                     "tuned:qbot_realistic"),
-        ]
-    rows += [Baseline("fixed_time:alternate", "the distributed fixed-time law, WMRParams.alternate() (WMR)",
-                      "fixed-time", "alternate"),
-             Baseline("fixed_time:aggressive", "the distributed fixed-time law, WMRParams.aggressive() (WMR)",
-                      "fixed-time", "aggressive"),
-             Baseline("fixed_time:jacobi:aggressive", "the one-round Jacobi closure with WMRParams.aggressive() (WMR, a "
-                      "reference)", "fixed-time", "aggressive", "jacobi")]
-    what = "Kanayama + rate-PI tracking law with the leader-age predictor (WMR)"
-    rows += [Baseline("tracking", f"the {what}, default parameters", "tracking"),
-             Baseline("tracking:tuned", f"the {what}, the tuned preset of the env's scenario", "tracking", "tuned"),
-             Baseline("tracking:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario", "tracking",
-                      "tuned:ideal"),
-             Baseline("tracking:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic", "tracking",
-                      "tuned:qbot_realistic")]
-    return {b.name: b for b in rows}
+def register(name: str, factory: Callable[[Any], Any], supports=None, *, description: Optional[str] = None,
+             compare=True, overwrite: bool = False) -> Controller:
+    """Register a controller under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The registry name: non-empty, no white space, not ``"reference"``.
+    factory : callable
+        ``factory(env) -> policy``: ``env`` is a PettingZoo env or an object with ``.core``;
+        the policy has ``reset(seed=None, ids=None)`` and ``act((B, N, O)) -> (B, N, A)``
+        (normalised inputs in [−1, 1], then the message slots).
+    supports : None, str, tuple of str or callable
+        Where it applies: every env (None), the model families named
+        (``ControlSpec.family``), or ``supports(spec) -> bool`` of the env's ControlSpec
+        (it may raise NotApplicable with its own reason).
+    description : str, optional
+        One line (default: the first line of the factory's docstring, else the name).
+    compare : bool or str
+        Its row in ``ftform compare``: True (labelled ``name``), a label, or False (no row).
+    overwrite : bool
+        Replace a controller registered under ``name`` (else that is a ``ValueError``).
+
+    Returns
+    -------
+    Controller
+        The registered record.
+    """
+    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
+        raise ValueError(f"register: a controller name must be a non-empty string without white space, got {name!r}")
+    if name in _RESERVED:
+        raise ValueError(f"register: {name!r} is reserved (ftform benchmark {name} runs each task's own reference)")
+    if not callable(factory):
+        raise TypeError(f"register({name!r}): factory must be a callable factory(env) -> policy, got "
+                        f"{type(factory).__name__}")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"register: a controller named {name!r} is registered already ({_REGISTRY[name].description}); "
+                         "pass overwrite=True to replace it")
+    if description is None:
+        doc = (getattr(factory, "description", None) or getattr(factory, "__doc__", None) or "").strip()
+        description = doc.splitlines()[0] if doc else name
+    label = name if compare is True else (compare or None)
+    if label is not None:
+        if not isinstance(label, str):
+            raise TypeError(f"register({name!r}): compare must be True, False or a row label, got {compare!r}")
+        other = next((c.name for c in _REGISTRY.values() if c.compare == label and c.name != name), None)
+        if other is not None:
+            raise ValueError(f"register({name!r}): the compare row {label!r} is {other!r}'s; pass another compare label")
+    entry = Controller(name, factory, _supports(name, supports), str(description), label)
+    _REGISTRY[name] = entry
+    return entry
 
 
-#: name -> Baseline (a callable factory ``env -> policy``).
-BASELINES: Dict[str, Baseline] = _table()
+def get(name: str) -> Controller:
+    """The registered controller ``name`` (:class:`UnknownBaselineError` listing the names)."""
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise UnknownBaselineError(f"unknown scripted baseline {name!r}; registered: {', '.join(_REGISTRY)}") from None
+
+
+def make(name: str, env) -> Any:
+    """The policy of controller ``name`` built for ``env`` (NotApplicable where it does not apply)."""
+    return get(name)(env)
+
+
+def names(env=None) -> Tuple[str, ...]:
+    """The registered names in registration order; with ``env``, those that apply to it."""
+    return tuple(n for n, c in _REGISTRY.items() if env is None or c.applies(env))
+
+
+def tuned_laws() -> Tuple[str, ...]:
+    """The laws of the registered entries that load a tuned preset (what ``ftform tune`` tunes)."""
+    return tuple(dict.fromkeys(c.law for c in _REGISTRY.values() if c.tuned and c.law))
+
+
+class _Table(Mapping):
+    """The registry as a read-only mapping ``name -> Controller``; ``BASELINES[name] =
+    factory`` is ``register(name, factory, overwrite=True)``."""
+
+    def __getitem__(self, name: str) -> Controller:
+        return _REGISTRY[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_REGISTRY)
+
+    def __len__(self) -> int:
+        return len(_REGISTRY)
+
+    def __setitem__(self, name: str, factory) -> None:
+        register(name, factory, overwrite=True)
+
+    def __repr__(self) -> str:
+        return f"BASELINES({', '.join(_REGISTRY)})"
+
+
+#: name -> Controller (callable: ``BASELINES[name](env)`` builds the policy)
+BASELINES: Mapping[str, Controller] = _Table()
+
+
+def _register_shipped() -> None:
+    def law(name, description, law_name, params=None, mode=None, compare=False):
+        b = Baseline(name, description, law_name, params, mode)
+        register(name, b, supports=b.check, description=description, compare=compare)
+
+    ft, lin = "distributed fixed-time law", "linear consensus law (same observer)"
+    trk = "Kanayama + rate-PI tracking law with the leader-age predictor (WMR)"
+    law("zero", "zero input and zero messages (the uncontrolled team)", "zero", compare="zero input")
+    law("fixed_time", f"the {ft}, default parameters", "fixed-time", compare="fixed-time")
+    law("linear", f"the {lin}, default parameters", "linear", compare="linear")
+    law("fixed_time:tuned", f"the {ft}, the tuned preset of the env's scenario (WMR)", "fixed-time", "tuned",
+        compare="fixed-time (tuned)")
+    law("linear:tuned", f"the {lin}, the tuned preset of the env's scenario (WMR)", "linear", "tuned",
+        compare="linear (tuned)")
+    law("tracking", f"the {trk}, default parameters", "tracking", compare="tracking")
+    law("tracking:tuned", f"the {trk}, the tuned preset of the env's scenario", "tracking", "tuned",
+        compare="tracking (tuned)")
+    for key, name, what, wmr in (("fixed_time", "fixed-time", ft, " (WMR)"), ("linear", "linear", lin, " (WMR)"),
+                                 ("tracking", "tracking", trk, "")):
+        law(f"{key}:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario{wmr}", name, "tuned:ideal")
+        law(f"{key}:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic{wmr}", name,
+            "tuned:qbot_realistic")
+    law("fixed_time:alternate", f"the {ft}, WMRParams.alternate() (WMR)", "fixed-time", "alternate")
+    law("fixed_time:aggressive", f"the {ft}, WMRParams.aggressive() (WMR)", "fixed-time", "aggressive")
+    law("fixed_time:jacobi:aggressive", "the one-round Jacobi closure with WMRParams.aggressive() (WMR, a reference)",
+        "fixed-time", "aggressive", "jacobi")
+
+
+_register_shipped()
+
+#: the names the package registers itself (the shipped baselines), in registration order
+SHIPPED: Tuple[str, ...] = tuple(_REGISTRY)
 
 
 def baseline_names() -> Tuple[str, ...]:
-    """The registered names, in table order."""
-    return tuple(BASELINES)
+    """The registered names, in registration order (:func:`names`)."""
+    return names()
 
 
-def get_baseline(name: str) -> Baseline:
-    """The registered baseline ``name`` (:class:`UnknownBaselineError` listing the names)."""
-    try:
-        return BASELINES[name]
-    except (KeyError, TypeError):
-        raise UnknownBaselineError(f"unknown scripted baseline {name!r}; registered: {', '.join(BASELINES)}") from None
+def get_baseline(name: str) -> Controller:
+    """The registered controller ``name`` (:func:`get`)."""
+    return get(name)
 
 
 def make_baseline(name: str, env) -> Any:
-    """``get_baseline(name)(env)``: the policy, built for ``env``."""
-    return get_baseline(name)(env)
-
+    """``get_baseline(name)(env)``: the policy, built for ``env`` (:func:`make`)."""
+    return make(name, env)
