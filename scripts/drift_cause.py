@@ -78,6 +78,13 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
     "lr_linear": dict(hp={}, probe={"lr": "linear"}, what="learning rate 3e-4 decaying linearly to 0"),
     "gamma_0.999": dict(hp={"gamma": 0.999}, probe={}, what="γ = 0.999 (horizon 1000 steps = 10 s)"),
     "n_steps_2048": dict(hp={"n_steps": 2048}, probe={}, what="n_steps 2048: one rollout spans a whole 2000-step episode"),
+    "lambda_1": dict(hp={"gae_lambda": 1.0}, probe={},
+                     what="λ = 1: Monte-Carlo returns inside the 256-step rollout, the critic bootstraps only at its end"),
+    "mc_episode": dict(hp={"gae_lambda": 1.0, "n_steps": 2048}, probe={},
+                       what="λ = 1 and n_steps 2048 (two factors): Monte-Carlo returns over whole episodes, no bootstrap "
+                            "but at the episode's truncation"),
+    "mc_episode_gamma_0.999": dict(hp={"gae_lambda": 1.0, "n_steps": 2048, "gamma": 0.999}, probe={},
+                                   what="λ = 1, n_steps 2048 and γ = 0.999 (three factors)"),
     "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
     "head_decay": dict(hp={}, probe={"head_decay": 0.1}, what="anchor to a_res = 0: the residual head shrunk by 10 % before each update"),
 }
@@ -201,6 +208,81 @@ def make_probe(options: Dict[str, Any], total: int, rows: int, n_agents: int, ma
     return Probe()
 
 
+def objective_checks(run: Path, seeds: Sequence[int], steps: Optional[int] = None) -> Dict[str, Any]:
+    """Whether ``run``'s ``last`` policy is worse on the objective PPO optimises, not only
+    on J: ``reward_cost`` = −dt·Σ_t mean_i r_i of the training reward
+    (:class:`agents.metrics.CostReward`, undiscounted, ≈ J up to its linearised
+    chattering term) of the deterministic policy; ``J_stochastic`` = J with the actions
+    sampled as in training, clip(μ + σ·ε, −1, 1) at the checkpoint's σ (fixed noise seed);
+    the same two for the baseline (μ = 0, the same σ)."""
+    from safetensors.numpy import load_file
+
+    from agents.loading import load_agent, read_metadata
+    from agents.common import make_core
+    from agents.metrics import CostReward, episode_metrics, rollout, summarize
+
+    meta = read_metadata(run / "last")
+    kw, env = meta["env_kwargs"], meta.get("env", "wmr")
+    sigma = np.exp(load_file(str(run / "last" / "policy.safetensors"))["log_std"]).astype(np.float64)
+    out: Dict[str, Any] = {"sigma": [float(x) for x in sigma]}
+    for who in ("last", "baseline"):
+        for noisy in (False, True):
+            rng = np.random.default_rng(12345)
+
+            def factory(e, noisy=noisy, who=who, rng=rng):
+                agent = load_agent(run / "last", env=e)
+                inner = agent.residual_fn
+
+                def fn(r):
+                    mu = np.asarray(inner(r), dtype=np.float64)
+                    if who == "baseline":
+                        mu = np.zeros_like(mu)
+                    return np.clip(mu + sigma * rng.standard_normal(mu.shape), -1.0, 1.0) if noisy else mu
+
+                agent.residual_fn = fn
+                return agent
+
+            r = rollout(factory, kw, seeds, env=env, steps=steps, trajectory_team=None)
+            if noisy:
+                out[f"J_stochastic_{who}"] = summarize(episode_metrics(r))["cost"]["mean"]
+            else:
+                u, pos = r["u"], r["pos_err"]
+                core = make_core(kw, 1, env)
+                c = CostReward(u.shape[0], u.shape[2], u.shape[3], float(r["dt"]), core.horizon)
+                rew = np.stack([c(pos[:, t + 1], u[:, t]) for t in range(u.shape[1])], axis=1)  # (B, T, N)
+                out[f"reward_cost_{who}"] = float(-(rew.mean(axis=2).sum(axis=1) * float(r["dt"])).mean())
+                out[f"J_{who}"] = summarize(episode_metrics(r))["cost"]["mean"]
+    return out
+
+
+def coupling_check(seeds: Sequence[int], amplitude: float = 0.05, steps: Optional[int] = None) -> Dict[str, Any]:
+    """How much a residual on one follower changes the others' cost (each agent's reward
+    is its own cost density): a constant residual ±``amplitude`` on one input of
+    follower 0 of the tuned baseline, the change of each follower's IAE + λ·E."""
+    from agents.common import make_core, make_env_kwargs
+    from agents.metrics import LAMBDA_ENERGY, rollout
+    from agents.residual import DEFAULT_ALPHA, ResidualAgent
+
+    kw = make_env_kwargs(BASE["scenario"], "wmr", None)
+    n = make_core(kw, 1, "wmr").n
+
+    def per_agent(comp: int, amp: float) -> np.ndarray:
+        def fn(r):
+            a = np.zeros((r.shape[0], 2))
+            a[0::n, comp] = amp
+            return a
+
+        res = rollout(lambda e: ResidualAgent(e, residual_fn=fn, mode="residual", alpha=DEFAULT_ALPHA,
+                                              baseline_params=BASE["baseline_params"]), kw, seeds, steps=steps,
+                      trajectory_team=None)
+        dt = float(res["dt"])
+        return (res["pos_err"][:, 1:].sum(axis=1) * dt + LAMBDA_ENERGY * (res["u"] ** 2).sum(axis=-1).sum(axis=1) * dt).mean(axis=0)
+
+    base = per_agent(0, 0.0)
+    rows = {f"input{c}_{amp:+g}": [float(x) for x in per_agent(c, amp) - base] for c in (0, 1) for amp in (amplitude, -amplitude)}
+    return {"amplitude": amplitude, "follower_cost_baseline": [float(x) for x in base], "change_per_follower": rows}
+
+
 def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: int, teams: Optional[int],
                 max_cycles: Optional[int], heldout: int, progress: bool) -> Dict[str, Any]:
     """Train variant ``name`` into ``work/name`` (unless complete there) and probe it."""
@@ -232,6 +314,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
     history = json.loads((run / "eval.json").read_text())
     seeds = [HELDOUT_SEED_BASE + i for i in range(int(heldout))]
     held = {w: probe(run, w, 5.0, 10.0, seed_list=seeds, steps=max_cycles) for w in ("best", "last")}
+    held["objective"] = objective_checks(run, seeds, steps=max_cycles)
     return {"what": v["what"], "hyperparameters": diag["hyperparameters"], "probe": diag["probe"],
             "timesteps": cfg["trained_timesteps"], "wall_time_s": cfg["wall_time_s"],
             "baseline_eval_cost": cfg.get("baseline_eval_cost"),
@@ -265,7 +348,9 @@ def summary_row(r: Dict[str, Any]) -> Dict[str, Any]:
             "vloss_first": avg("value_loss", ro[:m]), "vloss_last": avg("value_loss", ro[-m:]),
             "snr_first": snr(ro[:m]), "snr_last": snr(ro[-m:]),
             "adv_std_first": avg("adv_std", ro[:m]), "adv_std_last": avg("adv_std", ro[-m:]),
-            "kl_mean": avg("approx_kl", ro)}
+            "kl_mean": avg("approx_kl", ro),
+            **{k: r["heldout"]["objective"][k] for k in ("reward_cost_last", "reward_cost_baseline", "J_stochastic_last",
+                                                         "J_stochastic_baseline")}}
 
 
 def markdown(doc: Dict[str, Any]) -> str:
@@ -284,6 +369,18 @@ def markdown(doc: Dict[str, Any]) -> str:
                      f"{s['ev_first']:.2f} → {s['ev_last']:.2f} | {s['vloss_first']:.2e} → {s['vloss_last']:.2e} | "
                      f"{s['snr_first']:.3f} → {s['snr_last']:.3f} | {s['adv_std_first']:.2e} → {s['adv_std_last']:.2e} | "
                      f"{s['kl_mean']:.4f} |")
+    lines += ["", "The objective PPO optimises, on the same held-out seeds: the training reward's undiscounted cost "
+              "−dt·Σ r (≈ J) of the deterministic policy, and J of the stochastic policy (actions sampled at the `last` "
+              "checkpoint's σ as in training), `last` against the baseline (μ = 0, the same σ):", "",
+              "| variant | reward cost baseline → last | stochastic J baseline → last |", "|---|---|---|"]
+    for name, r in doc["variants"].items():
+        s = r["summary"]
+        lines.append(f"| {name} | {s['reward_cost_baseline']:.4f} → {s['reward_cost_last']:.4f} | "
+                     f"{s['J_stochastic_baseline']:.4f} → {s['J_stochastic_last']:.4f} |")
+    c = doc["coupling"]
+    lines += ["", f"Coupling: a constant residual ±{c['amplitude']:g} on one input of follower 0 changes the followers' "
+              f"IAE + λ·E by (follower 0, 1, 2; baseline {', '.join(f'{x:.4f}' for x in c['follower_cost_baseline'])}):", ""]
+    lines += [f"- {k}: {', '.join(f'{x:+.2e}' for x in v)}" for k, v in c["change_per_follower"].items()]
     lines += ["", "| variant | what changes |", "|---|---|"]
     lines += [f"| {name} | {r['what']} |" for name, r in doc["variants"].items()]
     return "\n".join(lines) + "\n"
@@ -327,6 +424,8 @@ def study(variants: Sequence[str], work: Path, timesteps: int, eval_every: int, 
           max_cycles: Optional[int] = None, heldout: int = 20, progress: bool = True, command: str = "") -> Dict[str, Any]:
     from agents.common import HELDOUT_SEED_BASE
 
+    seeds = [HELDOUT_SEED_BASE + i for i in range(int(heldout))]
+    coupling = coupling_check(seeds[:8], steps=max_cycles)
     out: Dict[str, Any] = {}
     for i, name in enumerate(variants):
         print(f"[{i + 1}/{len(variants)}] {name} ({time.strftime('%H:%M:%S')})", file=sys.stderr, flush=True)
@@ -339,7 +438,7 @@ def study(variants: Sequence[str], work: Path, timesteps: int, eval_every: int, 
         out[name] = r
     return {"setting": BASE, "timesteps": int(timesteps), "eval_every": int(eval_every), "seed": int(seed),
             "teams": teams, "max_cycles": max_cycles, "heldout_seeds": [HELDOUT_SEED_BASE, HELDOUT_SEED_BASE + heldout - 1],
-            "command": command, "variants": out}
+            "command": command, "coupling": coupling, "variants": out}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

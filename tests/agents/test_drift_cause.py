@@ -44,6 +44,15 @@ def test_records_and_factors(doc):
         assert s["J_eval_best"] <= s["J_eval_0"] and s["best_timesteps"] <= r["timesteps"]
         assert s["J_last"] == pytest.approx(r["heldout"]["last"]["J"])
         assert r["heldout"]["best"]["alpha"] == [0.3, 0.3]
+        o = r["heldout"]["objective"]
+        # the deterministic rollout of the objective check is the probe's
+        assert o["J_last"] == pytest.approx(s["J_last"], rel=1e-9)
+        assert all(np.isfinite(o[k]) and o[k] > 0 for k in ("reward_cost_last", "reward_cost_baseline",
+                                                           "J_stochastic_last", "J_stochastic_baseline"))
+        assert o["J_stochastic_baseline"] != o["J_baseline"]  # the sampled noise reaches the env
+    # each follower's cost depends on its own residual only (ideal task: no coupling)
+    c = d["coupling"]["change_per_follower"]
+    assert all(abs(v[0]) > 1e-4 and v[1:] == [0.0, 0.0] for v in c.values())
     fixed = d["variants"]["fixed_adv_scale"]
     assert fixed["hyperparameters"]["normalize_advantage"] is False
     assert json.loads((work / "fixed_adv_scale" / "config.json").read_text())["sb3_resolved"]["normalize_advantage"] is False
