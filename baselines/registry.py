@@ -39,6 +39,12 @@ name                            policy
 ``fixed_time:jacobi:aggressive`` WMR: the one-round Jacobi closure with ``WMRParams.aggressive()`` (a reference)
 ==============================  =============================================================
 
+Controllers registered outside the process (a shell's ``ftform compare``, Ray workers) come
+from modules imported on the registry's first use (:func:`load_plugins`): the entry points
+of the group ``ftform.controllers`` of installed packages, and the modules or ``.py``
+files named in the environment variable ``FTFORM_CONTROLLERS`` (separated by
+``os.pathsep``), each holding its registration line.
+
 A name that does not apply to the env (a WMR parameter set on the HMAS, a tuned preset
 that does not exist) raises :class:`ftform_env.benchmarks.NotApplicable` saying why, never
 a silent substitute.  An unknown name raises :class:`UnknownBaselineError` listing the
@@ -48,6 +54,9 @@ registered ones.  The scripted laws behind the built-in entries are themselves a
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import os
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterator, Mapping, Optional, Tuple
 
@@ -56,10 +65,12 @@ import numpy as np
 from ftform_env.benchmarks import NotApplicable
 
 from .interface import dispatch
+from .io import UsageError
 
 __all__ = ["LAWS", "BUILTIN_LAWS", "NAMED_PARAMS_FAMILIES", "Controller", "Baseline", "ZeroPolicy",
            "UnknownBaselineError", "BASELINES", "SHIPPED", "register", "make", "names", "get", "laws", "register_law",
-           "tuned_laws", "law_class", "baseline_names", "get_baseline", "make_baseline"]
+           "tuned_laws", "law_class", "load_plugins", "PluginError", "ENTRY_POINT_GROUP", "PLUGINS_VARIABLE",
+           "baseline_names", "get_baseline", "make_baseline"]
 
 #: (model family, law, "module:class") of the shipped scripted laws, imported on first use
 BUILTIN_LAWS = (("wmr", "fixed-time", "baselines.policies:FixedTimeWMRPolicy"),
@@ -372,8 +383,63 @@ def register(name: str, factory: Callable[[Any], Any], supports=None, *, descrip
     return entry
 
 
+#: the entry-point group of installed packages' controllers (a module whose import registers
+#: them, or a callable that registers them when called without arguments)
+ENTRY_POINT_GROUP = "ftform.controllers"
+#: the environment variable naming further modules or ``.py`` files to import (``os.pathsep``-separated)
+PLUGINS_VARIABLE = "FTFORM_CONTROLLERS"
+_plugins_loaded = False
+
+
+class PluginError(UsageError):
+    """A controller module of ``FTFORM_CONTROLLERS`` or an entry point that does not import."""
+
+
+def _import_plugin(item: str) -> None:
+    try:
+        if item.endswith(".py"):
+            path = os.path.abspath(os.path.expanduser(item))
+            if not os.path.isfile(path):
+                raise PluginError(f"{PLUGINS_VARIABLE}: no file {item}")
+            name = f"ftform_controllers_{os.path.splitext(os.path.basename(path))[0]}_{abs(hash(path))}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+        else:
+            importlib.import_module(item)
+    except PluginError:
+        raise
+    except Exception as e:  # the user's module failed: say which and how, without a traceback
+        raise PluginError(f"{PLUGINS_VARIABLE}: importing {item!r} failed: {type(e).__name__}: {e}") from None
+
+
+def load_plugins() -> None:
+    """Import, once per process, the controllers registered outside it: the entry points of
+    :data:`ENTRY_POINT_GROUP` and the items of ``$FTFORM_CONTROLLERS`` (:class:`PluginError`
+    naming the one that fails).  Called by :func:`get`, :func:`names` and :data:`BASELINES`."""
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True  # first: the modules' own register calls must not come back here
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            obj = ep.load()
+            if callable(obj):
+                obj()
+        except Exception as e:
+            raise PluginError(f"the {ENTRY_POINT_GROUP} entry point {ep.name!r} ({ep.value}) failed: "
+                              f"{type(e).__name__}: {e}") from None
+    for item in os.environ.get(PLUGINS_VARIABLE, "").split(os.pathsep):
+        if item.strip():
+            _import_plugin(item.strip())
+
+
 def get(name: str) -> Controller:
     """The registered controller ``name`` (:class:`UnknownBaselineError` listing the names)."""
+    load_plugins()
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
@@ -387,6 +453,7 @@ def make(name: str, env) -> Any:
 
 def names(env=None) -> Tuple[str, ...]:
     """The registered names in registration order; with ``env``, those that apply to it."""
+    load_plugins()
     return tuple(n for n, c in _REGISTRY.items() if env is None or c.applies(env))
 
 
@@ -400,12 +467,15 @@ class _Table(Mapping):
     factory`` is ``register(name, factory, overwrite=True)``."""
 
     def __getitem__(self, name: str) -> Controller:
+        load_plugins()
         return _REGISTRY[name]
 
     def __iter__(self) -> Iterator[str]:
+        load_plugins()
         return iter(_REGISTRY)
 
     def __len__(self) -> int:
+        load_plugins()
         return len(_REGISTRY)
 
     def __setitem__(self, name: str, factory) -> None:
