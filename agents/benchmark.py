@@ -427,7 +427,7 @@ def select_references(version: str = "v1", candidates: Optional[Sequence[str]] =
                 rows[name] = {"status": "not_applicable", "reason": res["reason"]}
                 continue
             lim = limits.get(name, {})
-            inside = True if task.family == "hmas" else bool(lim.get("within_qbot_limits", False))
+            inside = bool(lim.get("within_qbot_limits", False)) if _qbot_limits(task.family) else True
             rows[name] = {"status": "scored", "cost_mean": float(np.mean([e["cost"] for e in res["episodes"]])),
                           "diverged": float(np.mean([e["diverged"] for e in res["episodes"]])),
                           "inside_qbot_limits": inside}
@@ -443,14 +443,35 @@ def select_references(version: str = "v1", candidates: Optional[Sequence[str]] =
                     "QBot 2e limits from the 512 box corners on the paper team; the HMAS env has no QBot limits"}
 
 
-def reference_note(row: Mapping[str, Any], selection_seeds: Sequence[int]) -> str:
+def _qbot_limits(model: Optional[str]) -> bool:
+    """Whether the QBot 2e limits bind the robot model ``model`` (its declared capability)."""
+    from ftform_env.model_registry import get_model
+
+    return get_model(model).capabilities.qbot_limits
+
+
+def tasks_of_model(suite_version: str, model: str, tasks: Optional[Sequence[str]] = None) -> List[str]:
+    """The ids of the tasks of suite ``suite_version`` (of ``tasks``, when given) on the robot
+    model ``model``; :class:`NotApplicable` naming the suite's models when it has none."""
+    from ftform_env.benchmarks import NotApplicable
+
+    suite = get_suite(suite_version)
+    mine = [t.id for t in suite.select(tasks) if t.family == model]
+    if not mine:
+        have = sorted({t.family for t in suite.select(tasks)})
+        raise NotApplicable(f"ftform-bench {suite_version} has no task of the {model} model"
+                            + (" among --tasks" if tasks else "")
+                            + f" (its tasks are on {', '.join(have)}: a task needs its anchors measured on the model, "
+                              "ftform_env.benchmarks)")
+    return mine
+
     """The ``reference_note`` of a task from its :func:`select_references` row."""
     c = row["candidates"]
     inside = sorted((r["cost_mean"], n) for n, r in c.items() if r["status"] == "scored" and r["inside_qbot_limits"])
     outside = sorted((r["cost_mean"], n) for n, r in c.items() if r["status"] == "scored" and not r["inside_qbot_limits"])
     text = (f"the lowest mean J on the {len(selection_seeds)} selection seeds {selection_seeds[0]} … {selection_seeds[-1]}"
             + (" among the shipped scripted laws that apply (the HMAS env has no QBot limits): "
-               if row.get("family") == "hmas" else
+               if not _qbot_limits(row.get("family")) else
                " among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: ")
             + ", ".join(f"{n} {j:.4g}" for j, n in inside))
     if outside:
@@ -784,9 +805,17 @@ def _cmd_benchmark(args) -> int:
         raise UsageError("--seeds needs --seed-base (the suite's own seeds are fixed)")
     if args.seed_base is not None and args.ray:
         raise UsageError("--seed-base runs serially; leave out --ray")
+    tasks = args.tasks
+    if args.env is not None:
+        from ftform_env.benchmarks import NotApplicable, UnknownTaskError
+
+        try:
+            tasks = tasks_of_model(args.suite, args.env, tasks)
+        except (NotApplicable, UnknownTaskError) as e:
+            raise UsageError(f"--env {args.env}: {e}") from None
     if not args.no_plots:
         require("matplotlib", "plots", "ftform benchmark (scores.png; --no-plots skips it)")
-    doc = benchmark(args.policy, out=args.out, suite_version=args.suite, tasks=args.tasks, overwrite=args.overwrite,
+    doc = benchmark(args.policy, out=args.out, suite_version=args.suite, tasks=tasks, overwrite=args.overwrite,
                     progress=not args.no_progress, plots=not args.no_plots, reps=args.reps, seed=args.seed,
                     trust=args.trust_checkpoint, command=["ftform", *getattr(args, "argv", [])], seed_base=args.seed_base,
                     n_seeds=args.seeds, **ray_options(args))
@@ -803,6 +832,8 @@ def add_commands(sub) -> None:
     from baselines.cliargs import HelpFormatter, bounded_int, positive_int, seed_int
     from baselines.registry import baseline_names
     from ftform_env.benchmarks import SUITE_VERSIONS
+
+    from .common import env_names
 
     s = sub.add_parser("benchmark", formatter_class=HelpFormatter,
                        help="score a policy on the ftform-bench task suite: normalised scores, IQM with bootstrap CIs")
@@ -821,6 +852,9 @@ def add_commands(sub) -> None:
                    help="with --seed-base: seeds per task, 1 … 1000 (None: as many as the suite has)")
     s.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                    help="task ids to run; default %(default)s: every task of the suite")
+    s.add_argument("--env", choices=env_names(), default=None,
+                   help="only the suite's tasks on this robot model (any registered one; a model without tasks in the "
+                        "suite is refused, naming the suite's models); default %(default)s: every model's tasks")
     s.add_argument("--reps", type=positive_int, default=2000, metavar="N", help="bootstrap resamples (integer >= 1)")
     s.add_argument("--seed", type=seed_int, default=0, help="seed of the bootstrap (integer >= 0)")
     s.add_argument("--trust-checkpoint", action="store_true",

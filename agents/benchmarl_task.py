@@ -83,10 +83,11 @@ _RESIDUAL_OPTIONS = ("alpha", "baseline_params", "reward", "reward_scale", "dive
 _FIXED_OPTIONS = ("scenario", "render_mode")
 
 
-def _env_config_cls(family: str):
-    from ftform_env.config import HMASConfig, WMRConfig
+def _model(family: str):
+    """The registered robot model ``family``."""
+    from .common import family as _family
 
-    return WMRConfig if family == "wmr" else HMASConfig
+    return _family(family).model
 
 
 @dataclass(frozen=True)
@@ -175,7 +176,7 @@ class FormationTaskConfig:
         if not isinstance(config, Mapping):
             raise TypeError(f"the config of task {name} must be a dict, got {type(config).__name__}")
         config = dict(config)
-        config_cls = _env_config_cls(family)
+        config_cls = _model(family).config_cls
         env_names = {f.name for f in dataclasses.fields(config_cls) if f.init} - set(_FIXED_OPTIONS)
         allowed = env_names | {"batched"} | (set(_RESIDUAL_OPTIONS) if residual else set())
         unknown = sorted(str(k) for k in config if k not in allowed)
@@ -204,16 +205,17 @@ class FormationTaskConfig:
             raw = config.pop("alpha", DEFAULT_ALPHA)
             if isinstance(raw, bool) or isinstance(raw, str):
                 raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}")
-            try:
-                vec = alpha_vector(raw, 2 if family == "wmr" else int(config.get("dim", 2)))
-            except TypeError:
-                raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}") from None
-            alpha = tuple(float(a) for a in vec)
         overrides = dict(config)
         if not residual and "message_dim" not in overrides:
             overrides["message_dim"] = 0  # the plain task's action is the physical input only
         options = make_env_kwargs(scenario, family, overrides)
         env_config = config_cls.from_options(**options)  # the env's own checks (values, unknown keys)
+        if residual:
+            try:
+                vec = alpha_vector(raw, _model(family).input_dim(env_config))
+            except TypeError:
+                raise TypeError(f"alpha must be a number or a list of numbers, got {raw!r}") from None
+            alpha = tuple(float(a) for a in vec)
         if learner.get("baseline_params") is not None:  # the preset exists for this env
             from .common import make_core
             from .residual import baseline_spec
@@ -260,9 +262,9 @@ def make_parallel_env(settings: FormationTaskConfig):
         :class:`agents.wrappers.ResidualParallelEnv` with the family's fixed-time
         baseline and ``settings.alpha`` on residual tasks.
     """
-    from ftform_env import hmas_formation_v0, wmr_formation_v0
+    from ftform_env.model_registry import v0_module
 
-    module = wmr_formation_v0 if settings.family == "wmr" else hmas_formation_v0
+    module = v0_module(settings.family)
     env = module.parallel_env(**copy.deepcopy(settings.env_options))
     if settings.residual:
         from .wrappers import ResidualParallelEnv

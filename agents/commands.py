@@ -123,8 +123,15 @@ def _cmd_train(args) -> int:
             raise UsageError(f"{flag} needs --engine rllib")
     mode = "pure" if args.pure_rl else "residual"
     _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
-    if args.body_frame and args.env != "wmr":
-        raise UsageError(f"--body-frame applies to --env wmr (a heading to rotate by), got --env {args.env}")
+    from .common import family, models_with
+
+    caps = family(args.env).capabilities
+    if args.body_frame and not caps.body_frame:
+        raise UsageError(f"--body-frame applies to --env {' / '.join(models_with('body_frame'))} (a heading to rotate "
+                         f"by), got --env {args.env}")
+    if not args.pure_rl and not caps.residual:
+        raise UsageError(f"--env {args.env}: the residual corrects a fixed-time law, and the {args.env} model declares "
+                         f"none (its scripted laws: {', '.join(caps.laws) or 'none'}); train it with --pure-rl")
     alpha = args.alpha[0] if args.alpha and len(args.alpha) == 1 else (args.alpha or None)
     _check_alpha(args)
     if args.algo == "recurrent_ppo":
@@ -189,7 +196,7 @@ def _cmd_compare(args) -> int:
     doc = compare(args.checkpoints, out=args.out, scenario=args.scenario, seeds=args.seeds, env_overrides=args.env_kwargs,
                   cross_env=args.cross_env, plots=not args.no_plots, progress=not args.no_progress,
                   trust=args.trust_checkpoint, overwrite=args.overwrite, seed_base=args.seed_base,
-                  tuned=not args.no_tuned, allow_incomplete=args.allow_incomplete, **ray_kw)
+                  tuned=not args.no_tuned, allow_incomplete=args.allow_incomplete, env=args.env, **ray_kw)
     print((Path(args.out) / "compare.md").read_text())
     print(f"wrote {Path(args.out) / 'compare.json'}, compare.md" + ("" if args.no_plots else " and the figures")
           + f" to {args.out} ({doc['wall_time_s']:.1f} s)")
@@ -200,6 +207,12 @@ def _cmd_tune(args) -> int:
     from .tune import tune
 
     check_environment()
+    from .common import family, models_with
+
+    if not family(args.env).capabilities.tuned_presets:
+        raise UsageError(f"--env {args.env}: ftform tune searches the parameter sets of a model's scripted laws "
+                         f"(baselines/presets), and the {args.env} model declares none; models with them: "
+                         f"{', '.join(models_with('tuned_presets'))}")
     require("optuna", "tune", "ftform tune")
     laws = ["fixed-time", "linear"] if args.law == "both" else [args.law]
     for law in laws:
@@ -258,6 +271,7 @@ TRUST_HELP = ("load SB3 zip checkpoints of the earlier format: loading one unpic
 
 def add_commands(sub) -> None:
     """Add ``train``, ``compare``, ``tune``, ``aggregate``, ``curves`` and ``convert-checkpoint`` to the subparsers ``sub``."""
+    from .common import DEFAULT_MODEL, env_names, models_with
     from .train import DEFAULT_TEAMS
 
     s = sub.add_parser("train", help="train a residual (or pure-RL) PPO/SAC agent on the batch adapter",
@@ -314,7 +328,8 @@ def add_commands(sub) -> None:
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
                    help="transitions between evaluations (integer >= 1); default %(default)s: timesteps/10")
-    s.add_argument("--env", choices=["wmr", "hmas"], default="wmr", help="env family")
+    s.add_argument("--env", choices=env_names(), default=DEFAULT_MODEL,
+                   help="robot model: any registered one (ftform_env.model_registry)")
     s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
                    help="JSON object of env options over the scenario's")
     s.add_argument("--hp", type=_hp_arg, action="append", metavar="KEY=VALUE",
@@ -345,6 +360,10 @@ def add_commands(sub) -> None:
                         "project's held-out seeds, any other range checks a result on seeds never used")
     s.add_argument("--no-tuned", action="store_true",
                    help="leave out the tuned scripted rows (baselines/presets); they are the default reference")
+    s.add_argument("--env", choices=env_names(), default=None,
+                   help="robot model: any registered one; default %(default)s: the checkpoints' (without "
+                        f"checkpoints {DEFAULT_MODEL}); its declared scripted laws are the baseline rows (a model "
+                        "without laws: the zero input)")
     s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",
                    help="JSON object of env options over the scenario's")
     s.add_argument("--cross-env", action="store_true", help="allow checkpoints trained in another env (sizes must match)")
@@ -361,6 +380,9 @@ def add_commands(sub) -> None:
                             "inside the QBot 2e limits")
     s.add_argument("--law", choices=["fixed-time", "linear", "tracking", "both"], default="fixed-time",
                    help="which scripted law (both: fixed-time and linear, one study each, results in --out/<law>)")
+    s.add_argument("--env", choices=env_names(), default=DEFAULT_MODEL,
+                   help="robot model: a registered one whose laws have tuned parameter sets "
+                        f"(Capabilities.tuned_presets: {', '.join(models_with('tuned_presets'))})")
     s.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default="ideal", help="env conditions")
     from .tune import tune_tasks
 

@@ -15,7 +15,10 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
+from ftform_env.wmr import PAPER_EXPERIMENT
+
 __all__ = [
+    "DEFAULT_MODEL",
     "DEFAULT_ENV",
     "EVAL_SEED_BASE",
     "TeamSeeds",
@@ -35,10 +38,11 @@ __all__ = [
     "episode_streams",
 ]
 
-#: The WMR env of the paper's experiment (§5): 3 followers on the paper graph, triangle,
-#: 0.4 m circle, multi-sine disturbances, message_dim = 2 (the fixed-time baseline shares
-#: u_j + d̂_j in distributed mode).  The default of ``ftform train`` / ``ftform compare``.
-DEFAULT_ENV: Dict[str, Any] = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
+#: The robot model of the project's experiments: the default of ``--env``.
+DEFAULT_MODEL = "wmr"
+#: Its env options of the paper's experiment (§5; ``ftform_env.wmr.PAPER_EXPERIMENT``): the
+#: default of ``ftform train`` / ``ftform compare``.
+DEFAULT_ENV: Dict[str, Any] = dict(PAPER_EXPERIMENT)
 
 #: Seeds of the periodic evaluation during training: EVAL_SEED_BASE + i.
 EVAL_SEED_BASE = 500_000
@@ -52,32 +56,66 @@ POLICY_NEUTRAL_OPTIONS = ("max_cycles", "render_mode", "num_threads")
 
 @dataclasses.dataclass(frozen=True)
 class Family:
-    """One env family: its config and batch classes and its two scripted baselines."""
+    """One env family (a registered robot model): its model, config and batch classes."""
 
     name: str
+    model: Any
     config_cls: Any
     batch_cls: Any
-    fixed_time_cls: Any
-    linear_cls: Any
+
+    @property
+    def capabilities(self):
+        """What the model offers (:class:`ftform_env.robot_model.Capabilities`)."""
+        return self.model.capabilities
+
+    @property
+    def fixed_time_cls(self):
+        """The model's fixed-time policy class (``NotApplicable`` for a model without one)."""
+        return self.law_class("fixed-time")
+
+    @property
+    def linear_cls(self):
+        """The model's linear-consensus policy class (``NotApplicable`` for a model without one)."""
+        return self.law_class("linear")
+
+    def law_class(self, law: str):
+        """The policy class of a scripted ``law`` for this model (:func:`baselines.registry.law_class`)."""
+        from baselines.registry import law_class
+
+        return law_class(self.name, law)
 
 
-def family(name: str = "wmr") -> Family:
-    """``"wmr"`` (``ftform/WMRFormation-v0``) or ``"hmas"`` (``ftform/HMASFormation-v0``):
-    the registered robot model's configuration and core, and its two scripted baselines."""
+def env_names() -> tuple:
+    """The names ``--env`` accepts: every registered robot model."""
+    from ftform_env.model_registry import model_names
+
+    return model_names()
+
+
+def family(name: str = DEFAULT_MODEL) -> Family:
+    """The registered robot model ``name`` (``"wmr"``: ``ftform/WMRFormation-v0``,
+    ``"hmas"``, or any model registered with :func:`ftform_env.model_registry.register_model`):
+    its configuration and core; its scripted laws are looked up when asked for."""
     import functools
 
-    from baselines.registry import law_class
-    from ftform_env.model_registry import get_model
+    from ftform_env.model_registry import get_model, model_names
     from ftform_env.simulation import TeamBatch
 
-    if name not in ("wmr", "hmas"):
-        raise ValueError(f"env family must be 'wmr' or 'hmas', got {name!r}")
+    if name not in model_names():
+        raise ValueError(f"env family must be a registered robot model ({', '.join(model_names())}), got {name!r}")
     model = get_model(name)
-    return Family(name, model.config_cls, functools.partial(TeamBatch, model), law_class(name, "fixed-time"),
-                  law_class(name, "linear"))
+    return Family(name, model, model.config_cls, functools.partial(TeamBatch, model))
 
 
-def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
+def models_with(capability: str) -> tuple:
+    """Names of the registered models whose :class:`~ftform_env.robot_model.Capabilities`
+    has ``capability`` true (for messages: ``models_with("body_frame")``)."""
+    from ftform_env.model_registry import get_model, model_names
+
+    return tuple(n for n in model_names() if getattr(get_model(n).capabilities, capability))
+
+
+def scenario_kwargs(name: str, env: str = DEFAULT_MODEL) -> Dict[str, Any]:
     """Env options of a named scenario — the ONE place the mapping lives.
 
     ``"ideal"``: the paper's assumptions, no extra option (the env default).
@@ -91,15 +129,14 @@ def scenario_kwargs(name: str, env: str = "wmr") -> Dict[str, Any]:
     raise ValueError(f"scenario must be 'ideal' or 'qbot_realistic', got {name!r}")
 
 
-def make_env_kwargs(scenario: str = "ideal", env: str = "wmr", overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
-    """DEFAULT_ENV (WMR) + the scenario's options + explicit overrides (in that order)."""
-    kw: Dict[str, Any] = dict(DEFAULT_ENV) if env == "wmr" else {}
-    kw.update(scenario_kwargs(scenario, env))
-    kw.update(dict(overrides or {}))
-    if env != "wmr" and "message_dim" not in kw:  # the baseline's leader-estimate messages
-        from baselines.policies import FixedTimeHMASPolicy
-
-        kw["message_dim"] = FixedTimeHMASPolicy.message_dim_for(int(kw.get("order", 3)), int(kw.get("dim", 2)))
+def make_env_kwargs(scenario: str = "ideal", env: str = DEFAULT_MODEL, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """The model's experiment options (``RobotModel.default_options``: the paper's set-up
+    for the WMR, the baseline's relay message size for the HMAS) + the scenario's options
+    + explicit overrides (in that order)."""
+    given: Dict[str, Any] = dict(scenario_kwargs(scenario, env))
+    given.update(dict(overrides or {}))
+    kw: Dict[str, Any] = dict(family(env).model.default_options(given))
+    kw.update(given)
     check_json_kwargs(kw)
     return kw
 
@@ -113,7 +150,7 @@ def check_json_kwargs(kw: Mapping[str, Any]) -> None:
                         f"with a checkpoint: {e}") from None
 
 
-def make_core(env_kwargs: Mapping[str, Any], batch: int, env: str = "wmr"):
+def make_core(env_kwargs: Mapping[str, Any], batch: int, env: str = DEFAULT_MODEL):
     """One batch core ``TeamBatch(model, config, batch)`` of the family from env options."""
     fam = family(env)
     config = fam.config_cls.from_options(**dict(env_kwargs))

@@ -44,7 +44,7 @@ import numpy as np
 
 from baselines.io import RunDir, UsageError, write_json, write_text
 
-from .common import HELDOUT_SEED_BASE, config_differences, family, make_env_kwargs, versions
+from .common import DEFAULT_MODEL, HELDOUT_SEED_BASE, config_differences, family, make_env_kwargs, versions
 from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 
 __all__ = ["compare", "verdict", "policy_factory", "policy_row", "TARGETS", "COMPARE_RESULTS"]
@@ -102,7 +102,7 @@ def _label(meta: Mapping[str, Any], path: str, taken: set, qualify: bool = False
 
 
 def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Optional[str] = None, seeds: int = 20,
-            env_overrides: Optional[Mapping[str, Any]] = None, env: str = "wmr", cross_env: bool = False,
+            env_overrides: Optional[Mapping[str, Any]] = None, env: Optional[str] = None, cross_env: bool = False,
             plots: bool = True, progress: bool = True, trust: bool = False, overwrite: bool = False,
             seed_base: int = HELDOUT_SEED_BASE, tuned: bool = True, use_ray: bool = False,
             address: Optional[str] = None, num_cpus: Optional[int] = None, allow_incomplete: bool = False) -> Dict[str, Any]:
@@ -114,7 +114,10 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
     is the first evaluation seed; ``tuned=False`` leaves the tuned scripted rows out.
     ``use_ray`` runs each row (policy) as a Ray task (:func:`baselines.tasks.map_tasks`;
     local Ray with ``num_cpus`` CPUs, or the cluster at ``address``), with the serial
-    run's numbers bit for bit; only ``wall_s`` and ``wall_time_s`` differ."""
+    run's numbers bit for bit; only ``wall_s`` and ``wall_time_s`` differ.  ``env`` is a
+    registered robot model (None: the checkpoints' env, else ``DEFAULT_MODEL``); its
+    declared laws and presets (``RobotModel.capabilities``) pick the scripted rows, and a
+    model without laws is compared against the zero input."""
     from .loading import CheckpointError, read_metadata
 
     t_start = time.perf_counter()
@@ -125,8 +128,8 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
     with run as stage:
         checkpoints = [os.fspath(p) for p in checkpoints]
         metas = [read_metadata(p, trust=trust) for p in checkpoints]
-        if metas:
-            env = metas[0]["env"]
+        if env is None:
+            env = metas[0]["env"] if metas else DEFAULT_MODEL
         if scenario is None:
             if metas:
                 env_kwargs = dict(metas[0]["env_kwargs"])
@@ -148,10 +151,12 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
                                       f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
         seed_list = [int(seed_base) + i for i in range(int(seeds))]
-        rows_spec: List[tuple] = [(FT, "fixed_time", None), (LIN, "linear", None)]
+        caps = fam.capabilities  # the scripted laws and presets the model declares
+        rows_spec: List[tuple] = [row for row, law in (((FT, "fixed_time", None), "fixed-time"),
+                                                       ((LIN, "linear", None), "linear")) if caps.has_law(law)]
         scen0 = scenario if scenario is not None else _scenario_of(env_kwargs)
         tuned_note = None
-        if tuned and env == "wmr":
+        if tuned and caps.tuned_presets:
             from baselines.presets import UnknownPresetError, load_preset
 
             for label, law, name in ((FT_TUNED, "fixed-time", "fixed_time:tuned"), (LIN_TUNED, "linear", "linear:tuned")):
@@ -163,9 +168,9 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 rows_spec.append((label, name, None))
         elif tuned:
             tuned_note = f"no tuned presets for the {env} env"
-        if env == "wmr":  # the tracking law (baselines.tracking), default and tuned
+        if caps.has_law("tracking"):  # the tracking law (baselines.tracking), default and tuned
             rows_spec.append((TRK, "tracking", None))
-            if tuned:
+            if tuned and caps.tuned_presets:
                 from baselines.presets import UnknownPresetError, load_preset
 
                 try:
@@ -173,7 +178,7 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                     rows_spec.append((TRK_TUNED, "tracking:tuned", None))
                 except UnknownPresetError:
                     pass
-        if any(m["mode"] == "pure" for m in metas):
+        if any(m["mode"] == "pure" for m in metas) or not rows_spec:  # a model without laws: the zero input
             rows_spec.append((ZERO, "zero", None))
         taken = set(SCRIPTED)
         for p, m, st in zip(checkpoints, metas, statuses):
@@ -297,9 +302,9 @@ def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int,
     """Side-by-side GIF (left to right in the order of ``policies``, (label, factory)
     pairs) of one episode on ``seed`` in the PettingZoo env, a frame every ``every`` steps."""
     from baselines.figures import save_gif
-    from ftform_env import hmas_formation_v0, wmr_formation_v0
+    from ftform_env.model_registry import v0_module
 
-    module = wmr_formation_v0 if env == "wmr" else hmas_formation_v0
+    module = v0_module(env)
     strips = []
     for _, factory in policies:
         penv = module.parallel_env(render_mode="rgb_array", **env_kwargs)
@@ -339,14 +344,16 @@ def _ci(hw: Optional[float], fmt: str = "{:.2g}", na: str = "n/a (1 seed)") -> s
 
 
 def best_scripted(results: Mapping[str, Any]) -> str:
-    """Label of the scripted row of lowest mean J (the zero input is no controller)."""
-    rows = [k for k in results if not results[k].get("checkpoint") and k != ZERO]
+    """Label of the scripted row of lowest mean J (the zero input is no controller; it is
+    the row only for a model without scripted laws)."""
+    rows = [k for k in results if not results[k].get("checkpoint") and k != ZERO] or [ZERO]
     return min(rows, key=lambda k: results[k]["summary"]["cost"]["mean"])
 
 
 def reference_row(results: Mapping[str, Any]) -> str:
-    """The targets' reference: the tuned fixed-time row, else the default one."""
-    return FT_TUNED if FT_TUNED in results else FT
+    """The targets' reference: the tuned fixed-time row, else the default one (for a
+    model without a fixed-time law: the best scripted row)."""
+    return FT_TUNED if FT_TUNED in results else FT if FT in results else best_scripted(results)
 
 
 def _paired(a: Sequence[Mapping[str, float]], b: Sequence[Mapping[str, float]], key: str = "cost") -> Dict[str, float]:

@@ -63,7 +63,6 @@ PREVIOUS_FORMAT = "ftform-agent/2"
 LEGACY_FORMAT = "ftform-agent/1"
 ALGOS = ("ppo", "recurrent_ppo", "sac")
 MODES = ("residual", "pure")
-ENVS = ("wmr", "hmas")
 #: SB3 policy class of each algorithm.
 POLICY_CLASS = {"ppo": "ActorCriticPolicy", "recurrent_ppo": "RecurrentActorCriticPolicy", "sac": "SACPolicy"}
 ACTIVATIONS = ("tanh", "relu")
@@ -141,8 +140,10 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
         _fail(where, "algo", f"must be one of {ALGOS}, got {algo!r}")
     if meta["mode"] not in MODES:
         _fail(where, "mode", f"must be one of {MODES}, got {meta['mode']!r}")
-    if meta["env"] not in ENVS:
-        _fail(where, "env", f"must be one of {ENVS}, got {meta['env']!r}")
+    from .common import env_names
+
+    if meta["env"] not in env_names():
+        _fail(where, "env", f"must be one of the registered robot models {env_names()}, got {meta['env']!r}")
     sizes = {k: _int_field(where, meta, k) for k in SIZES}
     I = sizes["input_dim"]
     prev = meta.get("prev_input", True)
@@ -153,8 +154,11 @@ def validate_manifest(meta: Any, where="checkpoint") -> Dict[str, Any]:
     body = meta.get("body_frame", False)
     if not isinstance(body, bool):
         _fail(where, "body_frame", f"must be true or false, got {body!r}")
-    if body and meta["env"] != "wmr":
-        _fail(where, "body_frame", f"applies to the wmr env only, got env {meta['env']!r}")
+    if body and not family(meta["env"]).capabilities.body_frame:
+        from .common import models_with
+
+        _fail(where, "body_frame", f"applies to the {' / '.join(models_with('body_frame'))} env only, got env "
+                                   f"{meta['env']!r}")
     want_r = residual_obs_size(sizes["obs_dim"], I, meta["mode"], prev, body)
     if sizes["residual_obs_dim"] != want_r:
         _fail(where, "residual_obs_dim", f"must be obs_dim {sizes['obs_dim']} + {want_r - sizes['obs_dim']} = {want_r} "

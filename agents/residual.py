@@ -84,7 +84,9 @@ import numpy as np
 
 from baselines.interface import dispatch
 
-from .common import core_env, core_of, family
+from ftform_env.wmr import OWN_SCALE as _WMR_OWN_SCALE
+
+from .common import core_env, core_of, family, models_with
 
 __all__ = [
     "DEFAULT_ALPHA",
@@ -122,8 +124,9 @@ OBS_CLIP = 10.0
 S_SCALE = 0.1
 #: scale of message ages (control steps) in the observation, when the env has them.
 AGE_SCALE = 10.0
-#: fixed scales of the WMR's own observation block [P_x, P_y, θ−θ0, ω, v] (m, m, rad, rad/s, m/s)
-WMR_OWN_SCALE = (0.25, 0.25, 0.6, 1.0, 0.5)
+#: fixed scales of the WMR's own observation block [P_x, P_y, θ−θ0, ω, v] (m, m, rad, rad/s, m/s),
+#: as the model declares them (``Capabilities.observation_scales``)
+WMR_OWN_SCALE = _WMR_OWN_SCALE
 #: size of the body-frame features (``body_frame=True``)
 BODY_FRAME_FEATURES = 6
 MODES = ("residual", "pure")
@@ -163,12 +166,12 @@ def observation_scale(core) -> np.ndarray:
     m = int(core.message_dim)
     own_sl = L.get("own")
     own_size = own_sl.stop - own_sl.start if isinstance(own_sl, slice) else 0
-    if core.model.name == "wmr" and own_size == 5:  # WMR: own block [P_x, P_y, θ−θ0, ω, v]
-        own = np.array(WMR_OWN_SCALE)
-        ref_vals = {"reference": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0])}
-    else:  # HMAS: positions and derivatives, O(1) by construction (init_spread = 1)
+    # the model's declared magnitudes (WMR: own block [P_x, P_y, θ−θ0, ω, v] and the
+    # reference block); a block without one, or of another size, keeps scale 1
+    ref_vals = {k: np.array(v) for k, v in core.model.capabilities.observation_scales.items()}
+    own = ref_vals.pop("own", None)
+    if own is None or own.size != own_size:
         own = np.ones(own_size)
-        ref_vals = {}
     for name, sl in L.items():
         if not isinstance(sl, slice):
             continue
@@ -209,15 +212,16 @@ def residual_obs_dim(core, mode: str = "residual", prev_input: bool = True, body
     return residual_obs_size(core.obs_dim, core.input_dim, mode, prev_input, body_frame)
 
 
-def body_frame_features(obs: np.ndarray, layout) -> np.ndarray:
-    """Feature 5 of the module doc from WMR observations ``(..., O)``: ``(..., 6)``,
-    scaled and clipped to ±OBS_CLIP."""
+def body_frame_features(obs: np.ndarray, layout, own_scale: Sequence[float] = WMR_OWN_SCALE) -> np.ndarray:
+    """Feature 5 of the module doc from the observations ``(..., O)`` of a model with
+    ``Capabilities.body_frame`` (the WMR): ``(..., 6)``, scaled by ``own_scale`` (the own
+    block's position and speed magnitudes) and clipped to ±OBS_CLIP."""
     own, ref = obs[..., layout["own"]], obs[..., layout["reference"]]
     px, py, e, v = own[..., 0], own[..., 1], own[..., 2], own[..., 4]
     c0, s0, v0 = ref[..., 0], ref[..., 1], ref[..., 5]
     ce, se = np.cos(e), np.sin(e)
     c, s = c0 * ce - s0 * se, s0 * ce + c0 * se  # cos θ_i, sin θ_i
-    p_scale, v_scale = WMR_OWN_SCALE[0], WMR_OWN_SCALE[4]
+    p_scale, v_scale = own_scale[0], own_scale[4]
     f = np.stack([(c * px + s * py) / p_scale, (c * py - s * px) / p_scale, ce, se,
                   (v0 * ce - v) / v_scale, -v0 * se / v_scale], axis=-1)
     return np.clip(f, -OBS_CLIP, OBS_CLIP)
@@ -240,19 +244,20 @@ def baseline_spec(core, params: Union[str, Mapping[str, Any], None] = None,
     params : str, dict or None
         A preset name (:mod:`baselines.presets`; None = ``"default"``), or a record
         returned earlier by this function (validated again).
-    env_family : {"wmr", "hmas"}, optional
-        Taken from the core when omitted.
+    env_family : str, optional
+        The registered robot model; taken from the core when omitted.
 
     Returns
     -------
     dict or None
         ``{"law": "fixed-time", "mode", "params_name", "params", "input_filter_tau"}``
-        for the WMR; None for the HMAS, whose baseline has one parameter set.
+        for a model with ``Capabilities.tuned_presets`` (the WMR); None for one whose
+        baseline has one parameter set (the HMAS).
     """
-    fam = env_family or core.model.name
-    if fam != "wmr":
+    fam = family(env_family or core.model.name)
+    if not fam.capabilities.tuned_presets:
         if params not in (None, "default"):
-            raise ValueError(f"baseline_params: the {fam} baseline has only its default parameter set, got {params!r}")
+            raise ValueError(f"baseline_params: the {fam.name} baseline has only its default parameter set, got {params!r}")
         return None
     from baselines.presets import resolve_wmr, wmr_params_from_dict, wmr_params_to_dict
 
@@ -321,8 +326,11 @@ class ResidualController:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         core = core_of(env)
-        if body_frame and (core.model.name != "wmr" or "reference" not in core.layout):
-            raise ValueError(f"body_frame applies to the WMR (a heading to rotate by); the {core.model.name} model has none")
+        if body_frame and (not core.model.capabilities.body_frame or "reference" not in core.layout):
+            from ftform_env.model_registry import get_model
+
+            raise ValueError(f"body_frame applies to the {' / '.join(get_model(m).title for m in models_with('body_frame'))} "
+                             f"(a heading to rotate by); the {core.model.name} model has none")
         self.core = core
         self.mode = mode
         self.n, self.input_dim, self.action_dim = core.n, int(core.input_dim), int(core.action_dim)
@@ -333,6 +341,10 @@ class ResidualController:
         self.observer_sees_residual = bool(observer_sees_residual)
         self.baseline_spec: Optional[Dict[str, Any]] = None
         if mode == "residual":
+            if baseline is None and not core.model.capabilities.residual:
+                raise ValueError(f"the residual mode corrects a fixed-time law, and the {core.model.name} model has none "
+                                 f"(its scripted laws: {', '.join(core.model.capabilities.laws) or 'none'}); use the pure "
+                                 "mode (ftform train --pure-rl)")
             if baseline is not None:
                 if baseline_params is not None:
                     raise ValueError("give a baseline object or baseline_params, not both")
@@ -354,6 +366,7 @@ class ResidualController:
         self.prev_input = bool(prev_input)
         #: whether feature 5 (the body-frame features) is in the observation
         self.body_frame = bool(body_frame)
+        self._own_scale = core.model.capabilities.observation_scales.get("own", WMR_OWN_SCALE)
         self.obs_dim = residual_obs_dim(core, mode, self.prev_input, self.body_frame)
         self._prev: Optional[np.ndarray] = None
         self._base: Optional[np.ndarray] = None
@@ -391,7 +404,7 @@ class ResidualController:
         else:
             base = np.zeros((B, self.n, self.action_dim))
         if self.body_frame:
-            feats.append(body_frame_features(obs, self.core.layout))
+            feats.append(body_frame_features(obs, self.core.layout, self._own_scale))
         if self.prev_input:
             feats.append(self._prev)
         self._base = base

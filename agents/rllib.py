@@ -104,12 +104,12 @@ class CostShapedResidualEnv:
     (c̄ = the per-step cost bound).  Everything else is the residual env's."""
 
     def __init__(self, env_kwargs: Mapping[str, Any], env: str = "wmr", alpha=DEFAULT_ALPHA, tracking_weight: float = 1.0):
-        from ftform_env import hmas_formation_v0, wmr_formation_v0
+        from ftform_env.model_registry import v0_module
 
         from .metrics import CostReward
         from .wrappers import ResidualParallelEnv
 
-        module = wmr_formation_v0 if env == "wmr" else hmas_formation_v0
+        module = v0_module(env)
         base = module.parallel_env(**dict(env_kwargs))
         self.par = ResidualParallelEnv(base, None, alpha=alpha)
         core = base.core

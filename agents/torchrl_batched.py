@@ -209,9 +209,9 @@ class FormationBatchedEnv(EnvBase):
     def _probe(self):
         """The agents, one agent's observation and action spaces, the shapes of its infos
         and the state size, from one team of the PettingZoo env."""
-        from ftform_env import hmas_formation_v0, wmr_formation_v0
+        from ftform_env.model_registry import v0_module
 
-        module = wmr_formation_v0 if self.family == "wmr" else hmas_formation_v0
+        module = v0_module(self.family)
         env = module.parallel_env(**self.env_options)
         try:
             _, infos = env.reset(seed=0)

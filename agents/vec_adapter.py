@@ -210,7 +210,11 @@ class FormationVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ divergence
     def _has_cost_bound(self) -> bool:
-        return self.reward_mode == "cost" or self.env_family == "wmr"
+        return self.reward_mode == "cost" or self._env_reward_bound() is not None
+
+    def _env_reward_bound(self) -> Optional[float]:
+        """The model's per-step bound of its env reward (``RobotModel.reward_bound``), or None."""
+        return self.core.model.reward_bound(self.core.config, int(self.core.input_dim))
 
     def step_cost_bound(self) -> float:
         """c̄: the largest per-step, per-row cost (−reward / reward_scale) of a team that has
@@ -220,15 +224,17 @@ class FormationVecEnv(VecEnv):
         * ``reward="cost"``: w·R + λ Σ_c s_c² + κ · mean_c (2 s_c)²  (|u − ū| ≤ 2 s, the
           moving average ū staying in the same box; w the tracking weight, κ of
           :class:`agents.metrics.CostReward`);
-        * ``reward="env"`` (WMR): w_position·R + w_heading·π + w_effort·I (|θ̃| ≤ π wrapped).
+        * ``reward="env"``: the model's ``reward_bound`` (WMR: w_position·R + w_heading·π +
+          w_effort·I, |θ̃| ≤ π wrapped; the HMAS env reward has none).
         """
         cfg = self.core.config
         R = float(cfg.divergence_radius)
         s = np.asarray(self.controller.input_scale, dtype=np.float64).reshape(-1)[: self.core.input_dim]
         if self.reward_mode == "cost":
             return self._cost.step_bound(R, s)
-        if self.env_family == "wmr":
-            return float(cfg.w_position * R + cfg.w_heading * np.pi + cfg.w_effort * self.core.input_dim)
+        bound = self._env_reward_bound()
+        if bound is not None:
+            return float(bound)
         raise ValueError(f"no per-step cost bound of the {self.env_family} env reward; use reward='cost' or "
                          "divergence_penalty='none'")
 
@@ -465,7 +471,7 @@ class CentralizedResidualEnv(gym.Env):
         self.parallel = self.env.unwrapped.parallel
         self.core = self.parallel.core
         self.controller = ResidualController(self.parallel, mode=mode, alpha=alpha,
-                                             env_family="wmr" if "WMR" in env_id else "hmas",
+                                             env_family=self.core.model.name,
                                              observer_sees_residual=observer_sees_residual)
         self.mode = mode
         self.render_mode = None

@@ -16,7 +16,7 @@ from . import kernels as _kernels
 from .config import HMASConfig
 from .dynamics import hmas_rhs, rk4
 from .kernels import CompiledStep
-from .robot_model import RobotModel
+from .robot_model import Capabilities, RobotModel
 from .simulation import TeamBatch
 
 __all__ = ["HMAS", "HMASModel", "HMASBatch", "GeneratedHMASModel", "hmas_agent_rhs", "hmas_observation_layout"]
@@ -133,9 +133,23 @@ class HMASModel(RobotModel):
     core_methods = ("leader_state", "formation_error")
     env_doc = ENV_DOC
     compiled = CompiledStep("hmas_step", "hmas_observe", ("q",))
+    # positions and derivatives are O(1) by construction (init_spread = 1): no observation scales
+    capabilities = Capabilities(laws=("fixed-time", "linear"))
 
     def input_dim(self, config) -> int:
         return int(config.dim)
+
+    def input_names(self, config):
+        # HMAS units are abstract: u drives the order-th derivative of each axis
+        return tuple(f"u{a}: derivative {int(config.order)} of axis {a}" for a in range(int(config.dim)))
+
+    def default_options(self, options):
+        """``message_dim`` of the relay of the leader estimate its fixed-time law sends
+        (q̂0: order·dim, û0: dim, a hop count), unless ``options`` set it."""
+        if "message_dim" in options:
+            return {}
+        order, dim = int(options.get("order", 3)), int(options.get("dim", 2))
+        return {"message_dim": (order + 1) * dim + 1}
 
     def setup(self, core) -> None:
         c = core.config

@@ -19,11 +19,77 @@ Adding a model is one module holding a subclass and one call of
 """
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Sequence, Tuple
+from dataclasses import dataclass, field
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ["RobotModel"]
+__all__ = ["Capabilities", "RobotModel"]
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a robot model offers the layers above it (agents, baselines, the CLI), so
+    that they query the model instead of branching on its name.
+
+    Parameters
+    ----------
+    laws : tuple of str
+        The scripted laws of :mod:`baselines` that have a meaning for the model
+        (``"fixed-time"``, ``"linear"``, ``"tracking"``).  ``"fixed-time"`` is also the
+        baseline under the residual of ``ftform train``: a model without it trains pure
+        RL only (``--pure-rl``).
+    tuned_presets : bool
+        Whether those laws have named and tuned parameter sets (``baselines/presets``:
+        ``fixed_time:tuned`` …, the residual's ``--baseline-params``, ``ftform tune``).
+    body_frame : bool
+        Whether the observation holds a heading to rotate by, so the residual's
+        body-frame features apply (``ftform train --body-frame``): the own block
+        ``[P_x, P_y, θ−θ0, ω, v]`` and the ``reference`` block ``[cos θ0, sin θ0, …, v0 (5), …]``.
+    leader_prediction : bool
+        Whether the held leader packet is a reference state a law may advance over its
+        age (the laws' ``leader_prediction`` option).
+    qbot_limits : bool
+        Whether the QBot 2e limits (wheel speed, accelerations) bind the model's inputs,
+        so a law's peak inputs are checked against them (``ftform tune``, the benchmark's
+        reference selection); without them every law counts as inside.
+    observation_scales : mapping of str to tuple of float
+        Typical magnitude of each component of named observation blocks (keys of
+        ``core.layout``, in the units of the env doc), by which the residual normalises
+        its input; a block not named (or of another size) is scaled by 1.
+    """
+
+    laws: Tuple[str, ...] = ()
+    tuned_presets: bool = False
+    body_frame: bool = False
+    leader_prediction: bool = False
+    qbot_limits: bool = False
+    observation_scales: Mapping[str, Tuple[float, ...]] = field(default_factory=dict)
+
+    def __post_init__(self):
+        laws = self.laws
+        if isinstance(laws, str) or not all(isinstance(x, str) and x for x in laws):
+            raise TypeError(f"Capabilities.laws must be a tuple of law names, got {laws!r}")
+        object.__setattr__(self, "laws", tuple(laws))
+        for f in ("tuned_presets", "body_frame", "leader_prediction", "qbot_limits"):
+            if not isinstance(getattr(self, f), bool):
+                raise TypeError(f"Capabilities.{f} must be True or False, got {getattr(self, f)!r}")
+        scales = {}
+        for k, v in dict(self.observation_scales).items():
+            vals = tuple(float(x) for x in np.reshape(v, -1))
+            if not isinstance(k, str) or not vals or not all(np.isfinite(x) and x > 0 for x in vals):
+                raise ValueError(f"Capabilities.observation_scales[{k!r}] must be finite positive numbers, got {v!r}")
+            scales[k] = vals
+        object.__setattr__(self, "observation_scales", scales)
+
+    def has_law(self, law: str) -> bool:
+        """Whether the scripted ``law`` applies to the model."""
+        return law in self.laws
+
+    @property
+    def residual(self) -> bool:
+        """Whether the residual formulation applies (a fixed-time law to correct)."""
+        return "fixed-time" in self.laws
 
 
 class RobotModel:
@@ -57,6 +123,10 @@ class RobotModel:
         runs it on component-major arrays of all agents.  A model that integrates with
         ``core.integrate_agents(x, u, self.agent_rhs)`` gets a compiled integrator on the
         numba backend (:mod:`ftform_env.kernel_factory`) with the rest of its step in NumPy.
+    capabilities : Capabilities
+        What the model offers the layers above (scripted laws, presets, body-frame
+        features, leader prediction, the QBot limits, observation scales); the default
+        offers nothing beyond the env itself: the zero policy and pure RL.
     compiled : :class:`ftform_env.kernels.CompiledStep` or None
         Hand-written kernels of the whole step.  A model with neither ``compiled`` nor
         ``agent_rhs`` runs the NumPy step on every backend (after a one-time notice).  A
@@ -75,6 +145,7 @@ class RobotModel:
     core_methods: Tuple[str, ...] = ()
     agent_rhs: Any = None
     compiled: Any = None
+    capabilities: Capabilities = Capabilities()
 
     # ------------------------------------------------------------------ sizes and state
     def input_dim(self, config) -> int:
@@ -91,6 +162,22 @@ class RobotModel:
     def input_scale(self, core) -> np.ndarray:
         """Physical value of action +1 for each input component, (input_dim,)."""
         raise NotImplementedError
+
+    def input_names(self, config) -> Tuple[str, ...]:
+        """What each physical input component means, with its unit (``"u1 [rad/s²]"``),
+        for messages and tables; default ``u0, u1, …``."""
+        return tuple(f"u{k}" for k in range(self.input_dim(config)))
+
+    def default_options(self, options: Mapping[str, Any]) -> Dict[str, Any]:
+        """Env options the project's experiments (``ftform train``, ``compare``, ``tune``)
+        use for this model unless the user's ``options`` set them; default none."""
+        return {}
+
+    def reward_bound(self, config, input_dim: int) -> Optional[float]:
+        """The largest per-step cost (minus the env reward) of an agent of a team that
+        has not diverged, for any action in [−1, 1]; None where the reward has no such
+        bound (a divergence penalty on the env reward then needs the cost reward)."""
+        return None
 
     def sensing_vectors(self, core) -> Tuple[np.ndarray, np.ndarray]:
         """Noise and bias standard deviations per measured component."""

@@ -15,14 +15,21 @@ from . import kernels as _kernels
 from .config import WMRConfig
 from .dynamics import leader_rhs, rk4, wmr_rhs
 from .kernels import CompiledStep
-from .robot_model import RobotModel
+from .robot_model import Capabilities, RobotModel
 from .simulation import TeamBatch
 
-__all__ = ["WMR", "WMRModel", "WMRBatch", "wrap", "wmr_observation_layout"]
+__all__ = ["PAPER_EXPERIMENT", "OWN_SCALE", "WMR", "WMRModel", "WMRBatch", "wrap", "wmr_observation_layout"]
 
 STATE_DIM = 5
 _START_DRAWS = 1000  # redraws of a start whose robots overlap (robot_radius > 0)
 REF_KEYS = ("omega0", "domega0", "ddomega0", "v0", "dv0")
+#: The env options of the paper's experiment (§5): 3 followers on the paper graph,
+#: triangle, 0.4 m circle, multi-sine disturbances, message_dim = 2 (the fixed-time
+#: baseline shares u_j + d̂_j in distributed mode); what the project's experiments
+#: (``ftform train`` / ``compare`` / ``tune``) run unless told otherwise.
+PAPER_EXPERIMENT = dict(topology="paper", formation="triangle", reference="circle", disturbance="multisine", message_dim=2)
+#: typical magnitudes of the own observation block [P_x, P_y, θ−θ0, ω, v] (m, m, rad, rad/s, m/s)
+OWN_SCALE = (0.25, 0.25, 0.6, 1.0, 0.5)
 
 
 #: the env class docstring (Gymnasium-style), given to the generated env class
@@ -239,9 +246,26 @@ class WMRModel(RobotModel):
     core_methods = ("reference_rates", "wheel_speeds", "formation_error", "tracking_error")
     env_doc = ENV_DOC
     compiled = CompiledStep("wmr_step", "wmr_observe", ("x", "leader"))
+    capabilities = Capabilities(
+        laws=("fixed-time", "linear", "tracking"), tuned_presets=True, body_frame=True, leader_prediction=True,
+        qbot_limits=True,
+        # reference block [cos θ0, sin θ0, ω0, ω̇0, ω̈0, v0, v̇0]: v0 of the circle ~0.5 m/s
+        observation_scales={"own": OWN_SCALE, "reference": (1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 1.0)})
 
     def input_dim(self, config) -> int:
         return 2
+
+    def input_names(self, config):
+        return ("u1 angular acceleration [rad/s²]", "u2 linear acceleration [m/s²]")
+
+    def default_options(self, options):
+        return dict(PAPER_EXPERIMENT)
+
+    def reward_bound(self, config, input_dim):
+        """w_position·R + w_heading·π + w_effort·I (‖P_i‖ ≤ R the divergence radius,
+        |θ̃| ≤ π wrapped, ‖a‖² ≤ I)."""
+        return float(config.w_position * config.divergence_radius + config.w_heading * np.pi
+                     + config.w_effort * input_dim)
 
     def setup(self, core) -> None:
         c = core.config
