@@ -41,6 +41,7 @@ __all__ = [
     "ReachingParams",
     "HMASParams",
     "WMRParams",
+    "COUPLED_MODES",
     "homogeneous_exponents",
     "PAPER_PRINTED",
     "PAPER_FILLED",
@@ -50,6 +51,10 @@ __all__ = [
 
 #: Tolerance of the homogeneity check on the exponents of (8).
 HOMOGENEITY_TOL = 1e-9
+
+#: WMR closures that solve the coupled law (10), H (u + d̂) = r, on the consensus errors
+#: (one Jacobi sweep, or exactly); their default gains are :meth:`WMRParams.coupled`.
+COUPLED_MODES = ("jacobi", "centralized")
 
 
 class ParamsWarning(UserWarning):
@@ -570,6 +575,36 @@ class WMRParams:
             ReachingParams.from_wmr_position(0.25, 0.5, 0.25, 1.0, 0.2, 1.2, 0.005),
             omega0_min=omega0_min,
         )
+
+    @classmethod
+    def coupled(cls, omega0_min: float = 0.05) -> "WMRParams":
+        """Defaults of the coupled closures of (10) (``mode="jacobi"`` and
+        ``"centralized"``): :meth:`default` with the linearised poles at -1.3 rad/s
+        (attitude, k = (0.845, 1.3)) and -0.62 rad/s (position, k = (0.119164, 0.5766, 0.93)).
+
+        The coupled laws act on the consensus errors e = H x (H = L + B), which are larger
+        than the leader-relative errors x of the law on H = I: one Jacobi sweep from zero
+        messages applies r_i / D_i, up to (row sum of |H|) / D_i times the broadcast input
+        (2 on the paper graph's followers 1 and 2), and the exact H⁻¹ closure meets the
+        super-linear branch of the fixed-time terms at |e| > 1 (docs/derivation.md D.1-D.2).
+        With :meth:`default`'s poles the paper's experiment peaks at 4.42 rad/s², 2.72 m/s²,
+        0.613 m/s (jacobi) and 3.91, 2.24, 0.602 (centralized) from the corners of the
+        +-0.5 m, +-1 rad box; these poles are the largest on a 0.01 rad/s grid that keep
+        both closures inside the QBot 2e limits (jacobi 3.98, 1.98, 0.520; centralized
+        3.55, 1.74, 0.522; -1.31 gives 4.02 rad/s², -0.63 gives 2.03 m/s² in jacobi), for
+        the linear law too.  The slowest settling from the corners grows from 17.4 s to
+        22.1 s.
+        """
+        return cls.default(bandwidth_attitude=1.3, bandwidth_position=0.62, omega0_min=omega0_min)
+
+    @classmethod
+    def for_mode(cls, mode: str, omega0_min: float = 0.05) -> "WMRParams":
+        """The default set of a WMR closure: :meth:`coupled` for the coupled closures of
+        (10) (:data:`COUPLED_MODES`), :meth:`default` for the laws on H = I (``"broadcast"``,
+        ``"distributed"``, ``"observer"``)."""
+        if not isinstance(mode, str):
+            raise TypeError(f"WMRParams.for_mode: mode must be a string, got {type(mode).__name__}")
+        return cls.coupled(omega0_min) if mode in COUPLED_MODES else cls.default(omega0_min=omega0_min)
 
     @classmethod
     def aggressive(cls, omega0_min: float = 0.05) -> "WMRParams":

@@ -532,7 +532,10 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
       as the leader's, "own", or the origin, "zero").
     * ``"jacobi"``, ``"centralized"``: the coupled protocol (10) (one Jacobi sweep on
       previous-step messages, or the exact H⁻¹ closure); both need the leader's heading and
-      rates at every follower (transformation (19)), so broadcast access.
+      rates at every follower (transformation (19)), so broadcast access.  Their default
+      gains (``params=None``) are :meth:`WMRParams.coupled` (slower poles, so that the
+      inputs on e = H x stay inside the QBot 2e limits); the other modes default to
+      :meth:`WMRParams.default`.
 
     ``leader_prediction`` (bool or None): advance the held leader packet over its age
     (``leader_age`` steps) along the leader model (:func:`baselines.leader_prediction.predict_leader`)
@@ -588,7 +591,9 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         self.leader_prediction = bool(leader_prediction)
         if input_filter_tau is not None:
             self._set_input_filter(input_filter_tau)
-        self.params = params if params is not None else WMRParams.default()
+        # the coupled closures act on e = H x, larger than x: their own defaults keep the
+        # QBot 2e limits (WMRParams.coupled; the laws on H = I: WMRParams.default)
+        self.params = params if params is not None else WMRParams.for_mode(self.mode)
         if not isinstance(self.params, WMRParams):
             raise TypeError(f"params must be a WMRParams or a preset name, got {type(self.params).__name__}")
         from ftform_env import kernels as _kb  # light: imports no numba

@@ -412,7 +412,9 @@ def _wmr_modes(params=None, T=15.0, seed=0, modes=("broadcast", "centralized")):
 
 @pytest.fixture(scope="module")
 def wmr_modes_default():
-    return _wmr_modes(modes=("broadcast", "jacobi", "centralized"))
+    # the closures compared on the same gains (params=None would give the coupled closures
+    # their own defaults, WMRParams.coupled)
+    return _wmr_modes(params=WMRParams.default(), modes=("broadcast", "jacobi", "centralized"))
 
 
 def test_modes_agree_after_convergence_on_average(wmr_modes_default):

@@ -195,8 +195,9 @@ def test_baseline_follows_a_switching_graph(mode):
     r = run_wmr(functools.partial(FixedTimeWMRPolicy, mode=mode), seed=0, duration=30,
                 env_options={"switching": {"topologies": ("paper", g2), "dwell_range": (1.0, 3.0)}})
     m = wmr_metrics(r)
-    # measured residual over the last 10 s: 7.3e-5 m (broadcast), 2.7e-4 m (jacobi)
-    assert m["diverged"] == 0 and m["residual_position_error_max_m"] < {"broadcast": 3.5e-4, "jacobi": 1.4e-3}[mode]
+    # measured residual over the last 10 s: 7.3e-5 m (broadcast), 2.1e-3 m (jacobi, whose default
+    # gains WMRParams.coupled have slower poles: 2.7e-4 m with WMRParams.default())
+    assert m["diverged"] == 0 and m["residual_position_error_max_m"] < {"broadcast": 3.5e-4, "jacobi": 4e-3}[mode]
 
 
 # ---------------------------------------------------------------- actuators
