@@ -622,7 +622,8 @@ def best_costs(docs: Sequence[Mapping[str, Any]]) -> Dict[str, Tuple[float, str]
     return best
 
 
-#: The shipped laws a ceiling relaxation runs (the strongest of each family).
+#: The shipped laws a ceiling relaxation runs (the strongest of each family): a fixed part of
+#: the v1 ceilings, not every registered controller (tests check they are registered).
 CEILING_LAWS = ("fixed_time", "fixed_time:tuned:ideal", "fixed_time:tuned:qbot_realistic", "fixed_time:aggressive",
                 "linear", "linear:tuned:ideal", "linear:tuned:qbot_realistic", "tracking", "tracking:tuned:ideal",
                 "tracking:tuned:qbot_realistic")
@@ -635,6 +636,7 @@ def measure_ceilings(version: str, docs: Sequence[Mapping[str, Any]], names: Seq
     limits ignored) and (b) the laws ``names`` on the task's relaxation
     (:data:`ftform_env.benchmarks.V1_RELAXATIONS`, same seeds).  Returns ``{task: {"cost",
     "policy", "assumes", "on_task": {policy: J}, "relaxed": {law: J}}}``."""
+    from baselines.registry import SHIPPED
     from ftform_env.benchmarks import V1_RELAXATIONS, draft_tasks, relaxed_options
 
     out: Dict[str, Any] = {}
@@ -647,7 +649,7 @@ def measure_ceilings(version: str, docs: Sequence[Mapping[str, Any]], names: Seq
                 name = r["reference_policy"] if d["policy"]["spec"] == "reference" else d["policy"]["spec"]
                 on_task.setdefault(name, float(np.mean([e["cost"] for e in r["episodes"]])))
         best = min(on_task, key=on_task.get)
-        shipped = ":" not in best or best.split(":")[0] in ("fixed_time", "linear", "tracking")
+        shipped = best in SHIPPED
         row = {"cost": on_task[best], "policy": best,
                "assumes": "nothing beyond the task: the best shipped law found on it, the QBot limits ignored"
                if shipped else f"nothing beyond the task: the best policy found on it ({best}, not a shipped baseline)",
@@ -830,7 +832,7 @@ def add_commands(sub) -> None:
     """Add ``benchmark`` to the subparsers ``sub``."""
     from baselines.cli import add_out_flags, add_ray_flags
     from baselines.cliargs import HelpFormatter, bounded_int, positive_int, seed_int
-    from baselines.registry import baseline_names
+    from baselines.registry import SHIPPED
     from ftform_env.benchmarks import SUITE_VERSIONS
 
     from .common import env_names
@@ -838,7 +840,8 @@ def add_commands(sub) -> None:
     s = sub.add_parser("benchmark", formatter_class=HelpFormatter,
                        help="score a policy on the ftform-bench task suite: normalised scores, IQM with bootstrap CIs")
     s.add_argument("policy", metavar="POLICY",
-                   help="a scripted baseline (" + ", ".join(baseline_names()) + "), reference (each task's own "
+                   help="a registered controller (shipped: " + ", ".join(SHIPPED) + "; baselines.register "
+                        "and $FTFORM_CONTROLLERS add more), reference (each task's own "
                         "100-point reference policy), a checkpoint directory of "
                         "ftform train, or module:factory / file.py:factory (factory(env) -> policy with "
                         "reset() and act((B, N, O)) -> (B, N, A))")

@@ -375,10 +375,12 @@ def add_commands(sub) -> None:
     s.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_ray_flags(s, "rows (one task per policy, all seeds in one batch)")
     s.set_defaults(func=_cmd_compare)
+    from .tune import LAWS as tune_laws
+
     s = sub.add_parser("tune", formatter_class=HelpFormatter,
-                       help="tune a scripted WMR baseline (fixed-time, linear or tracking) per scenario with Optuna, "
+                       help=f"tune a scripted WMR baseline ({', '.join(tune_laws)}) per scenario with Optuna, "
                             "inside the QBot 2e limits")
-    s.add_argument("--law", choices=["fixed-time", "linear", "tracking", "both"], default="fixed-time",
+    s.add_argument("--law", choices=[*tune_laws, "both"], default="fixed-time",
                    help="which scripted law (both: fixed-time and linear, one study each, results in --out/<law>)")
     s.add_argument("--env", choices=env_names(), default=DEFAULT_MODEL,
                    help="robot model: a registered one whose laws have tuned parameter sets "

@@ -6,11 +6,13 @@ All policies run on one batch core per policy with ``spawn_streams(seed)`` for t
 seeds ``seed_base + i`` (default ``HELDOUT_SEED_BASE``; identical initial states,
 disturbances, delays, losses and noise).
 
-Scripted rows: the default fixed-time and linear laws (``fixed-time``, ``linear``) and,
-where ``baselines/presets/<scenario>.json`` holds them, their tuned presets
-(``fixed-time (tuned)``, ``linear (tuned)``, ``params="tuned"`` with the preset's input
-filter); then, for the WMR env, the tracking law of :mod:`baselines.tracking`
-(``tracking``, and ``tracking (tuned)`` where its preset exists).  The *best scripted* row is the one of lowest mean J.  For every checkpoint
+Scripted rows: every registered controller with a compare label that supports the env
+(:func:`scripted_rows`, :mod:`baselines.registry`), in registration order: the default
+fixed-time and linear laws (``fixed-time``, ``linear``) and, where
+``baselines/presets/<scenario>.json`` holds them, their tuned presets (``fixed-time
+(tuned)``, ``linear (tuned)``, ``params="tuned"`` with the preset's input filter); the
+tracking law of :mod:`baselines.tracking` (``tracking``, and ``tracking (tuned)`` where its
+preset exists) on the WMR; then every controller added with ``baselines.register``.  The *best scripted* row is the one of lowest mean J.  For every checkpoint
 the paired per-seed difference ΔJ_s = J_agent,s − J_ref,s is reported against the tuned
 fixed-time row (the targets' reference; the default fixed-time row without a preset) and
 against the best scripted row, as mean ± 95 % t-interval.  The verdict names the best
@@ -43,11 +45,12 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 import numpy as np
 
 from baselines.io import RunDir, UsageError, write_json, write_text
+from baselines.registry import BASELINES
 
 from .common import DEFAULT_MODEL, HELDOUT_SEED_BASE, config_differences, family, make_env_kwargs, versions
 from .metrics import LAMBDA_ENERGY, MU_CHATTER, episode_metrics, rollout, summarize
 
-__all__ = ["compare", "verdict", "policy_factory", "policy_row", "TARGETS", "COMPARE_RESULTS"]
+__all__ = ["compare", "verdict", "policy_factory", "policy_row", "scripted_rows", "TARGETS", "COMPARE_RESULTS"]
 
 #: The files ``compare`` writes into ``out`` (the GIF only with a learned agent and plots).
 COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectories.png", "cost.png",
@@ -58,12 +61,12 @@ COMPARE_RESULTS = ("compare.json", "compare.md", "error_curves.png", "trajectori
 #: reference's and a paired ΔJ interval below 0; no row may diverge more often.
 TARGETS = {"ideal": 0.05, "qbot_realistic": -0.20}
 
-FT, LIN, FT_TUNED, LIN_TUNED = "fixed-time", "linear", "fixed-time (tuned)", "linear (tuned)"
-TRK, TRK_TUNED = "tracking", "tracking (tuned)"
+#: The rows of the shipped laws (their compare labels in :mod:`baselines.registry`).
+FT, LIN, FT_TUNED, LIN_TUNED, TRK, TRK_TUNED = (BASELINES[n].compare for n in (
+    "fixed_time", "linear", "fixed_time:tuned", "linear:tuned", "tracking", "tracking:tuned"))
 #: The uncontrolled team, a row when a pure-RL checkpoint is compared: its initial policy
 #: outputs exactly zero (a zero-initialised last layer), so this row is also its start.
-ZERO = "zero input"
-SCRIPTED = (FT, LIN, FT_TUNED, LIN_TUNED, TRK, TRK_TUNED, ZERO)
+ZERO = BASELINES["zero"].compare
 
 _COLUMNS = (("cost", "cost J", "{:.4g}"), ("iae", "IAE [m·s]", "{:.4g}"), ("energy", "energy", "{:.4g}"),
             ("chattering", "chattering", "{:.3g}"), ("settling_time_s", "settling [s]", "{:.3g}"),
@@ -115,9 +118,9 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
     ``use_ray`` runs each row (policy) as a Ray task (:func:`baselines.tasks.map_tasks`;
     local Ray with ``num_cpus`` CPUs, or the cluster at ``address``), with the serial
     run's numbers bit for bit; only ``wall_s`` and ``wall_time_s`` differ.  ``env`` is a
-    registered robot model (None: the checkpoints' env, else ``DEFAULT_MODEL``); its
-    declared laws and presets (``RobotModel.capabilities``) pick the scripted rows, and a
-    model without laws is compared against the zero input."""
+    registered robot model (None: the checkpoints' env, else ``DEFAULT_MODEL``); the
+    controllers that support it are the scripted rows (:func:`scripted_rows`), and a model
+    none applies to is compared against the zero input."""
     from .loading import CheckpointError, read_metadata
 
     t_start = time.perf_counter()
@@ -151,36 +154,9 @@ def compare(checkpoints: Sequence[str] = (), out="out/compare", scenario: Option
                 raise CheckpointError(f"{p} was trained in another env ({', '.join(diff)} differ; its env_kwargs = "
                                       f"{json.dumps(m['env_kwargs'])}); pass --cross-env to evaluate it out of its training env")
         seed_list = [int(seed_base) + i for i in range(int(seeds))]
-        caps = fam.capabilities  # the scripted laws and presets the model declares
-        rows_spec: List[tuple] = [row for row, law in (((FT, "fixed_time", None), "fixed-time"),
-                                                       ((LIN, "linear", None), "linear")) if caps.has_law(law)]
         scen0 = scenario if scenario is not None else _scenario_of(env_kwargs)
-        tuned_note = None
-        if tuned and caps.tuned_presets:
-            from baselines.presets import UnknownPresetError, load_preset
-
-            for label, law, name in ((FT_TUNED, "fixed-time", "fixed_time:tuned"), (LIN_TUNED, "linear", "linear:tuned")):
-                try:
-                    load_preset(scen0, law)
-                except UnknownPresetError as e:
-                    tuned_note = f"no tuned rows: {e}"
-                    continue
-                rows_spec.append((label, name, None))
-        elif tuned:
-            tuned_note = f"no tuned presets for the {env} env"
-        if caps.has_law("tracking"):  # the tracking law (baselines.tracking), default and tuned
-            rows_spec.append((TRK, "tracking", None))
-            if tuned and caps.tuned_presets:
-                from baselines.presets import UnknownPresetError, load_preset
-
-                try:
-                    load_preset(scen0, "tracking")
-                    rows_spec.append((TRK_TUNED, "tracking:tuned", None))
-                except UnknownPresetError:
-                    pass
-        if any(m["mode"] == "pure" for m in metas) or not rows_spec:  # a model without laws: the zero input
-            rows_spec.append((ZERO, "zero", None))
-        taken = set(SCRIPTED)
+        rows_spec, tuned_note = scripted_rows(env, env_kwargs, tuned, pure=any(m["mode"] == "pure" for m in metas))
+        taken = {c.compare for c in BASELINES.values() if c.compare}
         for p, m, st in zip(checkpoints, metas, statuses):
             label = _label(m, p, taken, qualify=len(checkpoints) > 1)
             if st is not None:  # a run that did not complete, accepted with allow_incomplete
@@ -271,9 +247,39 @@ def _training_statuses(checkpoints: Sequence[str], allow_incomplete: bool) -> Li
     return out
 
 
+def scripted_rows(env: str, env_kwargs: Mapping[str, Any], tuned: bool = True, pure: bool = False):
+    """The scripted rows ``[(label, name, None)]`` of a comparison on the model ``env`` with
+    ``env_kwargs``, and the note on the tuned rows (None: none was left out).
+
+    Every registered controller with a compare label that supports the env
+    (:meth:`baselines.registry.Controller.reason`), in registration order; ``tuned=False``
+    leaves out those that load a tuned preset.  The zero input (the uncontrolled team) is a
+    row with a pure-RL checkpoint (``pure``) or where no other controller applies."""
+    from .common import core_env, make_core
+
+    probe = core_env(make_core(env_kwargs, 1, env))  # what the controllers' supports read
+    rows: List[tuple] = []
+    left_out: List[str] = []
+    for name, c in BASELINES.items():
+        if c.compare is None or c.compare == ZERO or (c.tuned and not tuned):
+            continue
+        why = c.reason(probe)
+        if why is None:
+            rows.append((c.compare, name, None))
+        elif c.tuned:
+            left_out.append(why)
+    if pure or not rows:
+        rows.append((ZERO, "zero", None))
+    note = None
+    if left_out:
+        some = any(BASELINES[name].tuned for _, name, _ in rows)
+        note = ("some tuned rows left out: " if some else "no tuned rows: ") + left_out[0]
+    return rows, note
+
+
 def policy_factory(kind: str, env: str, path: Optional[str] = None, check_env: bool = True, trust: bool = False):
-    """The factory ``f(env_like) -> policy`` of one row: ``kind`` a name of
-    :data:`baselines.registry.BASELINES` (``"fixed_time"``, ``"linear"``,
+    """The factory ``f(env_like) -> policy`` of one row: ``kind`` a registered controller
+    (:func:`baselines.registry.names`: ``"fixed_time"``, ``"linear"``,
     ``"fixed_time:tuned"``, …) or ``"checkpoint"`` (the agent at ``path``)."""
     if kind == "checkpoint":
         from .loading import load_agent
