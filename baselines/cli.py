@@ -164,6 +164,10 @@ def _cmd_paper(args) -> int:
     from .studies import wmr_limits_study
 
     params, tau = _gain_set(args.gain_set)
+    if args.gain_set == "default":  # the mode's defaults: WMRParams.coupled() for jacobi / centralized
+        from .params import WMRParams
+
+        params = WMRParams.for_mode(args.mode)
     with RunDir(args.out, PAPER_RESULTS, "paper", overwrite=args.overwrite) as stage:
         t0 = time.perf_counter()
         print(f"paper experiment: 3 followers, paper graph, triangle, 0.4 m circle, {args.duration:g} s at "
@@ -413,7 +417,8 @@ def add_commands(sub) -> None:
                         "the leader broadcast (broadcast), on a leader estimate relayed over the graph (distributed), "
                         "one sweep on previous-step messages (jacobi) or exact (centralized)")
     s.add_argument("--gain-set", choices=list(PAPER_GAIN_SETS), default="default",
-                   help="WMRParams.default(), .alternate(), .aggressive(), or a tuned preset with its input filter "
+                   help="the mode's defaults (WMRParams.default(), or .coupled() with --mode jacobi or centralized), "
+                        ".alternate(), .aggressive(), or a tuned preset with its input filter "
                         "(tuned: the ideal scenario's; tuned:qbot_realistic)")
     s.set_defaults(func=_cmd_paper)
     s = sub.add_parser("fixed-time", help="HMAS settling time vs initial-error scale, fixed-time vs linear",

@@ -1,6 +1,7 @@
 """Leader access and leader-age compensation of the WMR fixed-time law, measured.
 
     python scripts/leader_access_study.py [--out docs/results/leader_access] [--seeds 10] [--overwrite]
+    python scripts/leader_access_study.py --sections limits --overwrite   # one section, merged into the JSON
 
 Writes ``leader_access.json`` (every number) and ``leader_access.md`` (the tables of
 docs/results.md) to ``--out``.  Sections:
@@ -22,8 +23,10 @@ docs/results.md) to ``--out``.  Sections:
    5 % loss on every link (the leader link included).
 6. ``scales``: settling time vs initial position-error scale 1 … 1e6 under pinned access
    (WMR, paper graph; HMAS m = 2, 3 as ``ftform fixed-time``).
-7. ``limits``: the 512-corner QBot 2e limit check (``baselines.studies.wmr_limits_study``)
-   in every WMR mode.
+7. ``limits``: the 512-corner QBot 2e limit check (``baselines.studies.wmr_limits_study``,
+   30 s) in every WMR mode with its default gains (``WMRParams.coupled()`` in jacobi and
+   centralized), the coupled closures with ``WMRParams.default()`` beside them, and the
+   linear law.
 8. ``observer``: the WMR ``mode="observer"`` (fixed-time distributed leader observer)
    under pinned access: against the broadcast law on the teams of 3., on the graphs of
    4., on the lossy 12-robot team of 5., over the scales of 6. and from the 512 corners
@@ -259,18 +262,37 @@ def scale_study():
 
 
 # --------------------------------------------------------------------------- 7. limits
+#: the limits study's horizon [s]: the coupled closures' defaults settle from every corner
+#: by 22.1 s (the laws on H = I by 16.3 s; the peaks come in the first 3 s)
+LIMITS_DURATION = 30.0
+
+
 def limits_study():
+    from baselines.params import WMRParams
+    from baselines.policies import LinearConsensusWMRPolicy
     from baselines.studies import wmr_limits_study
 
     keys = ("peak_angular_accel_rad_s2", "peak_linear_accel_m_s2", "peak_speed_m_s", "within_qbot_limits",
             "settled_teams", "settling_time_max_s")
+    rows = [("broadcast", "broadcast", None, "fixed-time", None), ("distributed, pinned access", "distributed",
+                                                                   dict(leader_access="pinned"), "fixed-time", None),
+            ("distributed, broadcast access", "distributed", None, "fixed-time", None),
+            ("jacobi", "jacobi", None, "fixed-time", None), ("centralized", "centralized", None, "fixed-time", None),
+            ("jacobi", "jacobi", None, "fixed-time", "default"),
+            ("centralized", "centralized", None, "fixed-time", "default"),
+            ("jacobi, linear law", "jacobi", None, "linear", None),
+            ("centralized, linear law", "centralized", None, "linear", None),
+            ("jacobi, linear law", "jacobi", None, "linear", "default")]
     out = []
-    for label, mode, extra in (("broadcast", "broadcast", None), ("distributed, pinned access", "distributed",
-                                                                   dict(leader_access="pinned")),
-                               ("distributed, broadcast access", "distributed", None),
-                               ("jacobi", "jacobi", None), ("centralized", "centralized", None)):
-        r = wmr_limits_study(mode=mode, env_options=extra)
-        row = dict(mode=label, **{k: r[k] for k in keys})
+    for label, mode, extra, law, gains in rows:
+        # gains None: the mode's defaults (WMRParams.for_mode); "default": WMRParams.default()
+        params = WMRParams.default() if gains == "default" else None
+        cls = LinearConsensusWMRPolicy if law == "linear" else FixedTimeWMRPolicy
+        r = wmr_limits_study(mode=mode, env_options=extra, duration=LIMITS_DURATION,
+                             policy_factory=lambda e, cls=cls, mode=mode, params=params: cls(e, params=params, mode=mode))
+        name = ("WMRParams.default()" if gains == "default"
+                else f"WMRParams.{'coupled' if WMRParams.for_mode(mode) == WMRParams.coupled() else 'default'}() (mode default)")
+        row = dict(mode=label, gains=name, duration_s=LIMITS_DURATION, **{k: r[k] for k in keys})
         out.append(row)
         print(f"  limits {label:30s}: {row}", flush=True)
     return out
@@ -426,12 +448,17 @@ def _md(res) -> str:
             sc = res["scales"][key]
             L.append(f"| {label} | " + " | ".join(f"{r['settling_time_s']:.2f}" for r in sc["rows"])
                      + f" | {sc['max_over_min']:.2f} |")
+    dur = res["limits"][0].get("duration_s", 20.0)
     L += ["", "## QBot 2e limits from the 512 corners of the ±0.5 m, ±1 rad box (default gains)", "",
-          "| mode | peak u1 [rad/s²] | peak u2 [m/s²] | peak speed [m/s] | within limits | settled teams |",
-          "|---|---|---|---|---|---|"]
+          f"Limits 4 rad/s², 2 m/s², 0.7 m/s; {dur:g} s; settling at 1 cm / 0.01 rad.  The coupled closures' defaults "
+          "are `WMRParams.coupled()` (docs/derivation.md D.2); the `WMRParams.default()` rows show why.", "",
+          "| mode | gains | peak u1 [rad/s²] | peak u2 [m/s²] | peak speed [m/s] | within limits | settled teams "
+          "| settling max [s] |",
+          "|---|---|---|---|---|---|---|---|"]
     for r in res["limits"]:
-        L.append(f"| {r['mode']} | {r['peak_angular_accel_rad_s2']:.2f} | {r['peak_linear_accel_m_s2']:.2f} | "
-                 f"{r['peak_speed_m_s']:.3f} | {'yes' if r['within_qbot_limits'] else 'no'} | {r['settled_teams']} |")
+        L.append(f"| {r['mode']} | {r.get('gains', 'WMRParams.default()')} | {r['peak_angular_accel_rad_s2']:.2f} | "
+                 f"{r['peak_linear_accel_m_s2']:.2f} | {r['peak_speed_m_s']:.3f} | "
+                 f"{'yes' if r['within_qbot_limits'] else 'no'} | {r['settled_teams']} | {r['settling_time_max_s']:.2f} |")
     if "observer" in res:
         L += _observer_md(res["observer"])
     return "\n".join(L) + "\n"
