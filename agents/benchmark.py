@@ -414,14 +414,17 @@ def select_references(version: str = "v1", candidates: Optional[Sequence[str]] =
     from ftform_env.benchmarks import V1_REFERENCE_CANDIDATES, draft_tasks
 
     names = list(candidates or V1_REFERENCE_CANDIDATES)
-    limits = dict(limits) if limits is not None else reference_limits(names, progress=progress)
+    # by default each task also has the presets tuned on it (ftform tune --task)
+    own = {rec[0]: ([] if candidates else task_presets(rec[0])) for rec in draft_tasks(version)}
+    every = names + [n for v in own.values() for n in v if n not in names]
+    limits = dict(limits) if limits is not None else reference_limits(every, progress=progress)
     wanted, tasks = tasks, {}
     for rec in draft_tasks(version):
         if wanted is not None and rec[0] not in wanted:
             continue
         task = _draft_task(rec, rec[5])
         rows: Dict[str, Any] = {}
-        for name in names:
+        for name in names + own[rec[0]]:
             res = evaluate_task(resolve_policy(name), task)
             if res["status"] != "scored":
                 rows[name] = {"status": "not_applicable", "reason": res["reason"]}
@@ -438,9 +441,18 @@ def select_references(version: str = "v1", candidates: Optional[Sequence[str]] =
         best = min(ok, key=ok.get)
         tasks[task.id] = {"reference": best, "cost_mean": ok[best], "family": task.family, "candidates": rows}
     return {"suite": version, "selection_seeds": list(draft_tasks(version)[0][5]), "candidates": names,
+            "task_presets": {t: v for t, v in own.items() if v},
             "limits": limits, "tasks": tasks,
             "rule": "lowest mean J on the selection seeds among the candidates that apply and (WMR) stay inside the "
                     "QBot 2e limits from the 512 box corners on the paper team; the HMAS env has no QBot limits"}
+
+
+def task_presets(task_id: str) -> List[str]:
+    """The registered baselines that load a preset tuned on the task ``task_id``
+    (``<law>:tuned:<task_id>``, from ``ftform tune --task``)."""
+    from baselines.registry import names
+
+    return [n for n in names() if n.endswith(f":tuned:{task_id}")]
 
 
 def _qbot_limits(model: Optional[str]) -> bool:
@@ -465,6 +477,8 @@ def tasks_of_model(suite_version: str, model: str, tasks: Optional[Sequence[str]
                               "ftform_env.benchmarks)")
     return mine
 
+
+def reference_note(row: Mapping[str, Any], selection_seeds: Sequence[int]) -> str:
     """The ``reference_note`` of a task from its :func:`select_references` row."""
     c = row["candidates"]
     inside = sorted((r["cost_mean"], n) for n, r in c.items() if r["status"] == "scored" and r["inside_qbot_limits"])
@@ -472,11 +486,12 @@ def tasks_of_model(suite_version: str, model: str, tasks: Optional[Sequence[str]
     text = (f"the lowest mean J on the {len(selection_seeds)} selection seeds {selection_seeds[0]} … {selection_seeds[-1]}"
             + (" among the shipped scripted laws that apply (the HMAS env has no QBot limits): "
                if not _qbot_limits(row.get("family")) else
-               " among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: ")
+               " among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) "
+               "that apply and stay inside the QBot 2e limits from the box corners: ")
             + ", ".join(f"{n} {j:.4g}" for j, n in inside))
     if outside:
         text += "; outside the limits (not eligible): " + ", ".join(f"{n} {j:.4g}" for j, n in outside)
-    return text + "; no per-task tuning (docs/results/benchmark/v1/selection.json)"
+    return text + " (docs/results/benchmark/v1/selection.json)"
 
 
 def measure_draft_anchors(version: str, references: Mapping[str, str], progress: bool = False
@@ -657,7 +672,7 @@ def measure_ceilings(version: str, docs: Sequence[Mapping[str, Any]], names: Seq
         opts = relaxed_options(tid, rec[3])
         if opts is not None:
             task = dataclasses.replace(_draft_task(rec, rec[4]), env_kwargs=opts)
-            for name in names:
+            for name in list(names) + [n for n in task_presets(tid) if n not in names]:
                 res = evaluate_task(resolve_policy(name), task)
                 if res["status"] == "scored":
                     row["relaxed"][name] = float(np.mean([e["cost"] for e in res["episodes"]]))
