@@ -93,7 +93,7 @@ names=""; for p in $V1_POLICIES; do names="$names $(name_of "$p")"; done
 CEILINGS=${CEILINGS:-0} python - "$OUT/v1" $names <<'PY'
 import json, os, sys
 from pathlib import Path
-from agents.benchmark import measure_ceilings, reference_tables, suite_literals
+from agents.benchmark import measure_ceilings, reference_tables, seed_table, suite_literals
 from baselines.io import write_json
 out, names = Path(sys.argv[1]), sys.argv[2:]
 docs = [json.loads((out / n / "benchmark.json").read_text()) for n in names]
@@ -102,4 +102,8 @@ if os.environ["CEILINGS"] == "1":  # the ceilings (relaxations run the strongest
     write_json(out / "ceilings.json", ceil)
     print(suite_literals(None, {}, ceil))
 print(reference_tables(docs))
+by = dict(zip(names, docs))
+other = json.loads((out / "fixed_time_seed7000000" / "benchmark.json").read_text())
+print()
+print(seed_table(by["fixed_time"], other, by["zero"], by["reference"]))
 PY
