@@ -67,7 +67,7 @@ from ftform_env.benchmarks import NotApplicable
 from .interface import dispatch
 from .io import UsageError
 
-__all__ = ["LAWS", "BUILTIN_LAWS", "NAMED_PARAMS_FAMILIES", "Controller", "Baseline", "ZeroPolicy",
+__all__ = ["LAWS", "BUILTIN_LAWS", "named_params_families", "Controller", "Baseline", "ZeroPolicy",
            "UnknownBaselineError", "BASELINES", "SHIPPED", "register", "make", "names", "get", "laws", "register_law",
            "tuned_laws", "law_class", "load_plugins", "PluginError", "ENTRY_POINT_GROUP", "PLUGINS_VARIABLE",
            "baseline_names", "get_baseline", "make_baseline"]
@@ -82,11 +82,17 @@ BUILTIN_LAWS = (("wmr", "fixed-time", "baselines.policies:FixedTimeWMRPolicy"),
 #: (family, law) -> policy class, or its "module:class" until first use
 _LAW_TABLE: Dict[Tuple[str, str], Any] = {(f, law): where for f, law, where in BUILTIN_LAWS}
 
-#: the robot models with named and tuned parameter sets (:mod:`baselines.presets` holds WMRParams)
-NAMED_PARAMS_FAMILIES = ("wmr",)
 
 #: a POLICY word of ``ftform benchmark`` (each task's own reference), never a controller name
 _RESERVED = ("reference",)
+
+
+def named_params_families() -> Tuple[str, ...]:
+    """The robot models with named and tuned parameter sets (``Capabilities.tuned_presets``;
+    :mod:`baselines.presets`)."""
+    from ftform_env.model_registry import get_model, model_names
+
+    return tuple(n for n in model_names() if get_model(n).capabilities.tuned_presets)
 
 
 def laws() -> Tuple[str, ...]:
@@ -209,8 +215,9 @@ class Baseline:
         law_class(spec.family, self.law)
         if self.params is None:
             return True
-        if spec.family not in NAMED_PARAMS_FAMILIES:
-            where = " / ".join(f.upper() for f in NAMED_PARAMS_FAMILIES)
+        fams = named_params_families()
+        if spec.family not in fams:
+            where = " / ".join(f.upper() for f in fams)
             raise NotApplicable(f"baseline {self.name!r}: the parameter set {self.params!r} exists for the {where} env "
                                 f"only (no tuned or named {spec.family.upper()} preset)")
         pre = self.preset(spec)
@@ -511,19 +518,6 @@ def _register_shipped() -> None:
         law(f"{key}:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario{wmr}", name, "tuned:ideal")
         law(f"{key}:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic{wmr}", name,
             "tuned:qbot_realistic")
-    # the presets tuned on a task of ftform-bench v1 (ftform tune --task; baselines/presets/<task>.json)
-    from ftform_env.conditions import SCENARIOS
-
-    from .presets import available_presets
-
-    for stem, tuned in available_presets().items():
-        if stem in SCENARIOS:
-            continue
-        for key, name, what, wmr in (("fixed_time", "fixed-time", ft, " (WMR)"), ("linear", "linear", lin, " (WMR)"),
-                                     ("tracking", "tracking", trk, "")):
-            if name in tuned:
-                law(f"{key}:tuned:{stem}", f"the {what}, the preset tuned on the ftform-bench v1 task {stem}{wmr}",
-                    name, f"tuned:{stem}")
     law("fixed_time:alternate", f"the {ft}, WMRParams.alternate() (WMR)", "fixed-time", "alternate")
     law("fixed_time:aggressive", f"the {ft}, WMRParams.aggressive() (WMR)", "fixed-time", "aggressive")
     law("fixed_time:jacobi:aggressive", "the one-round Jacobi closure with WMRParams.aggressive() (WMR, a reference)",

@@ -194,3 +194,14 @@ def test_a_shell_command_finds_the_controllers_named_in_the_environment(tmp_path
         main(["benchmark", "proportional", "--suite", "v0-smoke", "--out", str(tmp_path / "c"), "--no-plots"])
     assert e.value.code == 2 and "FTFORM_CONTROLLERS: no file" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+def test_the_law_table_matches_what_each_model_declares():
+    """``Capabilities.laws`` and ``tuned_presets`` of every built-in model name the laws of
+    the law table and the models of the named parameter sets."""
+    from ftform_env.model_registry import get_model
+
+    for fam in ("wmr", "hmas"):
+        caps = get_model(fam).capabilities
+        assert set(caps.laws) == {law for f, law in registry._LAW_TABLE if f == fam}
+        assert caps.tuned_presets == (fam in registry.named_params_families())
