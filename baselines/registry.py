@@ -518,6 +518,19 @@ def _register_shipped() -> None:
         law(f"{key}:tuned:ideal", f"the {what}, the preset tuned for the ideal scenario{wmr}", name, "tuned:ideal")
         law(f"{key}:tuned:qbot_realistic", f"the {what}, the preset tuned for qbot_realistic{wmr}", name,
             "tuned:qbot_realistic")
+    # the presets tuned on a task of ftform-bench v1 (ftform tune --task; baselines/presets/<task>.json)
+    from ftform_env.conditions import SCENARIOS
+
+    from .presets import available_presets
+
+    for stem, tuned in available_presets().items():
+        if stem in SCENARIOS:
+            continue
+        for key, name, what, wmr in (("fixed_time", "fixed-time", ft, " (WMR)"), ("linear", "linear", lin, " (WMR)"),
+                                     ("tracking", "tracking", trk, "")):
+            if name in tuned:
+                law(f"{key}:tuned:{stem}", f"the {what}, the preset tuned on the ftform-bench v1 task {stem}{wmr}",
+                    name, f"tuned:{stem}")
     law("fixed_time:alternate", f"the {ft}, WMRParams.alternate() (WMR)", "fixed-time", "alternate")
     law("fixed_time:aggressive", f"the {ft}, WMRParams.aggressive() (WMR)", "fixed-time", "aggressive")
     law("fixed_time:jacobi:aggressive", "the one-round Jacobi closure with WMRParams.aggressive() (WMR, a reference)",
