@@ -325,7 +325,10 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
     space = search_space(law)
     from .common import make_core
 
-    cfg = make_core(env_kwargs, 1).config
+    try:
+        cfg = make_core(env_kwargs, 1).config
+    except ValueError as e:  # e.g. --steps shorter than a task's obstacle window
+        raise UsageError(f"--task/--scenario/--steps: the env refuses these options: {e}") from None
     corner_s = cfg.max_cycles * cfg.dt  # the box-corner check runs as long as the episodes
     if not storage:
         out.mkdir(parents=True, exist_ok=True)  # the default SQLite file lives there
