@@ -602,8 +602,12 @@ class WMRParams:
         """The default set of a WMR closure: :meth:`coupled` for the coupled closures of
         (10) (:data:`COUPLED_MODES`), :meth:`default` for the laws on H = I (``"broadcast"``,
         ``"distributed"``, ``"observer"``)."""
+        from .policies import WMR_MODES  # the closures are defined with the policies
+
         if not isinstance(mode, str):
             raise TypeError(f"WMRParams.for_mode: mode must be a string, got {type(mode).__name__}")
+        if mode not in WMR_MODES:
+            raise ValueError(f"WMRParams.for_mode: mode must be one of {WMR_MODES}, got {mode!r}")
         return cls.coupled(omega0_min) if mode in COUPLED_MODES else cls.default(omega0_min=omega0_min)
 
     @classmethod

@@ -50,6 +50,9 @@ def test_the_coupled_closures_get_their_own_defaults_and_the_others_keep_wmr_def
     for mode, want in env_modes.items():
         assert WMRParams.for_mode(mode) == want
     assert WMRParams.for_mode("distributed") == WMRParams.for_mode("observer") == WMRParams.default()
+    assert WMRParams.coupled() != WMRParams.default()
+    with pytest.raises(ValueError, match="mode must be one of .* got 'relay'"):
+        WMRParams.for_mode("relay")
     # why: WMRParams.default() on the coupled closures leaves the limits (measured: jacobi
     # 4.42 rad/s², 2.72 m/s², 0.613 m/s; centralized 3.91, 2.24, 0.602)
     for mode in ("jacobi", "centralized"):
