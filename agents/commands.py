@@ -208,11 +208,15 @@ def _cmd_tune(args) -> int:
 
     check_environment()
     from .common import family, models_with
+    from .tune import MODEL
 
     if not family(args.env).capabilities.tuned_presets:
         raise UsageError(f"--env {args.env}: ftform tune searches the parameter sets of a model's scripted laws "
                          f"(baselines/presets), and the {args.env} model declares none; models with them: "
                          f"{', '.join(models_with('tuned_presets'))}")
+    if args.env != MODEL:
+        raise UsageError(f"--env {args.env}: ftform tune searches the {MODEL} laws' parameter sets (their search "
+                         f"spaces and the QBot 2e limit checks are the {MODEL}'s); it does not run on the {args.env} model")
     require("optuna", "tune", "ftform tune")
     laws = ["fixed-time", "linear"] if args.law == "both" else [args.law]
     for law in laws:

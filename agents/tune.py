@@ -53,7 +53,7 @@ import numpy as np
 from baselines.io import RunDir, UsageError, dumps_strict, write_json, write_text
 from baselines.registry import tuned_laws
 
-from .common import EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions
+from .common import DEFAULT_MODEL, EVAL_SEED_BASE, HELDOUT_SEED_BASE, make_env_kwargs, versions
 from .metrics import SAT_LEVEL, episode_metrics, rollout, summarize
 
 __all__ = ["LAWS", "TUNE_RESULTS", "LIMIT_SHARE_MAX", "search_space", "params_from_sample", "default_sample",
@@ -319,7 +319,7 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
         scenario = task
     if pdir is not None:
         _check_preset_slot(pdir, scenario, law, overwrite)
-    env_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, "wmr")
+    env_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, MODEL)
     if steps is not None:
         env_kwargs["max_cycles"] = int(steps)
     space = search_space(law)
@@ -417,7 +417,7 @@ def tune(law: str = "fixed-time", scenario: str = "ideal", trials: int = 60, see
         raise RuntimeError(f"no trial of study {study.study_name} completed ({doc['trials']})")
     best_params, best_tau = params_from_sample(doc["best"]["sample"], law)
     if ev:
-        ev_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, "wmr")
+        ev_kwargs = task_env_kwargs(task) if task is not None else make_env_kwargs(scenario, MODEL)
         if steps is not None:
             ev_kwargs["max_cycles"] = int(steps)
         d = evaluate(law, default_params(law), 0.0, ev_kwargs, ev)
@@ -454,19 +454,25 @@ def scenario_preset_samples(law: str, space: Mapping[str, Any]):
     return out
 
 
+#: The robot model the search runs on: its laws' parameter sets (``WMRParams``, the tracking
+#: gains) and its QBot 2e limit checks are what ``ftform tune`` searches and applies; a model
+#: is refused unless it is this one (``Capabilities.tuned_presets`` says which have presets).
+MODEL = DEFAULT_MODEL
+
+
 def tune_tasks() -> Tuple[str, ...]:
-    """The ids ``--task`` accepts: the WMR tasks of ftform-bench v1."""
+    """The ids ``--task`` accepts: the tasks of ftform-bench v1 on :data:`MODEL`."""
     from ftform_env.benchmarks import draft_tasks
 
-    return tuple(rec[0] for rec in draft_tasks("v1") if rec[1] == "wmr")
+    return tuple(rec[0] for rec in draft_tasks("v1") if rec[1] == MODEL)
 
 
 def task_env_kwargs(task: str) -> Dict[str, Any]:
-    """The env options (with ``max_cycles``) of the v1 WMR task ``task``."""
+    """The env options (with ``max_cycles``) of the v1 task ``task`` on :data:`MODEL`."""
     from ftform_env.benchmarks import draft_tasks
 
     for tid, fam, _desc, kw, _seeds, _sel in draft_tasks("v1"):
-        if tid == task and fam == "wmr":
+        if tid == task and fam == MODEL:
             return dict(kw)
     raise UsageError(f"--task must be one of {', '.join(tune_tasks())} (the WMR tasks of ftform-bench v1), got {task!r}")
 

@@ -59,7 +59,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .common import DEFAULT_ENV, TeamSeeds, check_json_kwargs, core_env, make_core
+from .common import DEFAULT_ENV, TeamSeeds, check_json_kwargs, core_env, make_core, make_env_kwargs
 from .metrics import CostReward, position_error
 from .residual import ResidualController
 
@@ -178,7 +178,7 @@ class FormationVecEnv(VecEnv):
         check_reward_options(reward, divergence_penalty)
         self.divergence_penalty = divergence_penalty
         self.tracking_weight = float(tracking_weight)
-        self.env_kwargs = dict(DEFAULT_ENV if env_kwargs is None else env_kwargs)
+        self.env_kwargs = dict(make_env_kwargs("ideal", env) if env_kwargs is None else env_kwargs)
         check_json_kwargs(self.env_kwargs)
         self.env_family = env
         self.teams = int(teams)

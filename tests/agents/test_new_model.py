@@ -62,6 +62,8 @@ def test_what_the_model_does_not_offer_is_refused_by_name(tmp_path, capsys):
     assert "has no task of the point model" in err and "hmas, wmr" in err
     err = exit2(["tune", "--env", "point", "--out", str(tmp_path / "t")], capsys)
     assert "the point model declares none; models with them: wmr" in err
+    err = exit2(["tune", "--env", "hmas", "--out", str(tmp_path / "t")], capsys)
+    assert "the hmas model declares none" in err
     err = exit2(["train", "--env", "nope", *TINY], capsys)
     assert "--env" in err and "point" in err  # the choices are the registered models
     assert not any((tmp_path / d).exists() for d in ("r", "b", "t"))
@@ -106,3 +108,13 @@ def test_capabilities_are_validated():
         Capabilities(observation_scales={"own": (1.0, 0.0)})
     c = Capabilities(laws=["linear"], observation_scales={"own": np.array([0.5, 2.0])})
     assert c.laws == ("linear",) and c.observation_scales == {"own": (0.5, 2.0)} and not c.residual
+
+
+def test_the_adapter_starts_from_the_models_own_options():
+    from agents.vec_adapter import FormationVecEnv
+
+    venv = FormationVecEnv(None, teams=1, env="point", mode="pure")
+    assert venv.env_kwargs == {} and venv.core.model.name == "point"
+    assert venv.divergence_penalty == "none"  # the point env reward declares no per-step bound
+    with pytest.raises(ValueError, match="the point model has none .*use the pure mode"):
+        FormationVecEnv(None, teams=1, env="point")
