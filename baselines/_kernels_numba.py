@@ -27,22 +27,44 @@ import math
 import numpy as np
 from numba import njit
 
+from ftform_env.kernel_layout import slots
 from ftform_env.kernels_numba import (
     sincos,  # fdlibm sin/cos, one reduction, within 1 ulp of libm
 )
 
-# integer parameter vector
-I_N, I_K, I_OWN, I_REF, I_PIN, I_NB, I_PER, I_LINEAR, I_OBS, I_DIST, I_OUTD = range(11)
-I_SIZE = 11
-# float parameter vector
-F_W0MIN, F_DT = 0, 1
-F_OBS = 2  # 2 channels x (l1, l2, l3, eps, g1, g2, g3)
-F_SA_K, F_SA_P, F_SA_Q = 16, 18, 20  # attitude surface k, p, q (2 each)
-F_SP_K, F_SP_P, F_SP_Q = 22, 25, 28  # position surface k, p, q (3 each)
-F_RA = 31  # attitude reaching a1, a2, a3, b1, b2, b3, rho
-F_RP = 38  # position reaching
-F_SCALE = 45  # input scale (2)
-F_SIZE = 47
+#: the int64 parameter vector of the act kernels (``ip``): (name, size, meaning)
+INT_PARAMS = (
+    ("N", 1, "followers per team"),
+    ("K", 1, "neighbour slots per follower"),
+    ("OWN", 1, "observation offset of the own block"),
+    ("REF", 1, "observation offset of the reference block"),
+    ("PIN", 1, "observation offset of the pinning weight b_i"),
+    ("NB", 1, "observation offset of the first neighbour slot"),
+    ("PER", 1, "observation entries per neighbour slot"),
+    ("LINEAR", 1, "1: the linearised laws"),
+    ("OBS", 1, "1: the disturbance observer (21) is on"),
+    ("DIST", 1, "1: the jacobi closure (mode='jacobi')"),
+)
+#: the float64 parameter vector (``fp``), fields laid end to end
+FLOAT_PARAMS = (
+    ("W0MIN", 1, "omega0_min"),
+    ("DT", 1, "control step dt"),
+    ("OBS", 14, "observer: 2 channels x (l1, l2, l3, eps, gamma1, gamma2, gamma3)"),
+    ("SA_K", 2, "attitude surface k"),
+    ("SA_P", 2, "attitude surface p"),
+    ("SA_Q", 2, "attitude surface q"),
+    ("SP_K", 3, "position surface k"),
+    ("SP_P", 3, "position surface p"),
+    ("SP_Q", 3, "position surface q"),
+    ("RA", 7, "attitude reaching law a1, a2, a3, b1, b2, b3, rho"),
+    ("RP", 7, "position reaching law a1, a2, a3, b1, b2, b3, rho"),
+    ("SCALE", 2, "input scale"),
+)
+_I, I_SIZE = slots("I_", INT_PARAMS)
+_F, F_SIZE = slots("F_", FLOAT_PARAMS)
+# module constants I_N … and F_W0MIN …: numba reads them as compile-time literals
+globals().update(_I)
+globals().update(_F)
 
 _PI = np.pi
 _TWO_PI = 2 * np.pi

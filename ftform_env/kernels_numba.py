@@ -500,17 +500,16 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
                 R[r, tb] = row[5 * nT + r]
 
 
-@njit(cache=True, inline="always")
-def _chunk_actuate(a, b0, nb, params, team, out, U, EFF):
+@njit(cache=True)
+def _chunk_actuate(a, chunk, fp, ip, io, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
-    ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
-    input‖²; messages clipped to the bound.  ``params``, ``team`` and ``out`` are the step
-    kernel's own tuples (inlined: handed on, not rebuilt, so no reference counts of
-    arrays the threads share are touched).  (Written out: a call per agent with these
+    ``TeamBatch._actuate`` for the teams ``chunk`` = (b0, nb): U[k, lane] applied inputs,
+    EFF[lane] = ‖clipped normalised input‖²; messages clipped to the bound.  ``io`` =
+    (msg, cmd, app, lag, gains, i_cmd, i_app): the team state and info arrays it reads
+    and writes, grouped once per step call.  (Written out: a call per agent with these
     many array arguments would cost more than the work.)"""
-    fp, ip = params[0], params[1]
-    msg, cmd, app, lag, gains = team[2], team[3], team[4], team[5], team[6]
-    i_cmd, i_app = out[7], out[8]
+    b0, nb = chunk
+    msg, cmd, app, lag, gains, i_cmd, i_app = io
     N = ip[IP_N]
     I = ip[IP_I]
     M = ip[IP_M]
@@ -797,11 +796,12 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     AL = WT[r + 14:r + 17]
     TN = WT[r + 17]
     BAD = WT[r + 18]
+    io = (msg, cmd, app, lag, gains, i_cmd, i_app)  # the actuation's arrays
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, b0, nb, params, team, out, U, EFF)
+        _chunk_actuate(a, (b0, nb), fp, ip, io, U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -1108,10 +1108,11 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     Q0 = WT[nT + 1:nT + 1 + nq]
     E = np.empty(max(P, 1))
     PS = np.empty(max(dim, 1))
+    io = (msg, cmd, app, lag, gains, i_cmd, i_app)  # the actuation's arrays
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, b0, nb, params, team, out, U, EFF)
+        _chunk_actuate(a, (b0, nb), fp, ip, io, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):
