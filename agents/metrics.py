@@ -134,6 +134,9 @@ def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any],
     seeds = [int(s) for s in seeds]
     B = len(seeds)
     core = make_core(env_kwargs, B, env)
+    if not callable(getattr(core, "formation_error", None)):
+        raise TypeError(f"the {core.model.name} robot model gives no formation_error (list it in its core_methods): "
+                        "the metrics integrate the slot distance it returns (docs/extending.md)")
     core.reset(None, [spawn_streams(s) for s in seeds])
     policy = policy_factory(core_env(core))
     policy.reset()

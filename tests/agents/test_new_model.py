@@ -118,3 +118,27 @@ def test_the_adapter_starts_from_the_models_own_options():
     assert venv.divergence_penalty == "none"  # the point env reward declares no per-step bound
     with pytest.raises(ValueError, match="the point model has none .*use the pure mode"):
         FormationVecEnv(None, teams=1, env="point")
+
+
+def test_a_model_without_formation_error_is_refused_by_the_metrics():
+    from dataclasses import dataclass
+
+    from agents.metrics import rollout
+    from baselines.registry import make
+    from ftform_env.model_registry import register_model
+    from tests.ftform_env.point_model import PointConfig, PointModel
+
+    @dataclass
+    class BareConfig(PointConfig):
+        model_name = "bare_point"
+
+    class BareModel(PointModel):
+        name, title, config_cls, realistic_summary = "bare_point", "BarePoint", BareConfig, None
+        core_methods = ("leader_position",)
+
+    from ftform_env.model_registry import model_names
+
+    if "bare_point" not in model_names():
+        register_model(BareModel())
+    with pytest.raises(TypeError, match="bare_point robot model gives no formation_error"):
+        rollout(lambda e: make("zero", e), {"max_cycles": 5}, [0], env="bare_point")
