@@ -97,7 +97,7 @@ class FormationTaskConfig:
     Parameters
     ----------
     family : str
-        ``"wmr"`` or ``"hmas"``.
+        A registered robot model (the tasks: ``"wmr"``, ``"hmas"``).
     scenario : str
         ``"ideal"`` or ``"qbot_realistic"``.
     residual : bool

@@ -303,7 +303,7 @@ def policy_row(kind: str, env: str, path: Optional[str], check_env: bool, trust:
             "curve": r["pos_err"].mean(axis=2), "t": r["t"], "xy": r.get("xy"), "slots": r.get("slots")}
 
 
-def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int, path, env: str = "wmr",
+def animate(env_kwargs: Mapping[str, Any], policies: Sequence[tuple], seed: int, path, env: str = DEFAULT_MODEL,
             every: int = 20, fps: float = 10) -> str:
     """Side-by-side GIF (left to right in the order of ``policies``, (label, factory)
     pairs) of one episode on ``seed`` in the PettingZoo env, a frame every ``every`` steps."""

@@ -62,7 +62,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from .common import core_env, make_core
+from .common import DEFAULT_MODEL, core_env, make_core
 
 __all__ = [
     "LAMBDA_ENERGY",
@@ -112,7 +112,7 @@ def position_error(fe: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- rollouts
-def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any], seeds: Sequence[int], env: str = "wmr",
+def rollout(policy_factory: Callable[[Any], Any], env_kwargs: Mapping[str, Any], seeds: Sequence[int], env: str = DEFAULT_MODEL,
             steps: Optional[int] = None, trajectory_team: Optional[int] = 0) -> Dict[str, np.ndarray]:
     """Run one episode per seed, all seeds as one batch core.
 

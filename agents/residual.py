@@ -86,7 +86,7 @@ from baselines.interface import dispatch
 
 from ftform_env.wmr import OWN_SCALE as _WMR_OWN_SCALE
 
-from .common import core_env, core_of, family, models_with
+from .common import DEFAULT_MODEL, core_env, core_of, family, models_with
 
 __all__ = [
     "DEFAULT_ALPHA",
@@ -296,7 +296,7 @@ def _numbers(node, where: str = ""):
         yield where, float(node)
 
 
-def build_baseline(env, spec: Optional[Mapping[str, Any]], env_family: str = "wmr"):
+def build_baseline(env, spec: Optional[Mapping[str, Any]], env_family: str = DEFAULT_MODEL):
     """The fixed-time policy a :func:`baseline_spec` record describes (None: the family default)."""
     fam = family(env_family)
     if spec is None:

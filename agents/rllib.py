@@ -41,7 +41,7 @@ import numpy as np
 
 from baselines.io import RunDir, UsageError, claim_out_dir, write_json
 
-from .common import EVAL_SEED_BASE, make_env_kwargs, versions
+from .common import DEFAULT_MODEL, EVAL_SEED_BASE, make_env_kwargs, versions
 from .residual import DEFAULT_ALPHA, alpha_vector, initial_log_std
 
 __all__ = ["RLLIB_DEFAULTS", "RLLIB_TO_SB3", "ENV_NAME", "MODULE_ID", "CostShapedResidualEnv", "make_rllib_env",
@@ -103,7 +103,7 @@ class CostShapedResidualEnv:
     terminated, with the last observations), each agent gets ``−c̄ · steps left``
     (c̄ = the per-step cost bound).  Everything else is the residual env's."""
 
-    def __init__(self, env_kwargs: Mapping[str, Any], env: str = "wmr", alpha=DEFAULT_ALPHA, tracking_weight: float = 1.0):
+    def __init__(self, env_kwargs: Mapping[str, Any], env: str = DEFAULT_MODEL, alpha=DEFAULT_ALPHA, tracking_weight: float = 1.0):
         from ftform_env.model_registry import v0_module
 
         from .metrics import CostReward
@@ -187,7 +187,7 @@ def make_rllib_env(config: Mapping[str, Any]):
     ``tracking_weight``; returns a ``ParallelPettingZooEnv`` of :class:`CostShapedResidualEnv`."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-    return ParallelPettingZooEnv(CostShapedResidualEnv(config["env_kwargs"], config.get("env", "wmr"),
+    return ParallelPettingZooEnv(CostShapedResidualEnv(config["env_kwargs"], config.get("env", DEFAULT_MODEL),
                                                        config.get("alpha", DEFAULT_ALPHA), config.get("tracking_weight", 1.0)))
 
 
@@ -305,7 +305,7 @@ def _evaluate(policy, env_kwargs, env, alpha, seeds) -> Dict[str, Any]:
 
 
 def train_rllib(scenario: str = "ideal", timesteps: int = 200_000, seed: int = 0, out=None, num_env_runners: int = 1,
-                address: Optional[str] = None, alpha=DEFAULT_ALPHA, env: str = "wmr",
+                address: Optional[str] = None, alpha=DEFAULT_ALPHA, env: str = DEFAULT_MODEL,
                 env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
                 eval_seeds: int = 8, eval_every: Optional[int] = None, tracking_weight: float = 1.0,
                 progress: bool = True, command: Optional[Sequence[str]] = None, overwrite: bool = False) -> Dict[str, Any]:

@@ -152,7 +152,7 @@ class FormationBatchedEnv(EnvBase):
     ## Arguments
 
     ``env_options``: the ``parallel_env`` options (``scenario``, ``max_cycles`` …).
-    ``family``: ``"wmr"`` or ``"hmas"``.  ``alpha``: the residual gain, one or one per
+    ``family``: a registered robot model (``"wmr"``, ``"hmas"``).  ``alpha``: the residual gain, one or one per
     input (≥ 0); None: the plain task.  ``num_envs``: K ≥ 1.  ``seed``: the seed of the first reset (None:
     fresh entropy).  ``device``: the tensors' device.  ``return_state``: whether to
     return ``"state"`` (MAPPO's critic reads it).  ``group``: the group's name.

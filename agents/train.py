@@ -50,7 +50,7 @@ from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 from baselines.io import RunDir, claim_out_dir, write_json
 
-from .common import EVAL_SEED_BASE, make_env_kwargs, versions
+from .common import DEFAULT_MODEL, EVAL_SEED_BASE, make_env_kwargs, versions
 from .residual import DEFAULT_ALPHA, PURE_ALPHA, initial_log_std
 
 __all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "ON_POLICY", "RECURRENT_POLICY_KEYS", "TRAIN_RESULTS", "train",
@@ -404,7 +404,7 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
 
 
 def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, seed: int = 0, out=None,
-          pure_rl: bool = False, teams: Optional[int] = None, alpha=None, env: str = "wmr",
+          pure_rl: bool = False, teams: Optional[int] = None, alpha=None, env: str = DEFAULT_MODEL,
           env_overrides: Optional[Mapping[str, Any]] = None, hyperparams: Optional[Mapping[str, Any]] = None,
           eval_seeds: int = 8, eval_every: Optional[int] = None, reward: str = "cost", reward_scale: float = 1.0, tracking_weight: float = 1.0,
           chattering_weight: float = 1.0,

@@ -193,13 +193,11 @@ def params_to_dict(law: str, params) -> Dict[str, Any]:
 
 
 def _policy_factory(law: str, params, tau: float):
-    if law == "tracking":
-        from baselines.tracking import TrackingWMRPolicy
+    from .common import family
 
-        return lambda e: TrackingWMRPolicy(e, params=params)
-    from baselines.policies import FixedTimeWMRPolicy, LinearConsensusWMRPolicy
-
-    cls = FixedTimeWMRPolicy if law == "fixed-time" else LinearConsensusWMRPolicy
+    cls = family(MODEL).law_class(law)  # baselines.registry.law_class: the model's policy class of the law
+    if law == "tracking":  # no input filter: its rate PI is its own smoothing
+        return lambda e: cls(e, params=params)
     return lambda e: cls(e, params=params, input_filter_tau=tau)
 
 

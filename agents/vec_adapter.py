@@ -59,7 +59,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .common import DEFAULT_ENV, TeamSeeds, check_json_kwargs, core_env, make_core, make_env_kwargs
+from .common import DEFAULT_ENV, DEFAULT_MODEL, TeamSeeds, check_json_kwargs, core_env, make_core, make_env_kwargs
 from .metrics import CostReward, position_error
 from .residual import ResidualController
 
@@ -170,7 +170,7 @@ class FormationVecEnv(VecEnv):
     """K teams × N followers as K·N SB3 rows on one batch core (see the module doc)."""
 
     def __init__(self, env_kwargs: Optional[Mapping[str, Any]] = None, teams: int = 8, mode: str = "residual",
-                 alpha: Union[float, Sequence[float], None] = None, env: str = "wmr", reward: str = "env",
+                 alpha: Union[float, Sequence[float], None] = None, env: str = DEFAULT_MODEL, reward: str = "env",
                  reward_scale: float = 1.0, observer_sees_residual: bool = True, tracking_weight: float = 1.0,
                  chattering_weight: float = 1.0,
                  divergence_penalty: Optional[str] = None, baseline_params: Union[str, Mapping[str, Any], None] = None,
