@@ -142,3 +142,18 @@ def test_a_model_without_formation_error_is_refused_by_the_metrics():
         register_model(BareModel())
     with pytest.raises(TypeError, match="bare_point robot model gives no formation_error"):
         rollout(lambda e: make("zero", e), {"max_cycles": 5}, [0], env="bare_point")
+
+
+def test_the_declared_laws_are_the_law_tables():
+    # the models' Capabilities.laws and baselines.registry's law table say the same thing
+    import importlib
+
+    from baselines.registry import BUILTIN_LAWS, law_class
+    from ftform_env.model_registry import BUILTIN_MODELS
+
+    for entry in BUILTIN_MODELS:
+        module, attr = entry.split(":")
+        model = getattr(importlib.import_module(module), attr)
+        name, declared = model.name, model.capabilities.laws
+        assert set(declared) == {law for fam, law, _ in BUILTIN_LAWS if fam == name}, name
+        assert all(law_class(name, law) is not None for law in declared)
