@@ -77,7 +77,11 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
     "lr_3e-5": dict(hp={"learning_rate": 3e-5}, probe={}, what="learning rate 3e-5"),
     "lr_linear": dict(hp={}, probe={"lr": "linear"}, what="learning rate 3e-4 decaying linearly to 0"),
     "gamma_0.999": dict(hp={"gamma": 0.999}, probe={}, what="γ = 0.999 (horizon 1000 steps = 10 s)"),
+    "gamma_0.9999": dict(hp={"gamma": 0.9999}, probe={}, what="γ = 0.9999 (horizon 10 000 steps = 100 s, 5 episodes)"),
     "n_steps_2048": dict(hp={"n_steps": 2048}, probe={}, what="n_steps 2048: one rollout spans a whole 2000-step episode"),
+    "teams_128": dict(hp={}, probe={}, teams=128,
+                      what="128 teams (n_steps 256): rollouts as large as n_steps_2048's, each from one 2.56 s window of "
+                           "the episode"),
     "lambda_1": dict(hp={"gae_lambda": 1.0}, probe={},
                      what="λ = 1: Monte-Carlo returns inside the 256-step rollout, the critic bootstraps only at its end"),
     "mc_episode": dict(hp={"gae_lambda": 1.0, "n_steps": 2048}, probe={},
@@ -86,6 +90,9 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
     "mc_episode_gamma_0.999": dict(hp={"gae_lambda": 1.0, "n_steps": 2048, "gamma": 0.999}, probe={},
                                    what="λ = 1, n_steps 2048 and γ = 0.999 (three factors)"),
     "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
+    "frozen_actor": dict(hp={}, probe={"freeze_actor": 1.0},
+                         what="a measurement, not a recipe: the actor never updated, so every rollout's gradient is "
+                              "taken at the baseline itself (J stays the baseline's)"),
     "head_decay": dict(hp={}, probe={"head_decay": 0.1}, what="anchor to a_res = 0: the residual head shrunk by 10 % before each update"),
 }
 
@@ -145,16 +152,17 @@ def make_probe(options: Dict[str, Any], total: int, rows: int, n_agents: int, ma
         def _on_step(self):
             return True
 
-        def gradient_halves(self, buf) -> Dict[str, float]:
-            """The policy gradients g0, g1 of the two team halves: ``grad_dot`` = g0·g1, an
-            unbiased estimate of |E g|² (the halves are independent), and ``grad_noise`` =
-            |g0 − g1|² / 2, of the noise tr Σ / n of one half's estimate."""
+        def gradient_halves(self, buf, advantages: np.ndarray):
+            """The policy gradients of the two team halves (the surrogate's gradient at ratio 1
+            over the actor's weights, advantages centred per half): ``(raw, scaled)``, each a
+            pair (g0, g1); raw in the advantages' units, scaled with them divided by their std
+            (as PPO's normalisation does)."""
             pol = self.model.policy
             obs = torch.as_tensor(buf.observations)
             act = torch.as_tensor(buf.actions)
-            adv = torch.as_tensor(buf.advantages)
+            adv = torch.as_tensor(advantages)
             half = (rows // n_agents) // 2 * n_agents  # split between teams: independent halves
-            grads = []
+            raw, scaled = [], []
             params = [p for p in self.actor_params() if p is not pol.log_std]
             flags = [p.requires_grad for p in params]
             for p in params:  # measured while the critic pre-training freezes the actor too
@@ -163,16 +171,47 @@ def make_probe(options: Dict[str, Any], total: int, rows: int, n_agents: int, ma
                 o = obs[:, sl].reshape(-1, obs.shape[-1])
                 a = act[:, sl].reshape(-1, act.shape[-1])
                 A = adv[:, sl].reshape(-1)
-                A = (A - A.mean()) / (A.std() + 1e-8)
                 with torch.enable_grad():
                     logp = pol.get_distribution(o).log_prob(a)
-                    g = torch.autograd.grad(-(A * logp).mean(), params, allow_unused=True)
-                grads.append(torch.cat([(x if x is not None else torch.zeros_like(p)).reshape(-1)
-                                        for x, p in zip(g, params)]).double())
+                    g = torch.autograd.grad(-((A - A.mean()) * logp).mean(), params, allow_unused=True)
+                v = torch.cat([(x if x is not None else torch.zeros_like(p)).reshape(-1) for x, p in zip(g, params)]).double()
+                raw.append(v)
+                scaled.append(v / (float(A.std()) + 1e-8))
             for p, f in zip(params, flags):
                 p.requires_grad_(f)
-            g0, g1 = grads
-            return {"grad_dot": float(g0 @ g1), "grad_noise": float(((g0 - g1) ** 2).sum() / 2)}
+            return raw, scaled
+
+        def gradient_records(self, buf) -> Dict[str, float]:
+            """g0·g1 (``grad_dot``: an unbiased estimate of |E g|², the halves being
+            independent) and |g0 − g1|²/2 (``grad_noise``: the noise tr Σ/n of one half), of
+            the scaled gradients of GAE's advantages and (``_lambda1``) of the same data's
+            λ = 1 advantages; in raw units (``raw_``) the same and ``raw_cross`` =
+            (g0·h1 + h0·g1)/2, an unbiased estimate of E g · E h (g: GAE's, h: λ = 1)."""
+            adv1 = self.advantages_lambda_1(buf)
+            (g0, g1), (s0, s1) = self.gradient_halves(buf, buf.advantages)
+            (h0, h1), (t0, t1) = self.gradient_halves(buf, adv1)
+            out = {"adv_std_lambda1": float(adv1.std())}
+            for key, (x0, x1) in (("grad_{}", (s0, s1)), ("grad_{}_lambda1", (t0, t1)), ("raw_{}", (g0, g1)),
+                                  ("raw_{}_lambda1", (h0, h1))):
+                out[key.format("dot")] = float(x0 @ x1)
+                out[key.format("noise")] = float(((x0 - x1) ** 2).sum() / 2)
+            out["raw_cross"] = float((g0 @ h1 + h0 @ g1) / 2)
+            return out
+
+        def advantages_lambda_1(self, buf) -> np.ndarray:
+            """The rollout's advantages recomputed with λ = 1 (SB3's GAE recursion on the same
+            rewards and values: Monte-Carlo returns to the rollout's end, bootstrapped there)."""
+            last = self.locals["values"].detach().cpu().numpy().reshape(-1)
+            dones = np.asarray(self.locals["dones"], dtype=np.float32)
+            adv = np.zeros_like(buf.advantages)
+            acc = 0.0
+            for t in reversed(range(buf.buffer_size)):
+                nonterminal = 1.0 - (dones if t == buf.buffer_size - 1 else buf.episode_starts[t + 1])
+                nxt = last if t == buf.buffer_size - 1 else buf.values[t + 1]
+                delta = buf.rewards[t] + buf.gamma * nxt * nonterminal - buf.values[t]
+                acc = delta + buf.gamma * nonterminal * acc
+                adv[t] = acc
+            return adv
 
         def _on_rollout_end(self):
             buf = self.model.rollout_buffer
@@ -185,7 +224,7 @@ def make_probe(options: Dict[str, Any], total: int, rows: int, n_agents: int, ma
             with torch.no_grad():
                 mu = self.model.policy.get_distribution(torch.as_tensor(buf.observations.reshape(-1, buf.observations.shape[-1])))
                 rec["mean_abs_mu"] = float(mu.distribution.mean.clamp(-1, 1).abs().mean())
-            rec.update(self.gradient_halves(buf))
+            rec.update(self.gradient_records(buf))
             mode = options.get("advantages")
             if mode == "shuffle":
                 flat = adv.reshape(-1)
@@ -298,7 +337,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
         kw = make_env_kwargs(BASE["scenario"], "wmr", env_over)
         core = make_core(kw, 1, "wmr")
         n_agents = core.n
-        k = int(teams or DEFAULT_TEAMS["ppo"])
+        k = int(v.get("teams") or teams or DEFAULT_TEAMS["ppo"])
         hp = hyperparameters("ppo", "residual", v["hp"])
         log: List[Dict[str, Any]] = []
         cb = make_probe(v["probe"], int(timesteps), k * n_agents, n_agents, int(core.config.max_cycles), log, seed)
@@ -316,7 +355,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
     held = {w: probe(run, w, 5.0, 10.0, seed_list=seeds, steps=max_cycles) for w in ("best", "last")}
     held["objective"] = objective_checks(run, seeds, steps=max_cycles)
     return {"what": v["what"], "hyperparameters": diag["hyperparameters"], "probe": diag["probe"],
-            "timesteps": cfg["trained_timesteps"], "wall_time_s": cfg["wall_time_s"],
+            "timesteps": cfg["trained_timesteps"], "teams": cfg["teams"], "wall_time_s": cfg["wall_time_s"],
             "baseline_eval_cost": cfg.get("baseline_eval_cost"),
             "eval": [{"timesteps": h["timesteps"], "J": h["cost"], "iae": h["metrics"]["iae"],
                       "chattering": h["metrics"]["chattering"]} for h in history],
@@ -330,9 +369,11 @@ def summary_row(r: Dict[str, Any]) -> Dict[str, Any]:
     ro = r["rollouts"]
     m = max(1, len(ro) // 5)
 
-    def snr(part):
-        noise = sum(x["grad_noise"] for x in part)
-        return sum(x["grad_dot"] for x in part) / noise if noise > 0 else float("nan")
+    def snr(part, key=""):
+        if not all(f"grad_noise{key}" in x for x in part):
+            return float("nan")  # a run recorded before the λ = 1 gradient was
+        noise = sum(x[f"grad_noise{key}"] for x in part)
+        return sum(x[f"grad_dot{key}"] for x in part) / noise if noise > 0 else float("nan")
 
     def avg(key, part):
         xs = [x[key] for x in part if key in x and np.isfinite(x[key])]
@@ -347,10 +388,29 @@ def summary_row(r: Dict[str, Any]) -> Dict[str, Any]:
             "ev_first": avg("explained_variance", ro[:m]), "ev_last": avg("explained_variance", ro[-m:]),
             "vloss_first": avg("value_loss", ro[:m]), "vloss_last": avg("value_loss", ro[-m:]),
             "snr_first": snr(ro[:m]), "snr_last": snr(ro[-m:]),
+            "snr_lambda1_first": snr(ro[:m], "_lambda1"), "snr_lambda1_last": snr(ro[-m:], "_lambda1"),
             "adv_std_first": avg("adv_std", ro[:m]), "adv_std_last": avg("adv_std", ro[-m:]),
             "kl_mean": avg("approx_kl", ro),
             **{k: r["heldout"]["objective"][k] for k in ("reward_cost_last", "reward_cost_baseline", "J_stochastic_last",
                                                          "J_stochastic_baseline")}}
+
+
+def baseline_gradient(rollouts: Sequence[Dict[str, Any]]) -> Optional[Dict[str, Any]]:
+    """The expected policy gradient at the baseline, from the rollouts of a frozen actor:
+    |E g|² of GAE's advantages and |E h|² of the same data's λ = 1 advantages (raw units),
+    E g · E h, each the mean over rollouts of the two-halves estimates with its standard
+    error, and what they imply: the ratio |E g| / |E h| and the cosine of E g and E h."""
+    ro = [x for x in rollouts if x.get("actor_frozen") and "raw_cross" in x]
+    if len(ro) < 2:
+        return None
+    out: Dict[str, Any] = {"rollouts": len(ro)}
+    for k in ("raw_dot", "raw_dot_lambda1", "raw_cross", "raw_noise", "raw_noise_lambda1"):
+        xs = np.array([x[k] for x in ro])
+        out[k] = {"mean": float(xs.mean()), "se": float(xs.std(ddof=1) / np.sqrt(len(xs)))}
+    g2, h2, gh = out["raw_dot"]["mean"], out["raw_dot_lambda1"]["mean"], out["raw_cross"]["mean"]
+    out["norm_ratio"] = float(np.sqrt(g2 / h2)) if g2 > 0 and h2 > 0 else float("nan")
+    out["cosine"] = float(gh / np.sqrt(g2 * h2)) if g2 > 0 and h2 > 0 else float("nan")
+    return out
 
 
 def markdown(doc: Dict[str, Any]) -> str:
@@ -360,14 +420,15 @@ def markdown(doc: Dict[str, Any]) -> str:
              f"explained variance, the policy gradient's signal-to-noise ratio (two team halves) and the advantages' std "
              f"averaged over the first → last 20 % of the rollouts (`{doc['command']}`):", "",
              "| variant | J best (at) | J last | last / best − 1 | \\|a_res\\| best → last | explained var. | value loss | "
-             "gradient SNR | adv. std | mean approx. KL |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "gradient SNR | same data, λ = 1 | adv. std | mean approx. KL |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in doc["variants"].items():
         s = r["summary"]
         lines.append(f"| {name} | {s['J_best']:.4f} ({s['best_timesteps'] / 1e6:.2f} M) | {s['J_last']:.4f} | "
                      f"{100 * s['drift']:+.1f} % | {s['abs_res_best']:.3f} → {s['abs_res_last']:.3f} | "
                      f"{s['ev_first']:.2f} → {s['ev_last']:.2f} | {s['vloss_first']:.2e} → {s['vloss_last']:.2e} | "
-                     f"{s['snr_first']:.3f} → {s['snr_last']:.3f} | {s['adv_std_first']:.2e} → {s['adv_std_last']:.2e} | "
+                     f"{s['snr_first']:.3f} → {s['snr_last']:.3f} | {s['snr_lambda1_first']:.3f} → {s['snr_lambda1_last']:.3f} | "
+                     f"{s['adv_std_first']:.2e} → {s['adv_std_last']:.2e} | "
                      f"{s['kl_mean']:.4f} |")
     lines += ["", "The objective PPO optimises, on the same held-out seeds: the training reward's undiscounted cost "
               "−dt·Σ r (≈ J) of the deterministic policy, and J of the stochastic policy (actions sampled at the `last` "
@@ -377,6 +438,21 @@ def markdown(doc: Dict[str, Any]) -> str:
         s = r["summary"]
         lines.append(f"| {name} | {s['reward_cost_baseline']:.4f} → {s['reward_cost_last']:.4f} | "
                      f"{s['J_stochastic_baseline']:.4f} → {s['J_stochastic_last']:.4f} |")
+    for name, r in doc["variants"].items():
+        bg = baseline_gradient(r["rollouts"])
+        if bg is None:
+            continue
+
+        def pm(k):
+            return f"{bg[k]['mean']:.3e} ± {bg[k]['se']:.1e}"
+
+        lines += ["", f"The policy gradient at the baseline ({name}: {bg['rollouts']} rollouts with the actor frozen), "
+                  "raw advantage units, mean ± standard error over rollouts of the two-halves estimates:", "",
+                  "| quantity | GAE (λ = 0.95) | same data, λ = 1 |", "|---|---|---|",
+                  f"| \|E g\|² (g0·g1) | {pm('raw_dot')} | {pm('raw_dot_lambda1')} |",
+                  f"| noise of one half (\|g0 − g1\|²/2) | {pm('raw_noise')} | {pm('raw_noise_lambda1')} |", "",
+                  f"E g_GAE · E g_λ=1 = {pm('raw_cross')}; \|E g_GAE\| / \|E g_λ=1\| = {bg['norm_ratio']:.2f}, "
+                  f"cosine {bg['cosine']:.2f} (1 for two unbiased estimators of the same gradient)."]
     c = doc["coupling"]
     lines += ["", f"Coupling: a constant residual ±{c['amplitude']:g} on one input of follower 0 changes the followers' "
               f"IAE + λ·E by (follower 0, 1, 2; baseline {', '.join(f'{x:.4f}' for x in c['follower_cost_baseline'])}):", ""]
@@ -393,9 +469,11 @@ def figure(doc: Dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(12, 8), sharex=True)
-    for name, r in doc["variants"].items():
+    colors = plt.get_cmap("tab20").colors
+    for i, (name, r) in enumerate(doc["variants"].items()):
         t = [e["timesteps"] / 1e6 for e in r["eval"]]
-        (line,) = axes[0, 0].plot(t, [e["J"] for e in r["eval"]], marker=".", label=name)
+        (line,) = axes[0, 0].plot(t, [e["J"] for e in r["eval"]], marker=".", label=name, color=colors[i % 20],
+                                  ls=("-", "--", ":")[(i // 20) % 3])
         ro = r["rollouts"]
         tr = [x["timesteps"] / 1e6 for x in ro]
         kw = dict(color=line.get_color(), lw=0.8)
@@ -404,7 +482,7 @@ def figure(doc: Dict[str, Any], path: Path) -> None:
         w = max(1, min(10, len(ro)))  # rollouts per point of the SNR
         dot = np.convolve([x["grad_dot"] for x in ro], np.ones(w), "valid")
         noise = np.convolve([x["grad_noise"] for x in ro], np.ones(w), "valid")
-        axes[1, 1].plot(tr[w - 1:], dot / noise, **kw)
+        axes[1, 1].plot(tr[w - 1:], np.arcsinh(dot / noise), **kw)
     base = next(iter(doc["variants"].values()))["eval"][0]["J"]
     axes[0, 0].axhline(base, color="k", ls="--", lw=0.8, label="baseline (timestep 0)")
     axes[0, 0].set(ylabel="evaluation J (8 evaluation seeds)", title="J against timesteps")
@@ -412,11 +490,11 @@ def figure(doc: Dict[str, Any], path: Path) -> None:
     axes[0, 1].set(ylabel="mean |clip(μ)| on the rollout", title="residual applied during training")
     axes[1, 0].set(ylabel="explained variance", xlabel="timesteps [M]", title="critic: explained variance of the λ-returns")
     axes[1, 0].set_ylim(-1, 1)
-    axes[1, 1].set(ylabel="g0·g1 / (|g0 − g1|² / 2), 10 rollouts", xlabel="timesteps [M]",
+    axes[1, 1].set(ylabel="asinh(g0·g1 / (|g0 − g1|² / 2)), 10 rollouts", xlabel="timesteps [M]",
                    title="policy-gradient signal-to-noise ratio (two team halves)")
     axes[1, 1].axhline(0, color="k", lw=0.5)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
@@ -477,7 +555,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     doc = study(args.variants, Path(args.work), args.timesteps, args.eval_every, args.seed, args.teams, args.max_cycles,
                 args.heldout, progress=not args.no_progress, command=cmd.strip())
     out.mkdir(parents=True, exist_ok=True)
-    (out / "drift_cause.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    (out / "drift_cause.json").write_text(json.dumps(doc, sort_keys=True) + "\n")
     (out / "drift_cause.md").write_text(markdown(doc))
     figure(doc, out / "drift_cause.png")
     print(markdown(doc))

@@ -34,9 +34,11 @@ def test_records_and_factors(doc):
         ro = r["rollouts"]
         assert len(ro) == 4, name
         for x in ro:
-            for k in ("explained_variance", "value_loss", "approx_kl", "adv_std", "grad_dot", "grad_noise", "mean_abs_mu"):
+            for k in ("explained_variance", "value_loss", "approx_kl", "adv_std", "grad_dot", "grad_noise", "mean_abs_mu",
+                      "grad_dot_lambda1", "grad_noise_lambda1", "raw_dot", "raw_dot_lambda1", "raw_cross", "adv_std_lambda1"):
                 assert np.isfinite(x[k]), (name, k)
-            assert x["grad_noise"] >= 0
+            assert x["grad_noise"] >= 0 and x["grad_noise_lambda1"] >= 0
+            assert x["grad_dot"] != x["grad_dot_lambda1"]  # GAE's λ = 0.95 and λ = 1 advantages differ
         assert [x["timesteps"] for x in ro] == [1536, 3072, 4608, 6144]
         # the episode window of each rollout (the teams reset together every 200 steps)
         assert [x["episode_step"] for x in ro] == [0, 56, 112, 168]
