@@ -501,19 +501,15 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
 
 
 @njit(cache=True)
-def _chunk_actuate(a, chunk, fp, ip, io, U, EFF):
+def _chunk_actuate(a, chunk, fp, ip, cmd, app, lag, gains, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
-    ``TeamBatch._actuate`` for the teams ``chunk`` = (b0, nb): U[k, lane] applied inputs,
-    EFF[lane] = ‖clipped normalised input‖²; messages clipped to the bound.  ``io`` =
-    (msg, cmd, app, lag, gains, i_cmd, i_app): the team state and info arrays it reads
-    and writes, grouped once per step call.  (Written out: a call per agent with these
-    many array arguments would cost more than the work.)"""
+    ``TeamBatch._actuate`` for the teams ``chunk`` = (b0, nb): ``cmd``, ``app`` and the
+    lag state updated, U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
+    input‖² (the infos and messages: :func:`_chunk_infos`).  (Written out: a call per
+    agent with these many array arguments would cost more than the work.)"""
     b0, nb = chunk
-    msg, cmd, app, lag, gains, i_cmd, i_app = io
     N = ip[IP_N]
     I = ip[IP_I]
-    M = ip[IP_M]
-    mb = fp[FP_MB]
     osc = ip[IP_OFF_SCALE]
     osat = ip[IP_OFF_SAT]
     has_lag = ip[IP_LAG] != 0
@@ -529,7 +525,6 @@ def _chunk_actuate(a, chunk, fp, ip, io, U, EFF):
                 un = _clip(a[b, i, k], -1.0, 1.0)
                 c = un * fp[osc + k]
                 cmd[b, i, k] = c
-                i_cmd[b, i, k] = c
                 u = c
                 if has_lag:
                     lv = lag[b, i, k]
@@ -542,10 +537,26 @@ def _chunk_actuate(a, chunk, fp, ip, io, U, EFF):
                     sat = fp[osat + k]
                     u = _clip(u, -sat, sat)
                 app[b, i, k] = u
-                i_app[b, i, k] = u
                 U[k, ln] = u
                 e += un * un
             EFF[ln] = e
+
+
+@njit(cache=True)
+def _chunk_infos(a, chunk, fp, ip, cmd, app, i_cmd, i_app, msg):
+    """After :func:`_chunk_actuate`: the commanded and applied inputs' infos, and the
+    messages clipped to the bound."""
+    b0, nb = chunk
+    N = ip[IP_N]
+    I = ip[IP_I]
+    M = ip[IP_M]
+    mb = fp[FP_MB]
+    for tb in range(nb):
+        b = b0 + tb
+        for i in range(N):
+            for k in range(I):
+                i_cmd[b, i, k] = cmd[b, i, k]
+                i_app[b, i, k] = app[b, i, k]
             for k in range(M):
                 msg[b, i, k] = _clip(a[b, i, I + k], -mb, mb)
 
@@ -796,12 +807,12 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     AL = WT[r + 14:r + 17]
     TN = WT[r + 17]
     BAD = WT[r + 18]
-    io = (msg, cmd, app, lag, gains, i_cmd, i_app)  # the actuation's arrays
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, (b0, nb), fp, ip, io, U, EFF)
+        _chunk_actuate(a, (b0, nb), fp, ip, cmd, app, lag, gains, U, EFF)
+        _chunk_infos(a, (b0, nb), fp, ip, cmd, app, i_cmd, i_app, msg)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -1108,11 +1119,11 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     Q0 = WT[nT + 1:nT + 1 + nq]
     E = np.empty(max(P, 1))
     PS = np.empty(max(dim, 1))
-    io = (msg, cmd, app, lag, gains, i_cmd, i_app)  # the actuation's arrays
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, (b0, nb), fp, ip, io, U, EFF)
+        _chunk_actuate(a, (b0, nb), fp, ip, cmd, app, lag, gains, U, EFF)
+        _chunk_infos(a, (b0, nb), fp, ip, cmd, app, i_cmd, i_app, msg)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):
