@@ -314,9 +314,9 @@ class Task:
         if set(sel) & set(self.seeds):
             raise ValueError(f"Task {self.id}: selection_seeds must be disjoint from the evaluation seeds")
         object.__setattr__(self, "selection_seeds", sel)
-        from .config import HMASConfig, WMRConfig  # the options are validated by the env's own config
+        from .model_registry import get_model  # the options are validated by the model's own config
 
-        cfg_cls = WMRConfig if self.family == "wmr" else HMASConfig
+        cfg_cls = get_model(self.family).config_cls
         try:
             cfg_cls.from_options(**self.env_options())
         except (TypeError, ValueError, KeyError) as e:
