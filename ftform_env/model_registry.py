@@ -55,6 +55,11 @@ def _check(model) -> None:
         raise TypeError(f"model {model.name!r}: config_cls must be a subclass of ftform_env.config.TeamConfig, got {cfg!r}")
     if cfg.model_name != model.name:
         raise ValueError(f"model {model.name!r}: {cfg.__name__}.model_name is {cfg.model_name!r}, it must be {model.name!r}")
+    from .robot_model import Capabilities
+
+    if not isinstance(model.capabilities, Capabilities):
+        raise TypeError(f"model {model.name!r}: capabilities must be a ftform_env.robot_model.Capabilities, got "
+                        f"{type(model.capabilities).__name__}")
 
 
 def register_model(model: RobotModel) -> types.ModuleType:

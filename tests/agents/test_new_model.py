@@ -108,6 +108,15 @@ def test_capabilities_are_validated():
         Capabilities(observation_scales={"own": (1.0, 0.0)})
     c = Capabilities(laws=["linear"], observation_scales={"own": np.array([0.5, 2.0])})
     assert c.laws == ("linear",) and c.observation_scales == {"own": (0.5, 2.0)} and not c.residual
+    from ftform_env.model_registry import model_names, register_model
+    from tests.ftform_env.point_model import PointModel
+
+    class Undeclared(PointModel):
+        capabilities = {"laws": ("linear",)}
+
+    with pytest.raises(TypeError, match="capabilities must be a ftform_env.robot_model.Capabilities, got dict"):
+        register_model(Undeclared())
+    assert model_names().count("point") == 1
 
 
 def test_the_adapter_starts_from_the_models_own_options():
