@@ -519,6 +519,17 @@ def study(variants: Sequence[str], work: Path, timesteps: int, eval_every: int, 
             "command": command, "coupling": coupling, "variants": out}
 
 
+def rounded(x: Any, digits: int = 6) -> Any:
+    """``x`` with every float rounded to ``digits`` significant digits (the JSON record)."""
+    if isinstance(x, float):
+        return float(f"{x:.{digits}g}") if np.isfinite(x) else x
+    if isinstance(x, dict):
+        return {k: rounded(v, digits) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [rounded(v, digits) for v in x]
+    return x
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from baselines.cliargs import HelpFormatter, out_dir, positive_int, seed_int
 
@@ -555,7 +566,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     doc = study(args.variants, Path(args.work), args.timesteps, args.eval_every, args.seed, args.teams, args.max_cycles,
                 args.heldout, progress=not args.no_progress, command=cmd.strip())
     out.mkdir(parents=True, exist_ok=True)
-    (out / "drift_cause.json").write_text(json.dumps(doc, sort_keys=True) + "\n")
+    (out / "drift_cause.json").write_text(json.dumps(rounded(doc), sort_keys=True) + "\n")
     (out / "drift_cause.md").write_text(markdown(doc))
     figure(doc, out / "drift_cause.png")
     print(markdown(doc))
