@@ -122,7 +122,7 @@ def _cmd_train(args) -> int:
         if v:
             raise UsageError(f"{flag} needs --engine rllib")
     mode = "pure" if args.pure_rl else "residual"
-    _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
+    kw = _env_kwargs(args.scenario, args.env, args.env_kwargs, "--env-kwargs/--scenario")
     from .common import family, models_with
 
     caps = family(args.env).capabilities
@@ -146,6 +146,12 @@ def _cmd_train(args) -> int:
         raise UsageError("--chattering-weight weighs a term of the cost-shaped reward: it needs --reward cost")
     if args.divergence_penalty == "hold" and args.reward != "cost":
         raise UsageError("--divergence-penalty hold holds the comparison cost's error term: it needs --reward cost")
+    if args.divergence_penalty == "bound" and args.reward == "env":
+        model = family(args.env).model
+        config = model.config_cls.from_options(**kw)
+        if model.reward_bound(config, model.input_dim(config)) is None:
+            raise UsageError(f"--divergence-penalty bound: the {args.env} env reward has no per-step cost bound "
+                             "(RobotModel.reward_bound); use --reward cost or --divergence-penalty none")
     if args.baseline_params is not None:
         from baselines.presets import UnknownPresetError
 

@@ -62,6 +62,9 @@ def test_what_the_model_does_not_offer_is_refused_by_name(tmp_path, capsys):
     assert "has no task of the point model" in err and "hmas, wmr" in err
     err = exit2(["tune", "--env", "point", "--out", str(tmp_path / "t")], capsys)
     assert "the point model declares none; models with them: wmr" in err
+    for env in ("point", "hmas"):  # env rewards without a per-step bound: no bound penalty on them
+        err = exit2(["train", "--env", env, "--pure-rl", "--reward", "env", "--out", str(tmp_path / "r"), *TINY], capsys)
+        assert f"--divergence-penalty bound: the {env} env reward has no per-step cost bound" in err
     err = exit2(["tune", "--env", "hmas", "--out", str(tmp_path / "t")], capsys)
     assert "the hmas model declares none" in err
     err = exit2(["train", "--env", "nope", *TINY], capsys)
