@@ -93,6 +93,9 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
     "frozen_actor": dict(hp={}, probe={"freeze_actor": 1.0},
                          what="a measurement, not a recipe: the actor never updated, so every rollout's gradient is "
                               "taken at the baseline itself (J stays the baseline's)"),
+    "frozen_actor_n2048": dict(hp={"n_steps": 2048}, probe={"freeze_actor": 1.0},
+                               what="frozen_actor with n_steps 2048: the λ = 1 advantages bootstrap only at the "
+                                    "episode's truncation"),
     "head_decay": dict(hp={}, probe={"head_decay": 0.1}, what="anchor to a_res = 0: the residual head shrunk by 10 % before each update"),
 }
 
