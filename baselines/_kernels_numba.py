@@ -107,18 +107,17 @@ def wmr_check(obs, ip, fp):
 
 
 @njit(cache=True)
-def wmr_geom(obs, fresh, prm, state, pw, geo, TH0, have_th0):
+def wmr_geom(obs, fresh, prm, state, X, E, T, geo, TH0, have_th0):
     """Check the observation (return wmr_check's code, changing nothing, when bad); then
     the consensus errors, transformation, drift, innovation and sliding variables (fresh
     rows' state reset), and the bases X, exponents E of every power of the laws, with
     T = (z/eps per channel, -|s1|, -|s2|) for erf and exp.
 
-    ``prm`` = (ip, fp); ``state`` = (sigma, I1, I2), the policy state; ``pw`` = (X, E, T),
-    written; ``geo`` = (Z, Fw, e12, e345, s, xs), written; ``TH0`` the reference headings
-    θ0 (B, N) where ``have_th0``, else unused."""
+    ``prm`` = (ip, fp); ``state`` = (sigma, I1, I2), the policy state; X, E, T written;
+    ``geo`` = (Z, Fw, e12, e345, s, xs), written; ``TH0`` the reference headings θ0
+    (B, N) where ``have_th0``, else unused."""
     ip, fp = prm
     sigma, I1, I2 = state
-    X, E, T = pw
     Z, Fw, e12, e345, s, xs = geo
     code = wmr_check(obs, ip, fp)
     if code:
@@ -274,14 +273,13 @@ def wmr_geom(obs, fresh, prm, state, pw, geo, TH0, have_th0):
 
 
 @njit(cache=True)
-def wmr_laws(obs, prm, fn, geo, laws):
-    """From the powers ``fn`` = (PW = X ** E, ERF = erf(z/eps), EX = exp(-|s|)) and
-    ``geo`` (as wmr_geom wrote it): the observer estimate (21), the surface integrands and
-    r = (r1, r2) of the compact law, into ``laws`` = (r, dhat, g)."""
+def wmr_laws(obs, prm, PW, ERF, EX, geo, la):
+    """From the powers PW = X ** E, ERF = erf(z/eps), EX = exp(-|s|) and ``geo`` (as
+    wmr_geom wrote it): the observer estimate (21), the surface integrands and r = (r1, r2)
+    of the compact law, into the first three of ``la`` = (r, dhat, g, w, out, u, ua, a)."""
     ip, fp = prm
-    PW, ERF, EX = fn
     Z, e12, e345, s = geo[0], geo[2], geo[3], geo[4]
-    r, dhat, g = laws
+    r, dhat, g = la[0], la[1], la[2]
     B, N = obs.shape[0], obs.shape[1]
     o_ref, o_pin = ip[I_REF], ip[I_PIN]
     linear, use_obs = ip[I_LINEAR] != 0, ip[I_OBS] != 0
@@ -355,14 +353,14 @@ def wmr_close(obs, ip, r, w):
 
 
 @njit(cache=True)
-def wmr_post(prm, geo, laws, state, act):
+def wmr_post(prm, geo, state, la):
     """Inputs, clip, observer and surface-integral updates (``state``), the action rows:
-    ``act`` = (w, out, u, ua, a), w read (the closed law), the others written."""
+    of ``la`` = (r, dhat, g, w, out, u, ua, a) dhat, g and w (the closed law) read, out,
+    u, ua, a written."""
     ip, fp = prm
     Fw = geo[1]
-    dhat, g = laws[1], laws[2]
     sigma, I1, I2 = state
-    w, out, u, ua, a = act
+    r, dhat, g, w, out, u, ua, a = la
     B, N = w.shape[0], w.shape[1]
     use_obs = ip[I_OBS] != 0
     dt = fp[F_DT]
@@ -395,14 +393,14 @@ def wmr_post(prm, geo, laws, state, act):
 
 
 @njit(cache=True)
-def wmr_finish(obs, fresh, prm, fn, geo, laws, state, act):
+def wmr_finish(obs, fresh, prm, PW, ERF, EX, geo, state, la):
     """Distributed mode after the powers: laws, closure, inputs and state updates (the
     arguments as in wmr_geom, wmr_laws and wmr_post); returns max |w| (for the
     message-bound check)."""
-    wmr_laws(obs, prm, fn, geo, laws)
-    w = act[0]
-    wmr_close(obs, prm[0], laws[0], w)
-    wmr_post(prm, geo, laws, state, act)
+    wmr_laws(obs, prm, PW, ERF, EX, geo, la)
+    w = la[3]
+    wmr_close(obs, prm[0], la[0], w)
+    wmr_post(prm, geo, state, la)
     mx = 0.0
     B, N = w.shape[0], w.shape[1]
     for b in range(B):

@@ -856,7 +856,7 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         else:  # small batches: libm atan2 in the kernel
             TH0, have_th0 = Fw, False
         prm, state, geo = (ip, fp), (sigma, I1, I2), (Z, Fw, e12, e345, s, xs)
-        if K.wmr_geom(obs, fresh, prm, state, (X, E, T), geo, TH0, have_th0):
+        if K.wmr_geom(obs, fresh, prm, state, X, E, T, geo, TH0, have_th0):
             return super()._act_unfiltered(obs)  # raises the reference's error (nothing was changed)
         if new_state:
             self._state, self._fresh = st, fresh
@@ -869,17 +869,18 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
         r, d_hat, g = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
         w, out = e((B, n, 2)), e((B, n, self.input_dim + self.message_dim))
         u, ua, a = e((B, n, 2)), e((B, n, 2)), e((B, n, 2))
+        la = (r, d_hat, g, w, out, u, ua, a)
         if self.mode == "jacobi":
-            mx = K.wmr_finish(obs, fresh, prm, (PW, ERF, EX), geo, (r, d_hat, g), state, (w, out, u, ua, a))
+            mx = K.wmr_finish(obs, fresh, prm, PW, ERF, EX, geo, state, la)
         else:
-            K.wmr_laws(obs, prm, (PW, ERF, EX), geo, (r, d_hat, g))
+            K.wmr_laws(obs, prm, PW, ERF, EX, geo, la)
             if self.mode == "centralized":
                 N, c = n, 2
                 sol = np.linalg.solve(self.H, r.transpose(1, 0, 2).reshape(N, B * c))
                 w[...] = sol.reshape(N, B, c).transpose(1, 0, 2)
             else:
                 w[...] = r
-            K.wmr_post(prm, geo, (r, d_hat, g), state, (w, out, u, ua, a))
+            K.wmr_post(prm, geo, state, la)
             if self.closure == "local":
                 out[..., 2:] = 0.0  # nothing to send (a relay's message is added by the caller)
             fresh[:] = False

@@ -501,15 +501,18 @@ def _chunk_wmr_rates(b0, nb, T, TN, rates, rpar, fp, ip, scratch):
 
 
 @njit(cache=True)
-def _chunk_actuate(a, chunk, fp, ip, cmd, app, lag, gains, U, EFF):
+def _chunk_actuate(a, b0, nb, fp, ip, io, i_cmd, i_app, U, EFF):
     """Normalised input → commanded → applied (lag, gain error, saturation) as
-    ``TeamBatch._actuate`` for the teams ``chunk`` = (b0, nb): ``cmd``, ``app`` and the
-    lag state updated, U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
-    input‖² (the infos and messages: :func:`_chunk_infos`).  (Written out: a call per
-    agent with these many array arguments would cost more than the work.)"""
-    b0, nb = chunk
+    ``TeamBatch._actuate``: U[k, lane] applied inputs, EFF[lane] = ‖clipped normalised
+    input‖²; messages clipped to the bound.  ``io`` = (msg, cmd, app, lag, gains), the
+    step's team-state group as the caller passed it (a tuple built inside the step
+    instead slows it: docs/benchmarks.md, "Kernel parameter records").  (Written out: a
+    call per agent with these many array arguments would cost more than the work.)"""
+    msg, cmd, app, lag, gains = io
     N = ip[IP_N]
     I = ip[IP_I]
+    M = ip[IP_M]
+    mb = fp[FP_MB]
     osc = ip[IP_OFF_SCALE]
     osat = ip[IP_OFF_SAT]
     has_lag = ip[IP_LAG] != 0
@@ -525,6 +528,7 @@ def _chunk_actuate(a, chunk, fp, ip, cmd, app, lag, gains, U, EFF):
                 un = _clip(a[b, i, k], -1.0, 1.0)
                 c = un * fp[osc + k]
                 cmd[b, i, k] = c
+                i_cmd[b, i, k] = c
                 u = c
                 if has_lag:
                     lv = lag[b, i, k]
@@ -537,26 +541,10 @@ def _chunk_actuate(a, chunk, fp, ip, cmd, app, lag, gains, U, EFF):
                     sat = fp[osat + k]
                     u = _clip(u, -sat, sat)
                 app[b, i, k] = u
+                i_app[b, i, k] = u
                 U[k, ln] = u
                 e += un * un
             EFF[ln] = e
-
-
-@njit(cache=True)
-def _chunk_infos(a, chunk, fp, ip, cmd, app, i_cmd, i_app, msg):
-    """After :func:`_chunk_actuate`: the commanded and applied inputs' infos, and the
-    messages clipped to the bound."""
-    b0, nb = chunk
-    N = ip[IP_N]
-    I = ip[IP_I]
-    M = ip[IP_M]
-    mb = fp[FP_MB]
-    for tb in range(nb):
-        b = b0 + tb
-        for i in range(N):
-            for k in range(I):
-                i_cmd[b, i, k] = cmd[b, i, k]
-                i_app[b, i, k] = app[b, i, k]
             for k in range(M):
                 msg[b, i, k] = _clip(a[b, i, I + k], -mb, mb)
 
@@ -751,8 +739,9 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     ----------
     a : (B, N, I + M) normalised actions.
     state : (x (B, N, 5), leader (B, 3)), updated in place.
-    team : the team state, updated in place: (t (B,), steps (B,), msg, cmd, app, lag,
-        gains (B, N, ·), gidx (B,), sw_at, sw_seq (B, ·), own (B, N, ·), lp (B, ·)).
+    team : the team state, updated in place: (t (B,), steps (B,), (msg, cmd, app, lag,
+        gains) (B, N, ·) — the actuation's group —, gidx (B,), sw_at, sw_seq (B, ·),
+        own (B, N, ·), lp (B, ·)).
     params : (fp, ip, si, sf, dpar, rpar): packed float and int parameters, graph slots
         and weights, disturbance and reference rows (:mod:`ftform_env.kernel_layout`).
     work : float64 scratch vector of ``work_size(ip, B)``.
@@ -762,7 +751,8 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     if check and not check_finite(a.ravel()):
         return 1
     x, leader = state
-    t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
+    t, steps, io, gidx, sw_at, sw_seq, own, lp = team
+    msg, cmd, app, lag, gains = io
     fp, ip, si, sf, dpar, rpar = params
     obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team = out
     B = x.shape[0]
@@ -811,8 +801,7 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
         nb = min(nbc, hi - b0)
         L = nb * N
         # ---- actuation and messages
-        _chunk_actuate(a, (b0, nb), fp, ip, cmd, app, lag, gains, U, EFF)
-        _chunk_infos(a, (b0, nb), fp, ip, cmd, app, i_cmd, i_app, msg)
+        _chunk_actuate(a, b0, nb, fp, ip, io, i_cmd, i_app, U, EFF)
         # ---- stage inputs
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
@@ -1078,7 +1067,8 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     if check and not check_finite(a.ravel()):
         return 1
     (q,) = state
-    t, steps, msg, cmd, app, lag, gains, gidx, sw_at, sw_seq, own, lp = team
+    t, steps, io, gidx, sw_at, sw_seq, own, lp = team
+    msg, cmd, app, lag, gains = io
     fp, ip, si, sf, dpar, rpar = params
     obs, rew, term, trunc, i_te, i_fe, i_d, i_cmd, i_app, i_div, i_team = out
     B = q.shape[0]
@@ -1122,8 +1112,7 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     for b0 in range(lo, hi, nbc):
         nb = min(nbc, hi - b0)
         L = nb * N
-        _chunk_actuate(a, (b0, nb), fp, ip, cmd, app, lag, gains, U, EFF)
-        _chunk_infos(a, (b0, nb), fp, ip, cmd, app, i_cmd, i_app, msg)
+        _chunk_actuate(a, b0, nb, fp, ip, io, i_cmd, i_app, U, EFF)
         _chunk_times(b0, nb, t, S, fp, T, TN)
         _chunk_disturbance(b0, nb, T, TN, D, dpar, fp, ip, (S0, C0, ARG))
         for tb in range(nb):

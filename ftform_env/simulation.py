@@ -680,7 +680,8 @@ class TeamBatch:
         lag = self.lagged if self.lagged is not None else self._kdummy
         gains = self.gains if self.gains is not None else self._kdummy
         state = tuple(getattr(self, k) for k in self.model.compiled.state)
-        team = (self.t, self.steps, self.messages, self.commanded, self.applied, lag, gains, self.graph_index,
+        # (messages, inputs, lag, gains) as one group: the actuation helper takes it as is
+        team = (self.t, self.steps, (self.messages, self.commanded, self.applied, lag, gains), self.graph_index,
                 self._switch_at, self._switch_seq, self._kown, self._klp)
         params = (self._kfp, self._kip, self._ksi, self._ksf, self._kdpar, self._krpar)
         self._kargs = (state, team, params)
