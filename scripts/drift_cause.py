@@ -2,10 +2,11 @@
 """What drives the drift of residual PPO on a tuned baseline: one factor at a time.
 
 Each variant is one ``ftform train`` run (:func:`agents.train.train`) of residual PPO on
-the ideal paper task over the tuned fixed-time baseline (``baseline_params="tuned"``,
-``divergence_penalty="hold"``, training seed 0: the setting of the committed probes of
-``scripts/residual_probes.sh``), at PPO's defaults of :data:`agents.train.DEFAULT_HYPERPARAMS`
-except for ONE factor.  A probe callback records, per PPO rollout,
+the ideal paper task (``--scenario``) over the tuned fixed-time baseline
+(``baseline_params="tuned"``, ``divergence_penalty="hold"``, training seed ``--seed``: the
+setting of the committed probes of ``scripts/residual_probes.sh``), at PPO's defaults of
+:data:`agents.train.DEFAULT_HYPERPARAMS` except for ONE factor (the names of the few
+combinations say so).  A probe callback records, per PPO rollout,
 
 * the critic: SB3's ``train/explained_variance`` (of the rollout's values against its
   λ-returns, before the update) and ``train/value_loss``;
@@ -18,25 +19,33 @@ except for ONE factor.  A probe callback records, per PPO rollout,
   so g0·g1 estimates |E g|² without bias and |g0 − g1|²/2 the noise tr Σ/n of one half's
   estimate; their ratio (summed over a window of rollouts) is the gradient SNR, about 0
   when the update is noise (the cosine of g0 and g1 is not used: the per-sample
-  gradients share a few directions, so it is near ±1 even for noise);
+  gradients share a few directions, so it is near ±1 even for noise); the same for the
+  rollout's advantages recomputed with λ = 1 on the same data, and in raw advantage units
+  the cross term (g0·h1 + h0·g1)/2, an unbiased estimate of E g · E h: two unbiased
+  estimators of one gradient have E g = E h;
 * the residual the policy applies on the rollout's observations: the mean |clip(μ)|;
 * the episode step at which the rollout starts (the teams reset together, so every
   rollout of ``n_steps`` covers one window of the 2000-step episode).
 
-Factors (``VARIANTS``): ``default``; ``shuffled_adv`` (a control: the advantages permuted
+Factors (``VARIANTS``, each with its description): ``default``; ``shuffled_adv`` (a control: the advantages permuted
 across the rollout, so they say nothing about the actions: what such an update does is
 noise alone); ``no_adv_norm`` (``normalize_advantage=False``: steps in the units of the
 reward); ``fixed_adv_scale`` (no per-batch normalisation, the advantages multiplied by
 one constant, 1 / their standard deviation on the first rollout); ``lr_3e-5``;
-``lr_linear`` (3e-4 decaying linearly to 0); ``gamma_0.999``; ``n_steps_2048`` (one rollout
-spans a whole episode); ``critic_pretrain`` (the actor frozen for the first quarter of the
-run); ``head_decay`` (an anchor of the residual towards 0: the residual head's weights
-shrunk by 10 % before each update).
+``lr_linear`` (3e-4 decaying linearly to 0); ``gamma_0.999``, ``gamma_0.9999``;
+``n_steps_2048`` (one rollout spans a whole episode); ``teams_128`` (rollouts as large, each
+from one episode window); ``lambda_1``; ``mc_episode`` (λ = 1 over whole-episode rollouts);
+``critic_pretrain`` (the actor frozen for the first quarter of the run); ``head_decay`` (an
+anchor of the residual towards 0: the residual head's weights shrunk by 10 % before each
+update).  ``frozen_actor`` and ``frozen_actor_n2048`` are measurements: the actor is never
+updated, so every rollout's gradient is taken at the baseline itself (:func:`baseline_gradient`).
 
 Each run's ``best`` and ``last`` checkpoints are then run on ``--heldout`` seeds
 (``agents.common.HELDOUT_SEED_BASE`` + i, never used in training or checkpoint selection)
 with :func:`drift_probe.probe`: J, the residual position error, and the mean |a_res| over
-the transient and the steady state.
+the transient and the steady state; :func:`objective_checks` adds the training reward's
+undiscounted cost and the stochastic policy's J, and :func:`coupling_check` how much one
+follower's residual changes the others' cost.
 
 Usage::
 
@@ -297,7 +306,8 @@ def objective_checks(run: Path, seeds: Sequence[int], steps: Optional[int] = Non
     return out
 
 
-def coupling_check(seeds: Sequence[int], amplitude: float = 0.05, steps: Optional[int] = None) -> Dict[str, Any]:
+def coupling_check(seeds: Sequence[int], amplitude: float = 0.05, steps: Optional[int] = None,
+                   scenario: str = BASE["scenario"]) -> Dict[str, Any]:
     """How much a residual on one follower changes the others' cost (each agent's reward
     is its own cost density): a constant residual ±``amplitude`` on one input of
     follower 0 of the tuned baseline, the change of each follower's IAE + λ·E."""
@@ -305,7 +315,7 @@ def coupling_check(seeds: Sequence[int], amplitude: float = 0.05, steps: Optiona
     from agents.metrics import LAMBDA_ENERGY, rollout
     from agents.residual import DEFAULT_ALPHA, ResidualAgent
 
-    kw = make_env_kwargs(BASE["scenario"], "wmr", None)
+    kw = make_env_kwargs(scenario, "wmr", None)
     n = make_core(kw, 1, "wmr").n
 
     def per_agent(comp: int, amp: float) -> np.ndarray:
@@ -326,7 +336,7 @@ def coupling_check(seeds: Sequence[int], amplitude: float = 0.05, steps: Optiona
 
 
 def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: int, teams: Optional[int],
-                max_cycles: Optional[int], heldout: int, progress: bool) -> Dict[str, Any]:
+                max_cycles: Optional[int], heldout: int, progress: bool, scenario: str = BASE["scenario"]) -> Dict[str, Any]:
     """Train variant ``name`` into ``work/name`` (unless complete there) and probe it."""
     from agents.common import HELDOUT_SEED_BASE, make_core, make_env_kwargs
     from agents.train import DEFAULT_TEAMS, hyperparameters, run_status, train
@@ -337,7 +347,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
     diag_path = run / "diagnostics.json"
     env_over = {} if max_cycles is None else {"max_cycles": int(max_cycles)}
     if run_status(run) != "complete" or not diag_path.is_file():
-        kw = make_env_kwargs(BASE["scenario"], "wmr", env_over)
+        kw = make_env_kwargs(scenario, "wmr", env_over)
         core = make_core(kw, 1, "wmr")
         n_agents = core.n
         k = int(v.get("teams") or teams or DEFAULT_TEAMS["ppo"])
@@ -345,7 +355,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
         log: List[Dict[str, Any]] = []
         cb = make_probe(v["probe"], int(timesteps), k * n_agents, n_agents, int(core.config.max_cycles), log, seed)
         t0 = time.perf_counter()
-        train(**BASE, timesteps=int(timesteps), seed=int(seed), out=run, teams=k, env_overrides=env_over or None,
+        train(**dict(BASE, scenario=scenario), timesteps=int(timesteps), seed=int(seed), out=run, teams=k, env_overrides=env_over or None,
               hyperparams=v["hp"], eval_every=int(eval_every), progress=progress, tensorboard=False, overwrite=True,
               callbacks=[cb], command=["scripts/drift_cause.py", name])
         diag = {"variant": name, "hyperparameters": hp, "probe": v["probe"], "rollouts": log,
@@ -417,7 +427,8 @@ def baseline_gradient(rollouts: Sequence[Dict[str, Any]]) -> Optional[Dict[str, 
 
 
 def markdown(doc: Dict[str, Any]) -> str:
-    lines = [f"Residual PPO on the ideal paper task over the tuned fixed-time baseline, one factor changed per row, "
+    lines = [f"Residual PPO on the {doc['setting']['scenario']} paper task over the tuned fixed-time baseline, one factor "
+             f"changed per row, "
              f"{doc['timesteps']} timesteps, training seed {doc['seed']}; J of `best` and `last` on held-out seeds "
              f"{doc['heldout_seeds'][0]} … {doc['heldout_seeds'][1]}, mean |a_res| over the last 10 s; the critic's "
              f"explained variance, the policy gradient's signal-to-noise ratio (two team halves) and the advantages' std "
@@ -502,22 +513,23 @@ def figure(doc: Dict[str, Any], path: Path) -> None:
 
 
 def study(variants: Sequence[str], work: Path, timesteps: int, eval_every: int, seed: int = 0, teams: Optional[int] = None,
-          max_cycles: Optional[int] = None, heldout: int = 20, progress: bool = True, command: str = "") -> Dict[str, Any]:
+          max_cycles: Optional[int] = None, heldout: int = 20, progress: bool = True, command: str = "",
+          scenario: str = BASE["scenario"]) -> Dict[str, Any]:
     from agents.common import HELDOUT_SEED_BASE
 
     seeds = [HELDOUT_SEED_BASE + i for i in range(int(heldout))]
-    coupling = coupling_check(seeds[:8], steps=max_cycles)
+    coupling = coupling_check(seeds[:8], steps=max_cycles, scenario=scenario)
     out: Dict[str, Any] = {}
     for i, name in enumerate(variants):
         print(f"[{i + 1}/{len(variants)}] {name} ({time.strftime('%H:%M:%S')})", file=sys.stderr, flush=True)
-        r = run_variant(name, work, timesteps, eval_every, seed, teams, max_cycles, heldout, progress)
+        r = run_variant(name, work, timesteps, eval_every, seed, teams, max_cycles, heldout, progress, scenario)
         r["summary"] = summary_row(r)
         s = r["summary"]
         print(f"    J best {s['J_best']:.4f} last {s['J_last']:.4f} ({100 * s['drift']:+.1f} %), |a_res| "
               f"{s['abs_res_best']:.3f} -> {s['abs_res_last']:.3f}, EV {s['ev_first']:.2f} -> {s['ev_last']:.2f}, "
               f"SNR {s['snr_first']:.3f} -> {s['snr_last']:.3f}, {r['wall_time_s']:.0f} s", file=sys.stderr, flush=True)
         out[name] = r
-    return {"setting": BASE, "timesteps": int(timesteps), "eval_every": int(eval_every), "seed": int(seed),
+    return {"setting": dict(BASE, scenario=scenario), "timesteps": int(timesteps), "eval_every": int(eval_every), "seed": int(seed),
             "teams": teams, "max_cycles": max_cycles, "heldout_seeds": [HELDOUT_SEED_BASE, HELDOUT_SEED_BASE + heldout - 1],
             "command": command, "coupling": coupling, "variants": out}
 
@@ -554,6 +566,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--eval-every", type=positive_int, default=122_880, metavar="N",
                    help="evaluation period in timesteps (integer >= 1)")
     p.add_argument("--seed", type=seed_int, default=0, help="training seed (integer >= 0)")
+    p.add_argument("--scenario", choices=["ideal", "qbot_realistic"], default=BASE["scenario"],
+                   help="the paper task's conditions (the tuned baseline of that scenario)")
     p.add_argument("--teams", type=positive_int, default=None, help="teams per rollout (default: ftform train's)")
     p.add_argument("--max-cycles", type=positive_int, default=None, metavar="STEPS",
                    help="episode length in steps (default: the task's, 2000)")
@@ -567,7 +581,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         p.error(f"--out {out} already holds the study's results; pass --overwrite to replace them")
     cmd = "python scripts/drift_cause.py " + " ".join(argv if argv is not None else sys.argv[1:])
     doc = study(args.variants, Path(args.work), args.timesteps, args.eval_every, args.seed, args.teams, args.max_cycles,
-                args.heldout, progress=not args.no_progress, command=cmd.strip())
+                args.heldout, progress=not args.no_progress, command=cmd.strip(), scenario=args.scenario)
     out.mkdir(parents=True, exist_ok=True)
     (out / "drift_cause.json").write_text(json.dumps(rounded(doc), sort_keys=True) + "\n")
     (out / "drift_cause.md").write_text(markdown(doc))

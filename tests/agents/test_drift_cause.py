@@ -84,6 +84,7 @@ def test_command_line_errors(tmp_path, capsys):
     mod = _script()
     (tmp_path / "drift_cause.json").write_text("{}")
     for argv, flag in ((["--variants", "nope"], "--variants"), (["--timesteps", "0"], "--timesteps"),
+                       (["--scenario", "nope"], "--scenario"),
                        ([], "--overwrite")):
         with pytest.raises(SystemExit) as e:
             mod.main(["--out", str(tmp_path), "--work", str(tmp_path / "w"), *argv])
