@@ -19,14 +19,15 @@ fixed-time baseline where a tuned preset exists for the task's scenario, the str
 scripted fixed-time law measured otherwise.
 
 Versions.  ``"v0"`` is the first suite (linear score above); ``"v1"`` has tasks that need
-more than the paper's law (pinned leader access over lossy links, leader delays,
-saturation, actuator lag, a switching graph, a large team, the HMAS under pinned access)
-and the log-ratio score::
+more than the paper's law (the paper's QBot experiment against a stronger law, pinned
+leader access over lossy links, leader delays, saturation, actuator lag, a switching
+graph, a large team, obstacles, the HMAS under pinned access) and the log-ratio score::
 
     score = 100 · ln(J_zero / J) / ln(J_zero / J_reference)
 
 (:func:`log_ratio_score`), with its reference chosen per task among the shipped scripted
-laws inside the QBot 2e limits and a measured ceiling per task (:class:`Ceiling`).
+laws inside the QBot 2e limits (default sets, scenario presets and the presets tuned on
+the task) and a measured ceiling per task (:class:`Ceiling`).
 ``"v0-smoke"`` and ``"v1-smoke"`` are the same tasks with 2 seeds and a 3 s horizon, for
 tests and quick checks only (their scores are not comparable with the full suites').  A suite is frozen: a change that moves a committed reference score (the
 tasks, the seeds, the env, the baselines, the cost) needs a new suite version, and the
@@ -480,6 +481,9 @@ def _v1_task_specs():
     """(id, family, description, env options without max_cycles) of v1: each task needs
     something the paper's law does not give for free."""
     return (
+        ("wmr3-paper-qbot", "wmr", "the paper's own experiment: its team, graph, formation and reference under "
+         "qbot_realistic; the reference is the strongest shipped law inside the QBot limits, not the paper's",
+         dict(_QBOT)),
         ("wmr12-pinned-lossy", "wmr", "12 WMRs, sparse random digraph, leader_access='pinned' (one of 12 hears the leader), "
          "1-3 step delay and 5 % loss on every link: the leader reaches most followers only over the graph",
          dict(_PAPER, topology="random", n_followers=12, graph_seed=3, formation="polygon", formation_scale=0.6,
@@ -548,52 +552,58 @@ def relaxed_options(task_id: str, options: Mapping[str, Any]) -> Optional[dict]:
 #: v1's reference per task: (registered policy, why it is the one); from
 #: ``agents.benchmark.select_references("v1")`` (docs/results/benchmark/v1/selection.json).
 _V1_REFERENCES = {
-    'wmr12-pinned-lossy': ('linear',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: linear 0.8968, fixed_time 0.9305; outside the limits (not eligible): fixed_time:tuned:ideal 0.6856, linear:tuned:ideal 0.6995, fixed_time:tuned:qbot_realistic 0.7297, linear:tuned:qbot_realistic 0.743; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
+    'wmr3-paper-qbot': ('tracking:tuned:qbot_realistic',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:qbot_realistic 0.652, tracking:tuned:wmr3-paper-qbot 0.652, tracking:tuned:ideal 0.7167, fixed_time:tuned:wmr3-paper-qbot 0.9719, linear:tuned:wmr3-paper-qbot 1.156, tracking 1.188, linear 2.439, fixed_time 2.687; outside the limits (not eligible): linear:tuned:qbot_realistic 0.8241, fixed_time:tuned:qbot_realistic 0.8517, fixed_time:tuned:ideal 1.151, linear:tuned:ideal 1.214 (docs/results/benchmark/v1/selection.json)'),
+    'wmr12-pinned-lossy': ('tracking:tuned:ideal',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:ideal 0.5694, tracking:tuned:wmr12-pinned-lossy 0.5694, tracking:tuned:qbot_realistic 0.6055, tracking 0.7377, linear 0.8968, fixed_time 0.9305; outside the limits (not eligible): fixed_time:tuned:ideal 0.6856, linear:tuned:ideal 0.6995, fixed_time:tuned:qbot_realistic 0.7297, linear:tuned:qbot_realistic 0.743 (docs/results/benchmark/v1/selection.json)'),
     'wmr3-leader-delay': ('tracking:tuned:qbot_realistic',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:qbot_realistic 0.652, tracking:tuned:ideal 0.7167, tracking 1.188, linear 2.627, fixed_time 2.893; outside the limits (not eligible): linear:tuned:qbot_realistic 1.026, fixed_time:tuned:qbot_realistic 1.043, fixed_time:tuned:ideal 1.401, linear:tuned:ideal 1.468; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
-    'wmr3-saturated': ('tracking:tuned:qbot_realistic',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:qbot_realistic 0.7585, tracking:tuned:ideal 0.8064, tracking 1.53, linear 2.726, fixed_time 3.005; outside the limits (not eligible): fixed_time:tuned:ideal 1.457, fixed_time:tuned:qbot_realistic 56.71, linear:tuned:ideal 56.8, linear:tuned:qbot_realistic 57.7; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
-    'wmr3-lag-mismatch': ('tracking:tuned:ideal',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:ideal 1.888, tracking 2.213, tracking:tuned:qbot_realistic 4.835, linear 13.25, fixed_time 18.7; outside the limits (not eligible): fixed_time:tuned:ideal 14.64, linear:tuned:ideal 141.8, linear:tuned:qbot_realistic 154.1, fixed_time:tuned:qbot_realistic 194.4; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
-    'wmr6-switching-pinned': ('linear',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: linear 0.9147, fixed_time 0.9621; outside the limits (not eligible): fixed_time:tuned:ideal 0.715, linear:tuned:ideal 0.7274, fixed_time:tuned:qbot_realistic 0.7636, linear:tuned:qbot_realistic 0.7798; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
-    'wmr24-pinned': ('linear',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: linear 0.9094, fixed_time 0.9364; outside the limits (not eligible): fixed_time:tuned:ideal 0.6855, fixed_time:tuned:qbot_realistic 0.7131, linear:tuned:ideal 0.7257, linear:tuned:qbot_realistic 0.7268; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
-    'wmr3-obstacles': ('tracking:tuned:ideal',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:ideal 1.179, tracking:tuned:qbot_realistic 1.366, tracking 1.496, linear 4.155, fixed_time 4.178; outside the limits (not eligible): linear:tuned:ideal 4.002, fixed_time:tuned:ideal 4.022, linear:tuned:qbot_realistic 4.049, fixed_time:tuned:qbot_realistic 4.067; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:qbot_realistic 0.652, tracking:tuned:wmr3-leader-delay 0.652, tracking:tuned:ideal 0.7167, tracking 1.188, linear 2.627, fixed_time 2.893; outside the limits (not eligible): linear:tuned:qbot_realistic 1.026, fixed_time:tuned:qbot_realistic 1.043, fixed_time:tuned:ideal 1.401, linear:tuned:ideal 1.468 (docs/results/benchmark/v1/selection.json)'),
+    'wmr3-saturated': ('tracking:tuned:wmr3-saturated',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:wmr3-saturated 0.6895, tracking:tuned:qbot_realistic 0.7585, tracking:tuned:ideal 0.8064, tracking 1.53, linear 2.726, fixed_time 3.005; outside the limits (not eligible): fixed_time:tuned:ideal 1.457, fixed_time:tuned:qbot_realistic 56.71, linear:tuned:ideal 56.8, linear:tuned:qbot_realistic 57.7 (docs/results/benchmark/v1/selection.json)'),
+    'wmr3-lag-mismatch': ('tracking:tuned:wmr3-lag-mismatch',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:wmr3-lag-mismatch 1.307, tracking:tuned:ideal 1.888, tracking 2.213, tracking:tuned:qbot_realistic 4.835, linear 13.25, fixed_time 18.7; outside the limits (not eligible): fixed_time:tuned:ideal 14.64, linear:tuned:ideal 141.8, linear:tuned:qbot_realistic 154.1, fixed_time:tuned:qbot_realistic 194.4 (docs/results/benchmark/v1/selection.json)'),
+    'wmr6-switching-pinned': ('tracking:tuned:ideal',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:ideal 0.5732, tracking:tuned:wmr6-switching-pinned 0.5732, tracking:tuned:qbot_realistic 0.609, tracking 0.7379, linear 0.9147, fixed_time 0.9621; outside the limits (not eligible): fixed_time:tuned:ideal 0.715, linear:tuned:ideal 0.7274, fixed_time:tuned:qbot_realistic 0.7636, linear:tuned:qbot_realistic 0.7798 (docs/results/benchmark/v1/selection.json)'),
+    'wmr24-pinned': ('tracking:tuned:ideal',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:ideal 0.5762, tracking:tuned:wmr24-pinned 0.5762, tracking:tuned:qbot_realistic 0.5962, tracking 0.7509, linear 0.9094, fixed_time 0.9364; outside the limits (not eligible): fixed_time:tuned:ideal 0.6855, fixed_time:tuned:qbot_realistic 0.7131, linear:tuned:ideal 0.7257, linear:tuned:qbot_realistic 0.7268 (docs/results/benchmark/v1/selection.json)'),
+    'wmr3-obstacles': ('tracking:tuned:wmr3-obstacles',
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws (default sets, scenario presets and the presets tuned on this task) that apply and stay inside the QBot 2e limits from the box corners: tracking:tuned:wmr3-obstacles 0.9652, tracking:tuned:ideal 1.179, tracking:tuned:qbot_realistic 1.366, tracking 1.496, linear 4.155, fixed_time 4.178; outside the limits (not eligible): linear:tuned:ideal 4.002, fixed_time:tuned:ideal 4.022, linear:tuned:qbot_realistic 4.049, fixed_time:tuned:qbot_realistic 4.067 (docs/results/benchmark/v1/selection.json)'),
     'hmas5-ring-m3-pinned': ('linear',
-     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply (the HMAS env has no QBot limits): linear 2.273, fixed_time 2.441; no per-task tuning (docs/results/benchmark/v1/selection.json)'),
+     'the lowest mean J on the 8 selection seeds 5100000 … 5100007 among the shipped scripted laws that apply (the HMAS env has no QBot limits): linear 2.273, fixed_time 2.441 (docs/results/benchmark/v1/selection.json)'),
 }
 #: Measured anchors of v1 on its scoring seeds (``agents.benchmark.measure_draft_anchors``).
 _ANCHORS["v1"] = {
-    'wmr12-pinned-lossy': (20.954771891446676, 0.8685709965462736),
+    'wmr3-paper-qbot': (29.662026518534788, 0.7036549491609863),
+    'wmr12-pinned-lossy': (20.954771891446676, 0.5433505424112168),
     'wmr3-leader-delay': (29.662026518534788, 0.7036549495005735),
-    'wmr3-saturated': (29.662026518534788, 0.8653378940918426),
-    'wmr3-lag-mismatch': (29.662026518534788, 2.038159935744668),
-    'wmr6-switching-pinned': (22.356530906056264, 0.8867028753082372),
-    'wmr24-pinned': (21.41727987311131, 0.9218395500568028),
-    'wmr3-obstacles': (24.420551268085443, 1.2556784950567013),
+    'wmr3-saturated': (29.662026518534788, 0.7921294655186378),
+    'wmr3-lag-mismatch': (29.662026518534788, 1.3626684660980952),
+    'wmr6-switching-pinned': (22.356530906056264, 0.55014511247719),
+    'wmr24-pinned': (21.41727987311131, 0.5767013202954323),
+    'wmr3-obstacles': (24.420551268085443, 1.0712347967350173),
     'hmas5-ring-m3-pinned': (669.6352544942469, 2.465567616239998),
 }
 _ANCHORS["v1-smoke"] = {
-    'wmr12-pinned-lossy': (5.116903167842914, 0.9380220508641615),
+    'wmr3-paper-qbot': (5.470303975064844, 0.627804877365122),
+    'wmr12-pinned-lossy': (5.116903167842914, 0.5516344946393754),
     'wmr3-leader-delay': (5.470303975064844, 0.6278048774922849),
-    'wmr3-saturated': (5.470303975064844, 0.7698702626782878),
-    'wmr3-lag-mismatch': (5.470303975064844, 1.2515185363152637),
-    'wmr6-switching-pinned': (4.26716929072626, 0.8624778826041191),
-    'wmr24-pinned': (5.186682293475515, 0.883966603942248),
-    'wmr3-obstacles': (4.6476967416019335, 1.1924097106925182),
+    'wmr3-saturated': (5.470303975064844, 0.6714918327381355),
+    'wmr3-lag-mismatch': (5.470303975064844, 1.110706496966781),
+    'wmr6-switching-pinned': (4.26716929072626, 0.5013190637565459),
+    'wmr24-pinned': (5.186682293475515, 0.5546980348508619),
+    'wmr3-obstacles': (4.6476967416019335, 1.073527906514442),
     'hmas5-ring-m3-pinned': (35.74955785498052, 2.225306069993459),
 }
 #: v1's ceiling per task: (mean J on the scoring seeds, what reached it, what it assumes);
 #: from ``agents.benchmark.measure_ceilings("v1")`` (docs/results/benchmark/v1/ceilings.json).
 _V1_CEILINGS = {
+    'wmr3-paper-qbot': (0.7036549491609863, 'tracking:tuned:qbot_realistic',
+     'nothing beyond the task: the best shipped law found on it, the QBot limits ignored'),
     'wmr12-pinned-lossy': (0.5170861552128034, 'tracking:tuned:ideal on the relaxed task',
      "full information: every follower holds the leader's state, undelayed and lossless; the QBot limits ignored"),
     'wmr3-leader-delay': (0.7036549491609863, 'tracking:tuned:qbot_realistic on the relaxed task',
      "the leader's motion over the extra 100-300 ms is known (a perfect predictor): the leader link as in qbot_realistic; the QBot limits ignored"),
-    'wmr3-saturated': (0.8653378940918426, 'tracking:tuned:qbot_realistic',
+    'wmr3-saturated': (0.7921294655186378, 'tracking:tuned:wmr3-saturated',
      'nothing beyond the task: the best shipped law found on it, the QBot limits ignored'),
     'wmr3-lag-mismatch': (0.7036549491609863, 'tracking:tuned:qbot_realistic on the relaxed task',
      "the true model: a law that cancels the 0.3 s lag and the gain error reaches the qbot_realistic plant's cost; the QBot limits ignored"),
@@ -601,7 +611,7 @@ _V1_CEILINGS = {
      "full information: every follower holds the leader's state, whatever the graph; the QBot limits ignored"),
     'wmr24-pinned': (0.5111159770987252, 'tracking:tuned:ideal on the relaxed task',
      "full information: every follower holds the leader's state, undelayed and lossless; the QBot limits ignored"),
-    'wmr3-obstacles': (1.2556784950567013, 'tracking:tuned:ideal',
+    'wmr3-obstacles': (1.0712347967350173, 'tracking:tuned:wmr3-obstacles',
      'nothing beyond the task: the best shipped law found on it, the QBot limits ignored'),
     'hmas5-ring-m3-pinned': (2.3386515635090164, 'linear on the relaxed task',
      'lossless, undelayed links: the relayed leader state arrives at once; the QBot limits ignored'),
