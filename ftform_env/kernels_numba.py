@@ -258,6 +258,28 @@ def work_size(ip, B):
     return (lane_rows + d_rows) * Lc + team_rows * nbc + 3 * team_vec
 
 
+@njit(cache=True)
+def _work_blocks(work, ip, B):
+    """The step's scratch as views of ``work``: (teams per chunk nbc, lane rows W
+    (lane_rows, Lc), D (C, nT + 1, Lc), team rows WT (team_rows, nbc), three team vectors
+    ARGT, SAT, CAT); row blocks are views of these (no per-array reshapes)."""
+    Lc, nbc, lane_rows, d_rows, team_rows, team_vec = _layout(ip, B)
+    if work.size < work_size(ip, B):
+        raise ValueError("work vector too small")
+    C = ip[IP_C]
+    nT = 2 * ip[IP_S] + 1
+    W = work[:lane_rows * Lc].reshape((lane_rows, Lc))
+    off = lane_rows * Lc
+    D = work[off:off + d_rows * Lc].reshape((C, nT + 1, Lc))
+    off += d_rows * Lc
+    WT = work[off:off + team_rows * nbc].reshape((team_rows, nbc))
+    off += team_rows * nbc
+    ARGT = work[off:off + team_vec]
+    SAT = work[off + team_vec:off + 2 * team_vec]
+    CAT = work[off + 2 * team_vec:off + 3 * team_vec]
+    return nbc, W, D, WT, ARGT, SAT, CAT
+
+
 # ------------------------------------------------------------------ stage inputs
 @njit(cache=True)
 def _chunk_times(b0, nb, t, S, fp, T, TN):
@@ -746,20 +768,7 @@ def wmr_step(lo, hi, check, a, state, team, params, work, out):
     hh = fp[FP_HH]
     h6 = fp[FP_H6]
     oo = ip[IP_OFF_OFFS]
-    Lc, nbc, lane_rows, d_rows, team_rows, team_vec = _layout(ip, B)
-    if work.size < work_size(ip, B):
-        raise ValueError("work vector too small")
-    # scratch: lane rows (lane_rows, Lc), D (C, nT + 1, Lc), team rows (team_rows, nbc),
-    # three team vectors; row blocks are views of these (no per-array reshapes)
-    W = work[:lane_rows * Lc].reshape((lane_rows, Lc))
-    off = lane_rows * Lc
-    D = work[off:off + d_rows * Lc].reshape((C, nT + 1, Lc))
-    off += d_rows * Lc
-    WT = work[off:off + team_rows * nbc].reshape((team_rows, nbc))
-    off += team_rows * nbc
-    ARGT = work[off:off + team_vec]
-    SAT = work[off + team_vec:off + 2 * team_vec]
-    CAT = work[off + 2 * team_vec:off + 3 * team_vec]
+    nbc, W, D, WT, ARGT, SAT, CAT = _work_blocks(work, ip, B)
     X = W[0:5]
     Y = W[5:10]
     KP = W[10:15]
@@ -1066,18 +1075,7 @@ def hmas_step(lo, hi, check, a, state, team, params, work, out):
     h = fp[FP_H]
     h6 = fp[FP_H6]
     osh = ip[IP_OFF_OFFS]  # shift (N, m, dim) flattened
-    Lc, nbc, lane_rows, d_rows, team_rows, team_vec = _layout(ip, B)
-    if work.size < work_size(ip, B):
-        raise ValueError("work vector too small")
-    W = work[:lane_rows * Lc].reshape((lane_rows, Lc))
-    off = lane_rows * Lc
-    D = work[off:off + d_rows * Lc].reshape((C, nT + 1, Lc))
-    off += d_rows * Lc
-    WT = work[off:off + team_rows * nbc].reshape((team_rows, nbc))
-    off += team_rows * nbc
-    ARGT = work[off:off + team_vec]
-    SAT = work[off + team_vec:off + 2 * team_vec]
-    CAT = work[off + 2 * team_vec:off + 3 * team_vec]
+    nbc, W, D, WT, ARGT, SAT, CAT = _work_blocks(work, ip, B)
     X = W[0:P]
     Y = W[P:2 * P]
     KP = W[2 * P:3 * P]
