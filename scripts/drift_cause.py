@@ -98,6 +98,17 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
                             "but at the episode's truncation"),
     "mc_episode_gamma_0.999": dict(hp={"gae_lambda": 1.0, "n_steps": 2048, "gamma": 0.999}, probe={},
                                    what="λ = 1, n_steps 2048 and γ = 0.999 (three factors)"),
+    # towards a recipe: whole-episode Monte-Carlo advantages and a smaller or bounded step
+    **{f"mc_{tag}": dict(hp={"gae_lambda": 1.0, "n_steps": 2048, **extra}, probe={},
+                         what=f"mc_episode with {what}")
+       for tag, extra, what in (
+           ("lr_1e-4", {"learning_rate": 1e-4}, "learning rate 1e-4"),
+           ("lr_3e-5", {"learning_rate": 3e-5}, "learning rate 3e-5"),
+           ("target_kl_0.001", {"target_kl": 0.001}, "target_kl 0.001 (SB3 stops an update's epochs once a minibatch's "
+                                                     "approx. KL exceeds 0.0015)"),
+           ("epochs_1", {"n_epochs": 1}, "one epoch per rollout"),
+           ("clip_0.05", {"clip_range": 0.05}, "clip_range 0.05"),
+           ("batch_8192", {"batch_size": 8192}, "minibatches of 8192"))},
     "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
     "frozen_actor": dict(hp={}, probe={"freeze_actor": 1.0},
                          what="a measurement, not a recipe: the actor never updated, so every rollout's gradient is "

@@ -101,3 +101,28 @@ def test_normalize_advantage_hyperparameter():
         hyperparameters("ppo", "residual", {"normalize_advantage": 0})
     with pytest.raises(ValueError, match="unknown sac hyperparameter 'normalize_advantage'"):
         hyperparameters("sac", "residual", {"normalize_advantage": False})
+
+
+def test_recipe_variants(tmp_path):
+    """Each recipe candidate is mc_episode (λ = 1, whole-episode rollouts) plus its own
+    factor, and it trains: one tiny run records the factor in its config."""
+    from agents.train import hyperparameters
+
+    mod = _script()
+    recipe = [n for n in mod.VARIANTS if n.startswith("mc_") and not n.startswith("mc_episode")]
+    factors = {"mc_lr_1e-4": ("learning_rate", 1e-4), "mc_lr_3e-5": ("learning_rate", 3e-5),
+               "mc_target_kl_0.001": ("target_kl", 0.001), "mc_epochs_1": ("n_epochs", 1),
+               "mc_clip_0.05": ("clip_range", 0.05), "mc_batch_8192": ("batch_size", 8192)}
+    assert sorted(recipe) == sorted(factors)
+    default = hyperparameters("ppo", "residual")
+    for name, (key, value) in factors.items():
+        hp = hyperparameters("ppo", "residual", mod.VARIANTS[name]["hp"])
+        assert hp["gae_lambda"] == 1.0 and hp["n_steps"] == 2048 and hp[key] == value, name
+        assert default[key] != value
+        assert {k for k in hp if hp[k] != default[k]} == {"gae_lambda", "n_steps", key}, name
+    # one rollout of 2048 steps × 1 team × 3 agents
+    r = mod.run_variant("mc_target_kl_0.001", tmp_path, 6144, 6144, 0, 1, 100, 1, False)
+    cfg = json.loads((tmp_path / "mc_target_kl_0.001" / "config.json").read_text())
+    assert cfg["sb3_resolved"]["target_kl"] == 0.001 and cfg["sb3_resolved"]["gae_lambda"] == 1.0
+    assert len(r["rollouts"]) == 1 and r["rollouts"][0]["timesteps"] == 6144
+    assert np.isfinite(r["heldout"]["last"]["J"])
