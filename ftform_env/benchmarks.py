@@ -526,6 +526,8 @@ V1_RELAXATIONS = MappingProxyType({
                            "full information: every follower holds the leader's state, undelayed and lossless"),
     "wmr3-leader-delay": (dict(leader_link=None), "the leader's motion over the extra 100-300 ms is known (a perfect "
                                                   "predictor): the leader link as in qbot_realistic"),
+    "wmr3-saturated": (dict(actuators=None), "actuators that do not saturate: the qbot_realistic plant's accelerations"),
+    "wmr3-obstacles": (dict(obstacles=None), "no obstacles: the cost of tracking the slots of the same wide formation"),
     "wmr3-lag-mismatch": (dict(actuators=None, mismatch=None), "the true model: a law that cancels the 0.3 s lag and the "
                                                                "gain error reaches the qbot_realistic plant's cost"),
     "wmr6-switching-pinned": (dict(leader_access="broadcast"), "full information: every follower holds the leader's "
@@ -603,16 +605,16 @@ _V1_CEILINGS = {
      "full information: every follower holds the leader's state, undelayed and lossless; the QBot limits ignored"),
     'wmr3-leader-delay': (0.7036549491609863, 'tracking:tuned:qbot_realistic on the relaxed task',
      "the leader's motion over the extra 100-300 ms is known (a perfect predictor): the leader link as in qbot_realistic; the QBot limits ignored"),
-    'wmr3-saturated': (0.7921294655186378, 'tracking:tuned:wmr3-saturated',
-     'nothing beyond the task: the best shipped law found on it, the QBot limits ignored'),
+    'wmr3-saturated': (0.6756488210973703, 'tracking:tuned:wmr3-saturated on the relaxed task',
+     "actuators that do not saturate: the qbot_realistic plant's accelerations; the QBot limits ignored"),
     'wmr3-lag-mismatch': (0.7036549491609863, 'tracking:tuned:qbot_realistic on the relaxed task',
      "the true model: a law that cancels the 0.3 s lag and the gain error reaches the qbot_realistic plant's cost; the QBot limits ignored"),
     'wmr6-switching-pinned': (0.5338647951800505, 'tracking:tuned:ideal on the relaxed task',
      "full information: every follower holds the leader's state, whatever the graph; the QBot limits ignored"),
     'wmr24-pinned': (0.5111159770987252, 'tracking:tuned:ideal on the relaxed task',
      "full information: every follower holds the leader's state, undelayed and lossless; the QBot limits ignored"),
-    'wmr3-obstacles': (1.0712347967350173, 'tracking:tuned:wmr3-obstacles',
-     'nothing beyond the task: the best shipped law found on it, the QBot limits ignored'),
+    'wmr3-obstacles': (0.48996183905636675, 'tracking:tuned:ideal on the relaxed task',
+     'no obstacles: the cost of tracking the slots of the same wide formation; the QBot limits ignored'),
     'hmas5-ring-m3-pinned': (2.3386515635090164, 'linear on the relaxed task',
      'lossless, undelayed links: the relayed leader state arrives at once; the QBot limits ignored'),
 }
