@@ -72,7 +72,8 @@ def _cmd_train_rllib(args) -> int:
                       (getattr(args, "no_prev_input", False), "--no-prev-input"),
                       (getattr(args, "body_frame", False), "--body-frame"),
                       (getattr(args, "reward_scale", 1.0) != 1.0, "--reward-scale"),
-                      (getattr(args, "chattering_weight", 1.0) != 1.0, "--chattering-weight")):
+                      (getattr(args, "chattering_weight", 1.0) != 1.0, "--chattering-weight"),
+                      (getattr(args, "patience", None) is not None, "--patience")):
         if bad:
             raise UsageError(f"{flag} is not available with --engine rllib (residual PPO on the default fixed-time "
                              f"baseline, the cost reward and the bound penalty, one team per env runner episode)")
@@ -174,7 +175,7 @@ def _cmd_train(args) -> int:
                     progress=not args.no_progress,
                     command=["ftform", *getattr(args, "argv", [])], overwrite=args.overwrite,
                     divergence_penalty=args.divergence_penalty, baseline_params=args.baseline_params,
-                    prev_input=not args.no_prev_input, body_frame=args.body_frame)
+                    prev_input=not args.no_prev_input, body_frame=args.body_frame, patience=args.patience)
     except UsageError:
         raise
     except TrainInputError as e:  # refused before anything was written
@@ -338,6 +339,9 @@ def add_commands(sub) -> None:
                    help="episodes per evaluation (integer >= 1)")
     s.add_argument("--eval-every", type=positive_int, default=None, metavar="N",
                    help="transitions between evaluations (integer >= 1); default %(default)s: timesteps/10")
+    s.add_argument("--patience", type=positive_int, default=None, metavar="K",
+                   help="stop training once K evaluations in a row (on the eval seeds) have not improved on best; "
+                        "last is then the stopped policy (integer >= 1; default: train the whole budget)")
     s.add_argument("--env", choices=env_names(), default=DEFAULT_MODEL,
                    help="robot model: any registered one (ftform_env.model_registry)")
     s.add_argument("--env-kwargs", type=_json_arg, default=None, metavar="JSON",

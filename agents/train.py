@@ -326,19 +326,25 @@ def _baseline_cost(venv, seeds) -> float:
     return summarize(rows)["cost"]["mean"]
 
 
-def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: int, progress: bool, meta_extra, history):
+def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: int, progress: bool, meta_extra, history,
+               patience: Optional[int] = None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     from .loading import save_agent
 
     class EvalCheckpoint(BaseCallback):
         """Every ``eval_every`` timesteps (and at the start and the end): deterministic
-        episodes on the fixed eval seeds; ``best`` when the mean cost improves."""
+        episodes on the fixed eval seeds; ``best`` when the mean cost improves.  With
+        ``patience``, training stops once that many evaluations in a row have not improved
+        on ``best`` (validation-based early stopping on the eval seeds, never on held-out
+        ones); ``last`` is then the stopped policy."""
 
         def __init__(self):
             super().__init__()
             self.best = math.inf
             self.last_eval = -1
+            self.since_best = 0
+            self.stopped: Optional[int] = None
 
         def evaluate(self):
             t0 = time.perf_counter()
@@ -353,9 +359,12 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
                 self.logger.record(f"eval/{k}", rec["metrics"][k])
             if cost < self.best:
                 self.best = cost
+                self.since_best = 0
                 rec["best"] = True
                 save_agent(self.model, out / "best", agent_metadata(venv, algo, dict(meta_extra, timesteps=int(self.num_timesteps),
                                                                                      eval_cost=cost)))
+            else:
+                self.since_best += 1
             self.logger.record("eval/best_cost", self.best)
             write_json(out / "eval.json", history)
 
@@ -369,10 +378,14 @@ def _callbacks(out: Path, venv, algo: str, eval_seeds, eval_every: int, total: i
                 self.evaluate()
 
         def _on_step(self):
+            if patience is not None and self.since_best >= patience:
+                if self.stopped is None:  # the policy is the one just evaluated: the first step of a rollout
+                    self.stopped = self.last_eval
+                return False
             return True
 
         def _on_training_end(self):
-            if self.last_eval != self.num_timesteps:
+            if self.last_eval != self.num_timesteps and self.stopped is None:
                 self.evaluate()
 
     class Progress(BaseCallback):
@@ -411,12 +424,15 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
           progress: bool = True, tensorboard: bool = True, command: Optional[Sequence[str]] = None,
           overwrite: bool = False, divergence_penalty: str = "bound",
           baseline_params: Optional[str] = None, prev_input: bool = True, body_frame: bool = False,
-          callbacks: Sequence[Any] = ()) -> Dict[str, Any]:
+          patience: Optional[int] = None, callbacks: Sequence[Any] = ()) -> Dict[str, Any]:
     """Train one agent; returns the final config dict (also in ``out/config.json``).
 
     ``out`` defaults to :func:`default_out`; a directory that already holds a run is
     refused (:class:`baselines.io.OutputExistsError`) unless ``overwrite``.  Bad values
     raise ``ValueError`` naming the parameter before anything is written.
+    ``patience``: stop once that many evaluations in a row have not improved on the best
+    eval-seed cost (None: train the whole budget); ``config.json`` records where it
+    stopped (``stopped_early_at``) and ``last`` is the stopped policy.
     ``callbacks``: further SB3 callbacks, run after the evaluation's (a study's probes of
     the training; they are not recorded in ``config.json``)."""
     import torch
@@ -428,7 +444,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     if alpha is None:
         alpha = PURE_ALPHA if pure_rl else DEFAULT_ALPHA
     for name, v, lo in (("timesteps", timesteps, 1), ("eval_seeds", eval_seeds, 1), ("teams", teams, 1),
-                        ("eval_every", eval_every, 1), ("seed", seed, 0)):
+                        ("eval_every", eval_every, 1), ("seed", seed, 0), ("patience", patience, 1)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < lo):
             raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
     for name, v, strict in (("tracking_weight", tracking_weight, True), ("reward_scale", reward_scale, True),
@@ -500,6 +516,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
         "hyperparameters": hp,
         "eval_seeds": seeds,
         "eval_every": int(eval_every),
+        "patience": None if patience is None else int(patience),
         "sizes": {"n_agents": venv.core.n, "obs_dim": venv.core.obs_dim, "residual_obs_dim": venv.controller.obs_dim,
                   "input_dim": venv.core.input_dim, "action_dim": venv.core.action_dim},
         "versions": versions(),
@@ -524,7 +541,8 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     try:
         if mode == "residual":
             config["baseline_eval_cost"] = _baseline_cost(venv, seeds)
-        cbs = _callbacks(out, venv, algo, seeds, int(eval_every), int(timesteps), progress, meta_extra, history) + list(callbacks)
+        cbs = _callbacks(out, venv, algo, seeds, int(eval_every), int(timesteps), progress, meta_extra, history,
+                         patience) + list(callbacks)
         t0 = time.perf_counter()
         model.learn(total_timesteps=int(timesteps), callback=cbs, tb_log_name=algo, progress_bar=False)
         wall = time.perf_counter() - t0
@@ -547,7 +565,7 @@ def train(algo: str = "ppo", scenario: str = "ideal", timesteps: int = 100_000, 
     best = min(history, key=lambda h: h["cost"]) if history else None
     config.update(wall_time_s=wall, steps_per_s=model.num_timesteps / wall if wall > 0 else None,
                   trained_timesteps=int(model.num_timesteps), best_eval=best, last_eval=history[-1] if history else None,
-                  protocol_overflows=venv.protocol_overflows)
+                  protocol_overflows=venv.protocol_overflows, stopped_early_at=cbs[0].stopped)
     config["out"] = str(out)
     config["status"] = "complete"
     write_json(out / "config.json", config)

@@ -109,6 +109,16 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
            ("epochs_1", {"n_epochs": 1}, "one epoch per rollout"),
            ("clip_0.05", {"clip_range": 0.05}, "clip_range 0.05"),
            ("batch_8192", {"batch_size": 8192}, "minibatches of 8192"))},
+    # validation-based early stopping (ftform train --patience): stop once K evaluations on the
+    # eval seeds (500 000 …, disjoint from the held-out test seeds) have not improved on best;
+    # `last` is then the stopped policy
+    **{f"{base}_patience_{k}": dict(hp=dict(hp), probe={}, patience=k,
+                                    what=f"{base} stopped once {k} evaluations in a row have not improved on best "
+                                         f"(eval seeds); last = the stopped policy")
+       for base, hp in (("mc_episode", {"gae_lambda": 1.0, "n_steps": 2048}),
+                        ("mc_target_kl_0.001", {"gae_lambda": 1.0, "n_steps": 2048, "target_kl": 0.001}),
+                        ("mc_lr_3e-5", {"gae_lambda": 1.0, "n_steps": 2048, "learning_rate": 3e-5}))
+       for k in (1, 2)},
     "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
     "frozen_actor": dict(hp={}, probe={"freeze_actor": 1.0},
                          what="a measurement, not a recipe: the actor never updated, so every rollout's gradient is "
@@ -368,7 +378,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
         t0 = time.perf_counter()
         train(**dict(BASE, scenario=scenario), timesteps=int(timesteps), seed=int(seed), out=run, teams=k, env_overrides=env_over or None,
               hyperparams=v["hp"], eval_every=int(eval_every), progress=progress, tensorboard=False, overwrite=True,
-              callbacks=[cb], command=["scripts/drift_cause.py", name])
+              patience=v.get("patience"), callbacks=[cb], command=["scripts/drift_cause.py", name])
         diag = {"variant": name, "hyperparameters": hp, "probe": v["probe"], "rollouts": log,
                 "study_wall_s": time.perf_counter() - t0}
         diag_path.write_text(json.dumps(diag, indent=1) + "\n")
@@ -379,7 +389,8 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
     held = {w: probe(run, w, 5.0, 10.0, seed_list=seeds, steps=max_cycles) for w in ("best", "last")}
     held["objective"] = objective_checks(run, seeds, steps=max_cycles)
     return {"what": v["what"], "hyperparameters": diag["hyperparameters"], "probe": diag["probe"],
-            "timesteps": cfg["trained_timesteps"], "teams": cfg["teams"], "wall_time_s": cfg["wall_time_s"],
+            "timesteps": cfg["trained_timesteps"], "teams": cfg["teams"], "patience": cfg.get("patience"),
+            "stopped_early_at": cfg.get("stopped_early_at"), "wall_time_s": cfg["wall_time_s"],
             "baseline_eval_cost": cfg.get("baseline_eval_cost"),
             "eval": [{"timesteps": h["timesteps"], "J": h["cost"], "iae": h["metrics"]["iae"],
                       "chattering": h["metrics"]["chattering"]} for h in history],

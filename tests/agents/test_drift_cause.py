@@ -109,7 +109,7 @@ def test_recipe_variants(tmp_path):
     from agents.train import hyperparameters
 
     mod = _script()
-    recipe = [n for n in mod.VARIANTS if n.startswith("mc_") and not n.startswith("mc_episode")]
+    recipe = [n for n in mod.VARIANTS if n.startswith("mc_") and not n.startswith("mc_episode") and "patience" not in n]
     factors = {"mc_lr_1e-4": ("learning_rate", 1e-4), "mc_lr_3e-5": ("learning_rate", 3e-5),
                "mc_target_kl_0.001": ("target_kl", 0.001), "mc_epochs_1": ("n_epochs", 1),
                "mc_clip_0.05": ("clip_range", 0.05), "mc_batch_8192": ("batch_size", 8192)}
@@ -126,3 +126,35 @@ def test_recipe_variants(tmp_path):
     assert cfg["sb3_resolved"]["target_kl"] == 0.001 and cfg["sb3_resolved"]["gae_lambda"] == 1.0
     assert len(r["rollouts"]) == 1 and r["rollouts"][0]["timesteps"] == 6144
     assert np.isfinite(r["heldout"]["last"]["J"])
+
+
+def test_patience_stops_training(tmp_path):
+    """ftform train's validation-based early stopping: with the actor frozen no evaluation
+    improves on the first, so training stops after `patience` of them; `last` is the
+    policy of the stop and config.json says where it stopped."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.train import train
+
+    class Freeze(BaseCallback):
+        def _on_training_start(self):
+            pol = self.model.policy
+            for p in [*pol.mlp_extractor.policy_net.parameters(), *pol.action_net.parameters()]:
+                p.requires_grad_(False)
+
+        def _on_step(self):
+            return True
+
+    kw = dict(algo="ppo", scenario="ideal", timesteps=960, seed=0, teams=1, env_overrides={"max_cycles": 40},
+              hyperparams={"n_steps": 32, "batch_size": 96, "n_epochs": 1}, eval_every=96, eval_seeds=1, progress=False,
+              tensorboard=False, baseline_params="tuned")
+    cfg = train(out=tmp_path / "stop", patience=2, callbacks=[Freeze()], **kw)
+    ev = json.loads((tmp_path / "stop" / "eval.json").read_text())
+    assert [e["timesteps"] for e in ev] == [0, 96, 192]
+    assert [e.get("best", False) for e in ev] == [True, False, False]
+    assert cfg["patience"] == 2 and cfg["stopped_early_at"] == 192 and cfg["trained_timesteps"] < 960
+    assert (tmp_path / "stop" / "last").is_dir()
+    full = train(out=tmp_path / "full", callbacks=[Freeze()], **kw)
+    assert full["patience"] is None and full["stopped_early_at"] is None and full["trained_timesteps"] == 960
+    with pytest.raises(ValueError, match="patience must be an integer >= 1"):
+        train(out=tmp_path / "bad", patience=0, **kw)
