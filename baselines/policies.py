@@ -119,13 +119,13 @@ _LOCAL = ("broadcast", "distributed", "observer", "relay")
 
 
 def default_mode(family: str, leader_access: str = "broadcast") -> str:
-    """The default closure of a ``family`` (``"wmr"``, ``"hmas"``) under ``leader_access``:
-    WMR ``"broadcast"`` (every follower holds the leader packet) or ``"distributed"``
-    (``leader_access="pinned"``: the leader estimate is relayed over the graph); HMAS
-    ``"relay"`` under both."""
-    if family == "wmr":
-        return "distributed" if leader_access == "pinned" else "broadcast"
-    return "relay"
+    """The default closure of a ``family`` (``"wmr"``, ``"hmas"``) under ``leader_access``,
+    as its fixed-time law declares it (``default_modes``): WMR ``"broadcast"`` (every
+    follower holds the leader packet) or ``"distributed"`` (``leader_access="pinned"``: the
+    leader estimate is relayed over the graph); HMAS ``"relay"`` under both."""
+    from .registry import law_class
+
+    return law_class(family, "fixed-time").default_modes[leader_access]
 
 
 def _spec(env):
@@ -139,6 +139,10 @@ class _DistributedPolicy:
     """Shared machinery: obs parsing, per-agent link weights, message loop, batching."""
 
     input_dim: int = 0
+    #: the robot model (``ftform_env.model_registry``) the law drives
+    family: str = ""
+    #: the default closure per ``leader_access``
+    default_modes: dict = {}
     #: the leader's state reaches every follower (WMR host broadcast): the distributed mode
     #: needs no relay estimator
     tracks_broadcast: bool = False
@@ -150,8 +154,10 @@ class _DistributedPolicy:
     def __init__(self, env, mode: Optional[str] = None, observer: bool = True, linear: bool = False,
                  relaxation: float = 1.0, input_filter_tau: float = 0.0):
         spec0 = _spec(env)
+        if spec0.family != self.family:  # before the mode check: another model's default mode is not one of ours
+            raise TypeError(f"{type(self).__name__} drives the {self.family.upper()} env, got a {spec0.family} env")
         if mode is None:
-            mode = default_mode(spec0.family, spec0.leader_access)
+            mode = self.default_modes[spec0.leader_access]
         if mode in self.mode_aliases:
             new = self.mode_aliases[mode]
             warnings.warn(f"{type(self).__name__}: mode={mode!r} is deprecated, it is mode={new!r} (the same closure)",
@@ -408,11 +414,13 @@ class FixedTimeHMASPolicy(_DistributedPolicy):
 
     modes = HMAS_MODES
     mode_aliases = {"distributed": "relay"}
+    family = "hmas"
+    default_modes = {"broadcast": "relay", "pinned": "relay"}
 
     def __init__(self, env, params: Optional[HMASParams] = None, mode: Optional[str] = None, observer=True,
                  linear=False, relaxation: float = 1.0, input_filter_tau: float = 0.0):
         spec = _spec(env)
-        if spec.family != "hmas":
+        if spec.family != self.family:
             raise TypeError(f"{type(self).__name__} drives the HMAS env, got a {spec.family} env")
         self.input_dim = spec.dim
         self.m, self.dim = spec.order, spec.dim
@@ -553,14 +561,14 @@ class FixedTimeWMRPolicy(_DistributedPolicy):
     input_dim = 2
     tracks_broadcast = True
     modes = WMR_MODES
+    family = "wmr"
+    default_modes = {"broadcast": "broadcast", "pinned": "distributed"}
     #: floats of one relay message: the leader packet (8) and the hop count
     RELAY_MESSAGE_DIM = RELAY_MESSAGE_DIM
 
     def __init__(self, env, params: Union[WMRParams, str, None] = None, mode: Optional[str] = None, observer=True,
                  linear=False, relaxation: float = 1.0, input_filter_tau: Optional[float] = None,
                  leader_prediction: Optional[bool] = None, observer_params: Optional[LeaderObserverParams] = None):
-        if _spec(env).family != "wmr":  # before the mode check: an HMAS env's default mode is not a WMR one
-            raise TypeError(f"{type(self).__name__} drives the WMR env, got a {_spec(env).family} env")
         super().__init__(env, mode, observer, linear, relaxation)
         if observer_params is not None and not isinstance(observer_params, LeaderObserverParams):
             raise TypeError(f"observer_params must be a LeaderObserverParams, got {type(observer_params).__name__}")

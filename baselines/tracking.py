@@ -287,12 +287,14 @@ class TrackingWMRPolicy:
     """
 
     input_dim = 2
+    #: the robot model (``ftform_env.model_registry``) the law drives
+    family = "wmr"
 
     def __init__(self, env, params: Union[TrackingParams, str, None] = None, mode: Optional[str] = None):
         from ftform_env.control_spec import control_spec_of
 
         self.spec = spec = control_spec_of(env)
-        if spec.family != "wmr":
+        if spec.family != self.family:
             raise NotApplicable(f"{type(self).__name__} drives the WMR env, got a {spec.family} env")
         access = getattr(spec, "leader_access", "broadcast")
         if mode is None:
