@@ -198,6 +198,7 @@ def test_v1_fields_validate_at_construction():
     relaxed = relaxed_options(t.id, t.env_kwargs)
     assert relaxed["leader_access"] == "broadcast" and t.env_kwargs["leader_access"] == "pinned"
     assert "leader_link" not in relaxed_options("wmr3-leader-delay", suite("v1").task("wmr3-leader-delay").env_kwargs)
-    assert relaxed_options("wmr3-saturated", {}) is None
+    assert relaxed_options("wmr3-paper-qbot", {}) is None  # the paper task has nothing to relax
+    assert relaxed_options("wmr3-saturated", {"actuators": {"saturation": [1.0, 0.5]}}) == {}
     moved = t.with_seeds((1, 2), Anchors(3.0, 1.0))
     assert moved.seeds == (1, 2) and moved.ceiling is None and moved.env_kwargs == t.env_kwargs
