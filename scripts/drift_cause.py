@@ -108,6 +108,7 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
                                                      "approx. KL exceeds 0.0015)"),
            ("epochs_1", {"n_epochs": 1}, "one epoch per rollout"),
            ("clip_0.05", {"clip_range": 0.05}, "clip_range 0.05"),
+           ("clip_0.02", {"clip_range": 0.02}, "clip_range 0.02"),
            ("batch_8192", {"batch_size": 8192}, "minibatches of 8192"))},
     # validation-based early stopping (ftform train --patience): stop once K evaluations on the
     # eval seeds (500 000 …, disjoint from the held-out test seeds) have not improved on best;
@@ -117,7 +118,8 @@ VARIANTS: Dict[str, Dict[str, Any]] = {
                                          f"(eval seeds); last = the stopped policy")
        for base, hp in (("mc_episode", {"gae_lambda": 1.0, "n_steps": 2048}),
                         ("mc_target_kl_0.001", {"gae_lambda": 1.0, "n_steps": 2048, "target_kl": 0.001}),
-                        ("mc_lr_3e-5", {"gae_lambda": 1.0, "n_steps": 2048, "learning_rate": 3e-5}))
+                        ("mc_lr_3e-5", {"gae_lambda": 1.0, "n_steps": 2048, "learning_rate": 3e-5}),
+                        ("mc_clip_0.05", {"gae_lambda": 1.0, "n_steps": 2048, "clip_range": 0.05}))
        for k in (1, 2)},
     "critic_pretrain": dict(hp={}, probe={"freeze_actor": 0.25}, what="the actor frozen for the first quarter (critic pre-training)"),
     "frozen_actor": dict(hp={}, probe={"freeze_actor": 1.0},
@@ -567,6 +569,38 @@ def rounded(x: Any, digits: int = 6) -> Any:
     return x
 
 
+def collect(root: Path) -> str:
+    """The recipe table over every study under ``root`` (``<task>_seed<k>/drift_cause.json``):
+    per variant, task and training seed the held-out J of ``best`` and ``last`` and
+    last / best − 1, then each variant's worst drift over the runs it has."""
+    docs = []
+    for f in sorted(Path(root).glob("*/drift_cause.json")):
+        d = json.loads(f.read_text())
+        docs.append((d["setting"]["scenario"], int(d["seed"]), f.parent.name, d))
+    if not docs:
+        raise FileNotFoundError(f"no <task>_seed<k>/drift_cause.json under {root}")
+    names: List[str] = []
+    for *_, d in docs:
+        names += [n for n in d["variants"] if n not in names]
+    lines = ["| variant | task | seed | J best (at) | J last | last / best − 1 | stopped at |", "|---|---|---|---|---|---|---|"]
+    worst: Dict[str, List[float]] = {}
+    for name in names:
+        for scen, seed, _, d in sorted(docs, key=lambda x: (x[0], x[1])):
+            r = d["variants"].get(name)
+            if r is None:
+                continue
+            s = r["summary"]
+            worst.setdefault(name, []).append(s["drift"])
+            stop = r.get("stopped_early_at")
+            lines.append(f"| {name} | {scen} | {seed} | {s['J_best']:.4f} ({s['best_timesteps'] / 1e6:.2f} M) | "
+                         f"{s['J_last']:.4f} | {100 * s['drift']:+.2f} % | "
+                         f"{'—' if stop is None else f'{stop / 1e6:.2f} M'} |")
+    lines += ["", "| variant | runs | worst last / best − 1 | runs within 1 % |", "|---|---|---|---|"]
+    for name, ds in worst.items():
+        lines.append(f"| {name} | {len(ds)} | {100 * max(ds):+.2f} % | {sum(x <= 0.01 for x in ds)} / {len(ds)} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from baselines.cliargs import HelpFormatter, out_dir, positive_int, seed_int
 
@@ -596,7 +630,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--heldout", type=positive_int, default=20, metavar="N", help="held-out seeds per checkpoint (integer >= 1)")
     p.add_argument("--overwrite", action="store_true", help="replace the results in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--collect", type=out_dir, default=None, metavar="DIR",
+                   help="train nothing: write DIR/recipe.md, the table of every DIR/<task>_seed<k>/drift_cause.json")
     args = p.parse_args(argv)
+    if args.collect is not None:
+        try:
+            table = collect(Path(args.collect))
+        except FileNotFoundError as e:
+            p.error(f"--collect: {e}")
+        (Path(args.collect) / "recipe.md").write_text(table)
+        print(table)
+        return 0
     out = Path(args.out)
     names = ("drift_cause.json", "drift_cause.md", "drift_cause.png")
     if not args.overwrite and any((out / f).exists() for f in names):

@@ -112,7 +112,8 @@ def test_recipe_variants(tmp_path):
     recipe = [n for n in mod.VARIANTS if n.startswith("mc_") and not n.startswith("mc_episode") and "patience" not in n]
     factors = {"mc_lr_1e-4": ("learning_rate", 1e-4), "mc_lr_3e-5": ("learning_rate", 3e-5),
                "mc_target_kl_0.001": ("target_kl", 0.001), "mc_epochs_1": ("n_epochs", 1),
-               "mc_clip_0.05": ("clip_range", 0.05), "mc_batch_8192": ("batch_size", 8192)}
+               "mc_clip_0.05": ("clip_range", 0.05), "mc_clip_0.02": ("clip_range", 0.02),
+               "mc_batch_8192": ("batch_size", 8192)}
     assert sorted(recipe) == sorted(factors)
     default = hyperparameters("ppo", "residual")
     for name, (key, value) in factors.items():
@@ -158,3 +159,22 @@ def test_patience_stops_training(tmp_path):
     assert full["patience"] is None and full["stopped_early_at"] is None and full["trained_timesteps"] == 960
     with pytest.raises(ValueError, match="patience must be an integer >= 1"):
         train(out=tmp_path / "bad", patience=0, **kw)
+
+
+def test_collect_table(doc, tmp_path, capsys):
+    """--collect: one row per variant, task and seed of the studies under DIR, and each
+    variant's worst drift."""
+    mod, work, d = doc
+    for seed in (0, 1):
+        (tmp_path / f"ideal_seed{seed}").mkdir()
+        (tmp_path / f"ideal_seed{seed}" / "drift_cause.json").write_text(json.dumps(mod.rounded(dict(d, seed=seed))))
+    assert mod.main(["--collect", str(tmp_path)]) == 0
+    table = (tmp_path / "recipe.md").read_text()
+    rows = [x for x in table.splitlines() if x.startswith("| lr_linear |")]
+    assert len(rows) == 3 and "| ideal | 0 |" in rows[0] and "| ideal | 1 |" in rows[1]
+    drift = d["variants"]["lr_linear"]["summary"]["drift"]
+    assert f"{100 * drift:+.2f} %" in rows[0] and rows[2].startswith("| lr_linear | 2 |")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--collect", str(tmp_path / "empty")])
+    assert e.value.code == 2 and "--collect" in capsys.readouterr().err
