@@ -7,16 +7,19 @@ of the NumPy ``ftform_env.dynamics.rk4``: one loop over the B·N agents, each th
 hold).  The arithmetic is the NumPy integrator's, operation by operation, so the two agree
 to rounding (``tests/ftform_env/test_kernel_factory.py`` checks 1e-12).
 
-``agent_rhs(x, u, d, out)`` writes ẋ of one agent into ``out``; ``x`` (S,), ``u`` (I,),
-``d`` (C,) and ``out`` (S,) are float64 vectors.  The disturbance at the stage times of
+``agent_rhs(x, u, d, p, out)`` writes ẋ of one agent into ``out``; ``x`` (S,), ``u`` (I,),
+``d`` (C,), ``p`` (the model's parameter vector, ``RobotModel.parameters(config)``) and
+``out`` (S,) are float64 vectors.  A right-hand side without parameters may omit ``p``
+(``agent_rhs(x, u, d, out)``).  The disturbance at the stage times of
 the step comes from the core (``TeamBatch.disturbance_stages``), so any disturbance model
 works.  Only public numba APIs are used (``numba.njit`` and a dispatcher argument).
 """
 from __future__ import annotations
 
+import inspect
 from typing import Callable, Dict
 
-__all__ = ["compiled_rk4"]
+__all__ = ["compiled_rk4", "takes_parameters"]
 
 _KERNELS: Dict[Callable, Callable] = {}
 _RK4 = None
@@ -30,7 +33,7 @@ def _generic_rk4():
         from numba import njit
 
         @njit(nogil=True)
-        def rk4(rhs, x, u, dst, h, substeps, out):
+        def rk4(rhs, x, u, dst, p, h, substeps, out):
             B, N, S = x.shape
             y0 = np.empty(S)
             y = np.empty(S)
@@ -47,16 +50,16 @@ def _generic_rk4():
                         y0[c] = x[b, i, c]
                     for s in range(substeps):
                         j = 2 * s
-                        rhs(y0, ub, dst[j, b, i], k1)
+                        rhs(y0, ub, dst[j, b, i], p, k1)
                         for c in range(S):
                             y[c] = y0[c] + hh * k1[c]
-                        rhs(y, ub, dst[j + 1, b, i], k2)
+                        rhs(y, ub, dst[j + 1, b, i], p, k2)
                         for c in range(S):
                             y[c] = y0[c] + hh * k2[c]
-                        rhs(y, ub, dst[j + 1, b, i], k3)
+                        rhs(y, ub, dst[j + 1, b, i], p, k3)
                         for c in range(S):
                             y[c] = y0[c] + h * k3[c]
-                        rhs(y, ub, dst[j + 2, b, i], k4)
+                        rhs(y, ub, dst[j + 2, b, i], p, k4)
                         for c in range(S):
                             y0[c] = y0[c] + h6 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
                     for c in range(S):
@@ -66,19 +69,28 @@ def _generic_rk4():
     return _RK4
 
 
+def takes_parameters(agent_rhs: Callable) -> bool:
+    """Whether ``agent_rhs`` has the parameter slot (``(x, u, d, p, out)``, five arguments)."""
+    n = len(inspect.signature(getattr(agent_rhs, "py_func", agent_rhs)).parameters)
+    if n not in (4, 5):
+        raise TypeError(f"agent_rhs must take (x, u, d, out) or (x, u, d, p, out), got {n} arguments: {agent_rhs!r}")
+    return n == 5
+
+
 def compiled_rk4(agent_rhs: Callable) -> Callable:
     """The compiled integrator of ``agent_rhs`` (compiled once per function).
 
     Parameters
     ----------
     agent_rhs : callable
-        ``agent_rhs(x, u, d, out)`` for one agent, in the subset of Python numba compiles.
+        ``agent_rhs(x, u, d, p, out)`` (or ``(x, u, d, out)``) for one agent, in the
+        subset of Python numba compiles.
 
     Returns
     -------
     callable
-        ``integrate(x (B, N, S), u (B, N, I), dst (2·substeps + 1, B, N, C), h, substeps,
-        out (B, N, S))``: ``out`` receives the state after ``substeps`` RK4 steps of size
+        ``integrate(x (B, N, S), u (B, N, I), dst (2·substeps + 1, B, N, C), p (P,), h,
+        substeps, out (B, N, S))``: ``out`` receives the state after ``substeps`` RK4 steps of size
         ``h``; ``dst[k]`` is the disturbance at the k-th distinct stage time
         t, t + h/2, t + h, t + 3h/2, ….
     """
@@ -87,11 +99,19 @@ def compiled_rk4(agent_rhs: Callable) -> Callable:
     if fn is None:
         from numba import njit
 
-        rhs = njit(inline="always")(agent_rhs)
+        if takes_parameters(agent_rhs):
+            rhs = njit(inline="always")(agent_rhs)
+        else:
+            inner = njit(inline="always")(agent_rhs)
+
+            @njit(inline="always")
+            def rhs(x, u, d, p, out):
+                inner(x, u, d, out)
+
         rk4 = _generic_rk4()
 
-        def fn(x, u, dst, h, substeps, out):
-            rk4(rhs, x, u, dst, h, substeps, out)
+        def fn(x, u, dst, p, h, substeps, out):
+            rk4(rhs, x, u, dst, p, h, substeps, out)
 
         _KERNELS[agent_rhs] = fn
     return fn

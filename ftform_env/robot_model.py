@@ -118,11 +118,16 @@ class RobotModel:
     core_methods : tuple of str
         Model methods that are also reachable on the core.
     agent_rhs : callable or None
-        ``agent_rhs(x, u, d, out)``: ẋ of one agent, written with component indexing
-        (``x[k]``) and NumPy functions, so that numba compiles it for one agent and NumPy
-        runs it on component-major arrays of all agents.  A model that integrates with
-        ``core.integrate_agents(x, u, self.agent_rhs)`` gets a compiled integrator on the
-        numba backend (:mod:`ftform_env.kernel_factory`) with the rest of its step in NumPy.
+        ``agent_rhs(x, u, d, p, out)``: ẋ of one agent, written with component indexing
+        (``x[k]``, ``p[k]``) and NumPy functions, so that numba compiles it for one agent
+        and NumPy runs it on component-major arrays of all agents; ``p`` is the model's
+        parameter vector (:meth:`parameters`; ``agent_rhs(x, u, d, out)`` takes none).  A
+        model that integrates with ``core.integrate_agents(x, u, self.agent_rhs)`` (the
+        default :meth:`integrate`) gets a compiled integrator on the numba backend
+        (:mod:`ftform_env.kernel_factory`) with the rest of its step in NumPy.
+    state_name : str
+        The core attribute holding the follower state (B, N, S) that the default
+        :meth:`reset` and :meth:`integrate` fill and advance (``"p"``: ``core.p``).
     capabilities : Capabilities
         What the model offers the layers above (scripted laws, presets, body-frame
         features, leader prediction, the QBot limits, observation scales); the default
@@ -144,6 +149,7 @@ class RobotModel:
     bodies: bool = False
     core_methods: Tuple[str, ...] = ()
     agent_rhs: Any = None
+    state_name: str = ""
     compiled: Any = None
     capabilities: Capabilities = Capabilities()
 
@@ -179,6 +185,11 @@ class RobotModel:
         bound (a divergence penalty on the env reward then needs the cost reward)."""
         return None
 
+    def parameters(self, config) -> np.ndarray:
+        """The model's parameter vector, read by ``agent_rhs`` as ``p`` (a wheelbase, a
+        mass …), from the validated ``config``; it is ``core.parameters``.  Default: none."""
+        return np.zeros(0)
+
     def sensing_vectors(self, core) -> Tuple[np.ndarray, np.ndarray]:
         """Noise and bias standard deviations per measured component."""
         return core.config.sensing.vectors(core.measured_components)
@@ -190,15 +201,36 @@ class RobotModel:
 
     def reset(self, core, ids: np.ndarray, streams: Sequence, initial_states) -> None:
         """Reset the model state of teams ``ids``; draw each team's disturbance with
-        ``core.draw_disturbance(b, streams[j].disturbance, core.dist_channels)``."""
-        raise NotImplementedError
+        ``core.draw_disturbance(b, streams[j].disturbance, core.dist_channels)``.
+
+        Default: each team's state ``core.<state_name>[b]`` is the given initial state or
+        :meth:`initial_state` drawn from its ``init`` stream, then its disturbance."""
+        if not self.state_name:
+            raise NotImplementedError(f"{type(self).__name__} sets no state_name: it must override reset")
+        x = getattr(core, self.state_name)
+        for j, (b, st) in enumerate(zip(ids, streams)):
+            given = None if initial_states is None else initial_states[j]
+            x[b] = self.initial_state(core, st.init) if given is None else given
+            core.draw_disturbance(b, st.disturbance, core.dist_channels)
 
     # ------------------------------------------------------------------ dynamics
     def integrate(self, core, u: np.ndarray) -> np.ndarray:
         """Advance the state over one control period with the applied input ``u``
         (B, N, input_dim) held; returns diverged (B,) bool.  A diverged team keeps its
-        last finite state."""
-        raise NotImplementedError
+        last finite state.
+
+        Default: ``core.integrate_agents`` of ``core.<state_name>`` with ``agent_rhs``, then
+        ``core.keep_finite`` with :meth:`divergence_error` of the new state."""
+        if self.agent_rhs is None or not self.state_name:
+            raise NotImplementedError(f"{type(self).__name__} has no agent_rhs and state_name: it must override integrate")
+        x = core.integrate_agents(getattr(core, self.state_name), u, self.agent_rhs)
+        return core.keep_finite(self.state_name, x, self.divergence_error(core, x))
+
+    def divergence_error(self, core, x_new: np.ndarray) -> Optional[np.ndarray]:
+        """(B, N, k) error of the state ``x_new`` reached at ``core.t + dt`` whose length
+        beyond ``config.divergence_radius`` ends the episode (the default
+        :meth:`integrate`); None: only a non-finite state does."""
+        return None
 
     # ------------------------------------------------------------------ information
     def leader_packet(self, core) -> np.ndarray:
@@ -218,8 +250,16 @@ class RobotModel:
         raise NotImplementedError
 
     def infos(self, core, diverged: np.ndarray, rewards: np.ndarray) -> Dict[str, np.ndarray]:
-        """Per-agent info arrays with leading axes (B, N)."""
-        raise NotImplementedError
+        """Per-agent info arrays with leading axes (B, N).
+
+        Default: ``core.standard_infos`` with the model's ``tracking_error(core)`` (or, without
+        one, its ``formation_error(core)``) and its ``formation_error(core)``."""
+        fe = getattr(self, "formation_error", None)
+        te = getattr(self, "tracking_error", fe)
+        if te is None:
+            raise NotImplementedError(f"{type(self).__name__} has no formation_error: it must override infos")
+        e = te(core)
+        return core.standard_infos(diverged, rewards, e, None if te is fe else fe(core))
 
     def state(self, core) -> np.ndarray:
         """(B, S) global state for centralised critics."""

@@ -92,6 +92,8 @@ class TeamBatch:
         self._threads_req = _threads.requested(getattr(config, "num_threads", None))  # None: auto
         self._kthreads = 1
         self._dist = None  # disturbance realisation, dict of (B, N, channels, ...) arrays
+        #: the model's parameter vector (``model.parameters(config)``), passed to its ``agent_rhs``
+        self.parameters = np.ascontiguousarray(model.parameters(config), dtype=np.float64).reshape(-1)
         model.setup(self)
         # robot bodies and obstacles (robot_radius > 0 or obstacles): None by default
         self.collisions = make_collisions(self)
@@ -219,7 +221,7 @@ class TeamBatch:
         lead = self.leader_packet()  # (B, 1, Lp)
         self.leader_received = self._held(self.leader_channel.transmit(self.steps, lead, rows))  # (B, N, Lp)
         own = self.own_block(self.leader_received)
-        self._own = own
+        self.own = own
         packet = np.concatenate([own, self.messages], axis=-1)
         self.link_received = self.links.transmit(self.steps, packet, rows)  # (B, E, P)
 
@@ -236,30 +238,86 @@ class TeamBatch:
 
     def integrate_agents(self, x: np.ndarray, u: np.ndarray, agent_rhs) -> np.ndarray:
         """Every agent's state ``x`` (B, N, S) after one control period of
-        ẋ = ``agent_rhs``(x, u, d(t)) with ``u`` (B, N, I) held, by ``substeps`` RK4 steps.
+        ẋ = ``agent_rhs``(x, u, d(t), p) with ``u`` (B, N, I) held, by ``substeps`` RK4
+        steps; ``p`` is :attr:`parameters` for a five-argument
+        ``agent_rhs(x, u, d, p, out)`` (a four-argument ``agent_rhs(x, u, d, out)`` takes none).
 
         On the numba backend the integrator generated from ``agent_rhs`` runs
         (:mod:`ftform_env.kernel_factory`); on the NumPy backend the same function runs on
         component-major arrays (row k holds component k of every agent) inside
         ``dynamics.rk4``.  Both give the same result to rounding."""
+        from .kernel_factory import takes_parameters
+
         c = self.config
         h = c.dt / c.substeps
         if self._backend == "numba":
             from .kernel_factory import compiled_rk4
 
             out = np.empty_like(x)
-            compiled_rk4(agent_rhs)(x, u, self.disturbance_stages(), h, c.substeps, out)
+            compiled_rk4(agent_rhs)(x, u, self.disturbance_stages(), self.parameters, h, c.substeps, out)
             return out
         B, N, S = x.shape
         uT = u.reshape(B * N, -1).T
+        extra = (self.parameters,) if takes_parameters(agent_rhs) else ()
 
         def f(t, y):
             out = np.empty((S, B * N))
-            agent_rhs(y[0].reshape(B * N, S).T, uT, self.disturbance_at(t).reshape(B * N, -1).T, out)
+            agent_rhs(y[0].reshape(B * N, S).T, uT, self.disturbance_at(t).reshape(B * N, -1).T, *extra, out)
             return (out.T.reshape(B, N, S),)
 
         (x1,) = rk4(f, self.t, (x,), h, c.substeps)
         return x1
+
+    def keep_finite(self, name: str, new: np.ndarray, error: Optional[np.ndarray] = None) -> np.ndarray:
+        """Accept the integrated state ``new`` (B, N, …) into ``self.<name>`` for the
+        teams that have not diverged, and return diverged (B,) bool: a non-finite
+        component, or an agent whose ``error`` (B, N, k) (such as its distance from its
+        slot) is longer than ``config.divergence_radius``.  A diverged team keeps its last
+        finite state."""
+        bad = ~np.isfinite(new).reshape(self.batch, -1).all(axis=1)
+        if error is not None:
+            bad |= (np.einsum("bnk,bnk->bn", error, error) > self.config.divergence_radius**2).any(axis=1)
+        getattr(self, name)[~bad] = new[~bad]
+        return bad
+
+    def declare_observation(self, blocks) -> None:
+        """Set :attr:`layout` and :attr:`obs_dim` from the model's own blocks
+        ``[(name, size), …]`` followed by the K neighbour slots (each ``packet_dim + 2``:
+        the in-neighbour's own block and message, a_ij, age); ``packet_dim`` must be set."""
+        layout, pos = {}, 0
+        for name, size in blocks:
+            layout[name] = slice(pos, pos + int(size))
+            pos += int(size)
+        per = self.packet_dim + 2
+        layout["neighbors"] = slice(pos, pos + self.K * per)
+        layout["neighbor_size"] = per
+        layout["size"] = pos + self.K * per
+        self.layout, self.obs_dim = layout, layout["size"]
+
+    def assemble_observation(self, blocks) -> np.ndarray:
+        """(B, N, obs_dim): the model's blocks ``{name: (B, N, size) array}`` in the order
+        of :meth:`declare_observation`, then :meth:`neighbor_slots`."""
+        parts = [np.broadcast_to(np.asarray(blocks[name], dtype=np.float64).reshape(self.batch, self.n, -1),
+                                 (self.batch, self.n, self.layout[name].stop - self.layout[name].start))
+                 for name in self.layout if isinstance(self.layout[name], slice) and name not in ("neighbors", "obstacles")]
+        return np.concatenate(parts + [self.neighbor_slots().reshape(self.batch, self.n, -1)], axis=-1)
+
+    def standard_infos(self, diverged: np.ndarray, rewards: np.ndarray, tracking_error: np.ndarray,
+                       formation_error: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+        """The info arrays every model reports, with leading axes (B, N):
+        ``tracking_error``, ``formation_error`` (default: a copy of the tracking error),
+        ``disturbance`` (now), ``commanded_input``, ``applied_input``, ``diverged`` and
+        ``team_reward`` (the mean of ``rewards`` over the team)."""
+        b, n = self.batch, self.n
+        return {
+            "tracking_error": tracking_error,
+            "formation_error": tracking_error.copy() if formation_error is None else formation_error,
+            "disturbance": self.disturbance_at(self.t),
+            "commanded_input": self.commanded.copy(),
+            "applied_input": self.applied.copy(),
+            "diverged": np.broadcast_to(diverged[:, None], (b, n)).astype(np.float64),
+            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, n)).copy(),
+        }
 
     def neighbor_slots(self) -> np.ndarray:
         """(B, N, K, P + 2): in-neighbour packets [block, message], a_ij, age; zero in
@@ -464,14 +522,19 @@ class TeamBatch:
         self._link_rx = value
 
     @property
-    def _own(self):
+    def own(self) -> np.ndarray:
+        """(B, N, own_dim): each agent's measured own block at the current step (what
+        ``model.own_block`` gave for the leader data it holds; the first part of the
+        packet its out-neighbours receive)."""
         if self._comm_stale:
             self._materialize_comm()
         return self._own_rx
 
-    @_own.setter
-    def _own(self, value):
+    @own.setter
+    def own(self, value):
         self._own_rx = value
+
+    _own = own  # the former name, still read by the built-in models and their tests
 
     def _materialize_comm(self) -> None:
         """``communicate()``'s products under ideal links (transmit = gather)."""

@@ -101,26 +101,16 @@ class PointModel(RobotModel):
     def input_dim(self, config):
         return 2
 
+    state_name = "p"
+
     def setup(self, core):
         c = core.config
-        core.reference = None
-        core.disturbance = c.disturbance
+        core.reference, core.disturbance = None, c.disturbance
         core.offsets = np.asarray(c.offsets, dtype=np.float64)
-        layout, pos = {}, 0
-        for name, size in (("own", 2), ("leader_velocity", 2), ("pinned", 1), ("leader_age", 1)):
-            layout[name] = slice(pos, pos + size)
-            pos += size
-        per = 2 + core.message_dim + 2
-        layout["neighbors"] = slice(pos, pos + core.K * per)
-        layout["neighbor_size"] = per
-        layout["size"] = pos + core.K * per
-        core.layout, core.obs_dim = layout, layout["size"]
         core.p = np.zeros((core.batch, core.n, 2))
-        core.packet_dim = 2 + core.message_dim
-        core.leader_packet_dim = 4
-        core.measured_components = 2
-        core.own_dim = 2
-        core.dist_channels = 2
+        core.own_dim = core.measured_components = core.dist_channels = 2
+        core.packet_dim, core.leader_packet_dim = 2 + core.message_dim, 4
+        core.declare_observation((("own", 2), ("leader_velocity", 2), ("pinned", 1), ("leader_age", 1)))
 
     def input_scale(self, core):
         return np.full(2, core.config.max_speed)
@@ -144,24 +134,14 @@ class PointModel(RobotModel):
         p0, _ = self.leader_position(core, np.zeros(1))
         return p0[0] + core.offsets + rng.uniform(-1, 1, size=(core.n, 2)) * core.config.init_spread
 
-    def reset(self, core, ids, streams, initial_states):
-        for j, (b, st) in enumerate(zip(ids, streams)):
-            s = self.initial_state(core, st.init) if initial_states is None or initial_states[j] is None else initial_states[j]
-            core.p[b] = s
-            core.draw_disturbance(b, st.disturbance, 2)
-
-    def integrate(self, core, u):
+    def integrate(self, core, u):  # the NumPy RK4 (no agent_rhs: no compiled integrator)
         h = core.config.dt / core.config.substeps
         (p,) = rk4(lambda t, y: (u + core.disturbance_at(t),), core.t, (core.p,), h, core.config.substeps)
-        return self._keep_finite(core, p)
+        return core.keep_finite("p", p, self.divergence_error(core, p))
 
-    def _keep_finite(self, core, p):
+    def divergence_error(self, core, p):
         p0, _ = self.leader_position(core, core.t + core.config.dt)
-        err = p - core.offsets - p0[:, None]
-        bad = ~np.isfinite(p).all(axis=(1, 2))
-        bad |= (np.einsum("bnk,bnk->bn", err, err) > core.config.divergence_radius**2).any(axis=1)
-        core.p[~bad] = p[~bad]
-        return bad
+        return p - core.offsets - p0[:, None]
 
     def formation_error(self, core):
         """p_i − δ_i − p0, (B, N, 2)."""
@@ -181,22 +161,8 @@ class PointModel(RobotModel):
         return core.measure(core.p) - core.offsets - leader_received[..., :2]
 
     def observe(self, core):
-        _, _, _, pin = core.current_graph()
-        nb = core.neighbor_slots().reshape(core.batch, core.n, -1)
-        return np.concatenate([core._own, core.leader_received[..., 2:4], pin[..., None], core.leader_channel.age[..., None], nb], axis=-1)
-
-    def infos(self, core, diverged, rewards):
-        b, n = core.batch, core.n
-        e = self.formation_error(core)
-        return {
-            "tracking_error": e,
-            "formation_error": e.copy(),
-            "disturbance": core.disturbance_at(core.t),
-            "commanded_input": core.commanded.copy(),
-            "applied_input": core.applied.copy(),
-            "diverged": np.broadcast_to(diverged[:, None], (b, n)).astype(np.float64),
-            "team_reward": np.broadcast_to(rewards.mean(axis=1, keepdims=True), (b, n)).copy(),
-        }
+        return core.assemble_observation(dict(own=core.own, leader_velocity=core.leader_received[..., 2:4],
+                                              pinned=core.current_graph()[3], leader_age=core.leader_channel.age))
 
     def state(self, core):
         p0, v0 = self.leader_position(core)
@@ -229,10 +195,7 @@ class FastPointModel(PointModel):
     config_cls = FastPointConfig
     realistic_summary = None
     agent_rhs = staticmethod(point_rhs)
-
-    def integrate(self, core, u):
-        p = core.integrate_agents(core.p, u, self.agent_rhs)
-        return self._keep_finite(core, p)
+    integrate = RobotModel.integrate  # core.integrate_agents with agent_rhs, then the divergence check
 
 
 point_formation_v0 = register_model(PointModel())

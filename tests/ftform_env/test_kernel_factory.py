@@ -14,6 +14,8 @@ from ftform_env.model_registry import get_model
 from ftform_env.simulation import TeamBatch, spawn_streams
 from tests.ftform_env.point_model import FastPointConfig, PointConfig, point_rhs
 
+P0 = np.zeros(0)  # no model parameters
+
 pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
 
 
@@ -62,12 +64,12 @@ def test_one_kernel_per_function_and_substeps_honoured():
     for substeps in (1, 3):
         dst = np.zeros((2 * substeps + 1, 2, 3, 2))
         out = np.empty_like(x)
-        compiled_rk4(point_rhs)(x, u, dst, 0.1, substeps, out)
+        compiled_rk4(point_rhs)(x, u, dst, P0, 0.1, substeps, out)
         np.testing.assert_allclose(out, 0.1 * substeps, rtol=1e-14)
     # a time-varying disturbance enters at the stage times: d(t) = t, t in [0, 0.2]
     h, substeps = 0.1, 2
     times = np.array([0.0, 0.05, 0.1, 0.15, 0.2])
     dst = np.broadcast_to(times[:, None, None, None], (5, 2, 3, 2)).copy()
     out = np.empty_like(x)
-    compiled_rk4(point_rhs)(x, np.zeros_like(u), dst, h, substeps, out)
+    compiled_rk4(point_rhs)(x, np.zeros_like(u), dst, P0, h, substeps, out)
     np.testing.assert_allclose(out, 0.5 * 0.2**2, rtol=1e-12)  # ∫ t dt, exact for RK4
