@@ -125,9 +125,20 @@ class RobotModel:
         model that integrates with ``core.integrate_agents(x, u, self.agent_rhs)`` (the
         default :meth:`integrate`) gets a compiled integrator on the numba backend
         (:mod:`ftform_env.kernel_factory`) with the rest of its step in NumPy.
+    inputs : tuple of str
+        What each physical input component means, with its unit (``("a [m/s²]", "δ [rad]")``):
+        the default :meth:`input_dim` (its length) and :meth:`input_names`.
     state_name : str
         The core attribute holding the follower state (B, N, S) that the default
-        :meth:`reset` and :meth:`integrate` fill and advance (``"p"``: ``core.p``).
+        :meth:`setup` allocates and :meth:`reset` and :meth:`integrate` fill and advance
+        (``"p"``: ``core.p``).
+    state_size, own_dim, leader_packet_dim, dist_channels : int
+        For the default :meth:`setup`: S, the own block's width, the leader packet's width
+        and the disturbance channels (the measured components are the S state components).
+    observation_blocks : tuple of (str, int)
+        For the default :meth:`setup`: the model's observation blocks before the
+        neighbour slots (``core.declare_observation``); ``observe`` fills them by name
+        with ``core.assemble_observation``.
     capabilities : Capabilities
         What the model offers the layers above (scripted laws, presets, body-frame
         features, leader prediction, the QBot limits, observation scales); the default
@@ -149,21 +160,44 @@ class RobotModel:
     bodies: bool = False
     core_methods: Tuple[str, ...] = ()
     agent_rhs: Any = None
+    inputs: Tuple[str, ...] = ()
     state_name: str = ""
+    state_size: int = 0
+    own_dim: int = 0
+    leader_packet_dim: int = 0
+    dist_channels: int = 0
+    observation_blocks: Tuple[Tuple[str, int], ...] = ()
     compiled: Any = None
     capabilities: Capabilities = Capabilities()
 
     # ------------------------------------------------------------------ sizes and state
     def input_dim(self, config) -> int:
-        """Physical input components per agent."""
-        raise NotImplementedError
+        """Physical input components per agent (default: the length of ``inputs``)."""
+        if not self.inputs:
+            raise NotImplementedError(f"{type(self).__name__} declares no inputs: it must override input_dim")
+        return len(self.inputs)
 
     def setup(self, core) -> None:
         """Allocate the model's state on ``core`` and set its sizes: ``layout`` and
         ``obs_dim``, ``packet_dim`` (own block + message), ``leader_packet_dim``,
         ``measured_components``, ``own_dim``, ``dist_channels``, and ``reference`` and
-        ``disturbance`` (from the config)."""
-        raise NotImplementedError
+        ``disturbance`` (from the config).
+
+        Default, for a model that declares ``state_name``, ``state_size``, ``own_dim``,
+        ``leader_packet_dim``, ``dist_channels`` and ``observation_blocks``: no reference
+        object, the config's disturbance, ``core.offsets`` (N, dim) from the formation,
+        the zero state ``core.<state_name>`` (B, N, S), every state component measured,
+        ``packet_dim = own_dim + message_dim`` and the declared observation layout."""
+        if not (self.state_name and self.state_size and self.own_dim and self.observation_blocks):
+            raise NotImplementedError(f"{type(self).__name__} declares no state and observation blocks: it must override setup")
+        c = core.config
+        core.reference, core.disturbance = None, c.disturbance
+        core.offsets = np.asarray(c.offsets, dtype=np.float64)
+        setattr(core, self.state_name, np.zeros((core.batch, core.n, int(self.state_size))))
+        core.measured_components, core.own_dim = int(self.state_size), int(self.own_dim)
+        core.leader_packet_dim, core.dist_channels = int(self.leader_packet_dim), int(self.dist_channels)
+        core.packet_dim = core.own_dim + core.message_dim
+        core.declare_observation(self.observation_blocks)
 
     def input_scale(self, core) -> np.ndarray:
         """Physical value of action +1 for each input component, (input_dim,)."""
@@ -171,7 +205,9 @@ class RobotModel:
 
     def input_names(self, config) -> Tuple[str, ...]:
         """What each physical input component means, with its unit (``"u1 [rad/s²]"``),
-        for messages and tables; default ``u0, u1, …``."""
+        for messages and tables; default ``inputs``, else ``u0, u1, …``."""
+        if self.inputs:
+            return tuple(self.inputs)
         return tuple(f"u{k}" for k in range(self.input_dim(config)))
 
     def default_options(self, options: Mapping[str, Any]) -> Dict[str, Any]:
@@ -246,8 +282,15 @@ class RobotModel:
         raise NotImplementedError
 
     def cost(self, core, u_norm: np.ndarray) -> np.ndarray:
-        """(B, N) per-step cost of the current state and the normalised input."""
-        raise NotImplementedError
+        """(B, N) per-step cost of the current state and the normalised input.
+
+        Default: w_position·‖e_i‖ + w_effort·‖u_i‖² with e_i the model's
+        ``formation_error(core)`` and the weights the config's ``w_position`` and ``w_effort``."""
+        c = core.config
+        if getattr(self, "formation_error", None) is None or not hasattr(c, "w_position") or not hasattr(c, "w_effort"):
+            raise NotImplementedError(f"{type(self).__name__} has no formation_error and weights: it must override cost")
+        e = self.formation_error(core)
+        return c.w_position * np.linalg.norm(e, axis=-1) + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
 
     def infos(self, core, diverged: np.ndarray, rewards: np.ndarray) -> Dict[str, np.ndarray]:
         """Per-agent info arrays with leading axes (B, N).
@@ -262,8 +305,14 @@ class RobotModel:
         return core.standard_infos(diverged, rewards, e, None if te is fe else fe(core))
 
     def state(self, core) -> np.ndarray:
-        """(B, S) global state for centralised critics."""
-        raise NotImplementedError
+        """(B, S) global state for centralised critics.
+
+        Default: ``core.<state_name>`` flattened per team, the leader packet
+        (``leader_packet(core)``) and the time."""
+        if not self.state_name:
+            raise NotImplementedError(f"{type(self).__name__} sets no state_name: it must override state")
+        x = getattr(core, self.state_name)
+        return np.concatenate([x.reshape(core.batch, -1), self.leader_packet(core)[:, 0], core.t[:, None]], axis=1)
 
     # ------------------------------------------------------------------ scenario and rendering
     def realistic_plant(self, config, qbot: Dict[str, Any]) -> Dict[str, Any]:

@@ -296,7 +296,16 @@ class TeamBatch:
 
     def assemble_observation(self, blocks) -> np.ndarray:
         """(B, N, obs_dim): the model's blocks ``{name: (B, N, size) array}`` in the order
-        of :meth:`declare_observation`, then :meth:`neighbor_slots`."""
+        of :meth:`declare_observation`, then :meth:`neighbor_slots`.  The core fills the
+        blocks ``own`` (:attr:`own`), ``pinned`` (b_i of the current graph) and
+        ``leader_age`` (the age of the held leader message) where ``blocks`` omits them."""
+        blocks = dict(blocks)
+        if "own" not in blocks:
+            blocks["own"] = self.own
+        if "pinned" in self.layout and "pinned" not in blocks:
+            blocks["pinned"] = self.current_graph()[3]
+        if "leader_age" in self.layout and "leader_age" not in blocks:
+            blocks["leader_age"] = self.leader_channel.age
         parts = [np.broadcast_to(np.asarray(blocks[name], dtype=np.float64).reshape(self.batch, self.n, -1),
                                  (self.batch, self.n, self.layout[name].stop - self.layout[name].start))
                  for name in self.layout if isinstance(self.layout[name], slice) and name not in ("neighbors", "obstacles")]

@@ -101,16 +101,9 @@ class PointModel(RobotModel):
     def input_dim(self, config):
         return 2
 
-    state_name = "p"
-
-    def setup(self, core):
-        c = core.config
-        core.reference, core.disturbance = None, c.disturbance
-        core.offsets = np.asarray(c.offsets, dtype=np.float64)
-        core.p = np.zeros((core.batch, core.n, 2))
-        core.own_dim = core.measured_components = core.dist_channels = 2
-        core.packet_dim, core.leader_packet_dim = 2 + core.message_dim, 4
-        core.declare_observation((("own", 2), ("leader_velocity", 2), ("pinned", 1), ("leader_age", 1)))
+    # the default setup: state core.p (B, N, 2), every component measured, the observation blocks
+    state_name, state_size, own_dim, leader_packet_dim, dist_channels = "p", 2, 2, 4, 2
+    observation_blocks = (("own", 2), ("leader_velocity", 2), ("pinned", 1), ("leader_age", 1))
 
     def input_scale(self, core):
         return np.full(2, core.config.max_speed)
@@ -148,11 +141,6 @@ class PointModel(RobotModel):
         p0, _ = self.leader_position(core)
         return core.p - core.offsets - p0[:, None]
 
-    def cost(self, core, u_norm):
-        c = core.config
-        e = self.formation_error(core)
-        return c.w_position * np.linalg.norm(e, axis=-1) + c.w_effort * np.einsum("bnk,bnk->bn", u_norm, u_norm)
-
     def leader_packet(self, core):
         p0, v0 = self.leader_position(core)
         return np.concatenate([p0, v0], axis=-1)[:, None, :]
@@ -161,12 +149,7 @@ class PointModel(RobotModel):
         return core.measure(core.p) - core.offsets - leader_received[..., :2]
 
     def observe(self, core):
-        return core.assemble_observation(dict(own=core.own, leader_velocity=core.leader_received[..., 2:4],
-                                              pinned=core.current_graph()[3], leader_age=core.leader_channel.age))
-
-    def state(self, core):
-        p0, v0 = self.leader_position(core)
-        return np.concatenate([core.p.reshape(core.batch, -1), p0, v0, core.t[:, None]], axis=1)
+        return core.assemble_observation(dict(leader_velocity=core.leader_received[..., 2:4]))  # own, pinned, age: the core's
 
     def render_geometry(self, core, team=0):
         p0, _ = self.leader_position(core)
