@@ -53,7 +53,7 @@ from baselines.io import RunDir, claim_out_dir, write_json
 from .common import DEFAULT_MODEL, EVAL_SEED_BASE, make_env_kwargs, versions
 from .residual import DEFAULT_ALPHA, PURE_ALPHA, initial_log_std
 
-__all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "ON_POLICY", "RECURRENT_POLICY_KEYS", "TRAIN_RESULTS", "train",
+__all__ = ["DEFAULT_HYPERPARAMS", "PPO_V0_HYPERPARAMS", "DEFAULT_TEAMS", "ON_POLICY", "RECURRENT_POLICY_KEYS", "TRAIN_RESULTS", "train",
            "hyperparameters", "agent_metadata", "default_out", "effective_timesteps", "require_sb3_contrib",
            "MAX_ROUNDING", "check_rounding", "TrainInputError", "RUN_STATUSES", "run_status", "checkpoint_run_status"]
 
@@ -61,10 +61,13 @@ __all__ = ["DEFAULT_HYPERPARAMS", "DEFAULT_TEAMS", "ON_POLICY", "RECURRENT_POLIC
 #: a directory as holding a run.
 TRAIN_RESULTS = ("config.json", "eval.json", "best", "last", "tb", "best.zip", "last.zip")
 
-#: Proposed hyperparameters for a ≤ 30 min run on 2 CPU cores (see docs/agents.md).
+#: Proposed hyperparameters for a ≤ 30 min run on 2 CPU cores (see docs/agents.md).  PPO's
+#: are the recipe that does not drift from a tuned baseline (docs/drift.md): Monte-Carlo
+#: advantages over whole-episode rollouts (λ = 1, n_steps 2048 > the 2000-step episode) and
+#: a narrow clip range 0.05.
 DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
-    "ppo": dict(learning_rate=3e-4, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=0.95,
-                clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
+    "ppo": dict(learning_rate=3e-4, n_steps=2048, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=1.0,
+                clip_range=0.05, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
                 net_arch=[64, 64], activation="tanh"),
     # PPO's settings, and one LSTM of 32 units per actor and critic before their MLPs
     "recurrent_ppo": dict(learning_rate=3e-4, n_steps=256, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=0.95,
@@ -74,6 +77,11 @@ DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
     "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, tau=0.005, gamma=0.99, train_freq=1,
                 gradient_steps=2, ent_coef="auto", net_arch=[64, 64], activation="relu"),
 }
+#: PPO's earlier defaults, which drift away from a tuned baseline (docs/drift.md): GAE
+#: λ = 0.95 over 256-step rollouts and clip 0.2.  ``ftform train --hp n_steps=256 --hp
+#: gae_lambda=0.95 --hp clip_range=0.2`` trains with them; the runs committed before the
+#: change record them in their config.json.
+PPO_V0_HYPERPARAMS: Dict[str, Any] = dict(n_steps=256, gae_lambda=0.95, clip_range=0.2)
 #: Teams per adapter (rows = teams × N): many for the on-policy PPO, few for SAC whose
 #: cost is the gradient steps, not the env.
 DEFAULT_TEAMS = {"ppo": 16, "recurrent_ppo": 16, "sac": 8}

@@ -5,7 +5,8 @@ Each variant is one ``ftform train`` run (:func:`agents.train.train`) of residua
 the ideal paper task (``--scenario``) over the tuned fixed-time baseline
 (``baseline_params="tuned"``, ``divergence_penalty="hold"``, training seed ``--seed``: the
 setting of the committed probes of ``scripts/residual_probes.sh``), at PPO's defaults of
-:data:`agents.train.DEFAULT_HYPERPARAMS` except for ONE factor (the names of the few
+:data:`agents.train.DEFAULT_HYPERPARAMS` with :data:`agents.train.PPO_V0_HYPERPARAMS` (GAE λ 0.95,
+n_steps 256, clip 0.2: the defaults before the recipe this study found) except for ONE factor (the names of the few
 combinations say so).  A probe callback records, per PPO rollout,
 
 * the critic: SB3's ``train/explained_variance`` (of the rollout's values against its
@@ -362,7 +363,7 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
                 max_cycles: Optional[int], heldout: int, progress: bool, scenario: str = BASE["scenario"]) -> Dict[str, Any]:
     """Train variant ``name`` into ``work/name`` (unless complete there) and probe it."""
     from agents.common import HELDOUT_SEED_BASE, make_core, make_env_kwargs
-    from agents.train import DEFAULT_TEAMS, hyperparameters, run_status, train
+    from agents.train import DEFAULT_TEAMS, PPO_V0_HYPERPARAMS, hyperparameters, run_status, train
     from drift_probe import probe
 
     v = VARIANTS[name]
@@ -374,12 +375,13 @@ def run_variant(name: str, work: Path, timesteps: int, eval_every: int, seed: in
         core = make_core(kw, 1, "wmr")
         n_agents = core.n
         k = int(v.get("teams") or teams or DEFAULT_TEAMS["ppo"])
-        hp = hyperparameters("ppo", "residual", v["hp"])
+        over = {**PPO_V0_HYPERPARAMS, **v["hp"]}  # the study's defaults: PPO's of before the recipe
+        hp = hyperparameters("ppo", "residual", over)
         log: List[Dict[str, Any]] = []
         cb = make_probe(v["probe"], int(timesteps), k * n_agents, n_agents, int(core.config.max_cycles), log, seed)
         t0 = time.perf_counter()
         train(**dict(BASE, scenario=scenario), timesteps=int(timesteps), seed=int(seed), out=run, teams=k, env_overrides=env_over or None,
-              hyperparams=v["hp"], eval_every=int(eval_every), progress=progress, tensorboard=False, overwrite=True,
+              hyperparams=over, eval_every=int(eval_every), progress=progress, tensorboard=False, overwrite=True,
               patience=v.get("patience"), callbacks=[cb], command=["scripts/drift_cause.py", name])
         diag = {"variant": name, "hyperparameters": hp, "probe": v["probe"], "rollouts": log,
                 "study_wall_s": time.perf_counter() - t0}

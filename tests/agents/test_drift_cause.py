@@ -115,16 +115,22 @@ def test_recipe_variants(tmp_path):
                "mc_clip_0.05": ("clip_range", 0.05), "mc_clip_0.02": ("clip_range", 0.02),
                "mc_batch_8192": ("batch_size", 8192)}
     assert sorted(recipe) == sorted(factors)
-    default = hyperparameters("ppo", "residual")
+    from agents.train import PPO_V0_HYPERPARAMS
+
+    default = hyperparameters("ppo", "residual", PPO_V0_HYPERPARAMS)  # the study's defaults
     for name, (key, value) in factors.items():
-        hp = hyperparameters("ppo", "residual", mod.VARIANTS[name]["hp"])
+        hp = hyperparameters("ppo", "residual", {**PPO_V0_HYPERPARAMS, **mod.VARIANTS[name]["hp"]})
         assert hp["gae_lambda"] == 1.0 and hp["n_steps"] == 2048 and hp[key] == value, name
         assert default[key] != value
         assert {k for k in hp if hp[k] != default[k]} == {"gae_lambda", "n_steps", key}, name
+    # ftform train's PPO default is the recipe measured as mc_clip_0.05 (docs/drift.md)
+    assert hyperparameters("ppo", "residual") == hyperparameters(
+        "ppo", "residual", {**PPO_V0_HYPERPARAMS, **mod.VARIANTS["mc_clip_0.05"]["hp"]})
     # one rollout of 2048 steps × 1 team × 3 agents
     r = mod.run_variant("mc_target_kl_0.001", tmp_path, 6144, 6144, 0, 1, 100, 1, False)
     cfg = json.loads((tmp_path / "mc_target_kl_0.001" / "config.json").read_text())
     assert cfg["sb3_resolved"]["target_kl"] == 0.001 and cfg["sb3_resolved"]["gae_lambda"] == 1.0
+    assert cfg["hyperparameters"]["clip_range"] == 0.2  # PPO_V0_HYPERPARAMS under the variant's factor
     assert len(r["rollouts"]) == 1 and r["rollouts"][0]["timesteps"] == 6144
     assert np.isfinite(r["heldout"]["last"]["J"])
 

@@ -60,17 +60,18 @@ def test_unstable_observer_at_the_env_dt_is_refused_before_any_file(tmp_path, ca
 def test_a_rounding_that_grows_the_request_past_twice_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     err = _clean(exit2(["train", "--teams", "100000", "--timesteps", "10", "--out", str(out), "--no-progress"], capsys))
-    assert "--timesteps/--teams" in err and "76800000" in err and "at least 38400000 timesteps" in err
+    assert "--timesteps/--teams" in err and "614400000" in err and "at least 307200000 timesteps" in err
     assert not out.exists()
     ppo = DEFAULT_HYPERPARAMS["ppo"]
-    # one rollout of the default settings (16 teams × 3 agents × 256 steps) always runs …
-    assert check_rounding("ppo", 10, 16, 3, ppo) == 12288
+    # one rollout of the default settings (16 teams × 3 agents × 2048 steps) always runs …
+    assert ppo["n_steps"] == 2048
+    assert check_rounding("ppo", 10, 16, 3, ppo) == 98304
     # … a larger block only when it at most doubles the request
     with pytest.raises(TrainInputError, match="more than 2×"):
         check_rounding("ppo", 10, 17, 3, ppo)
-    assert check_rounding("ppo", 6528, 17, 3, ppo) == 13056
+    assert check_rounding("ppo", 52224, 17, 3, ppo) == 104448
     with pytest.raises(TrainInputError):
-        check_rounding("ppo", 6527, 17, 3, ppo)
+        check_rounding("ppo", 52223, 17, 3, ppo)
     assert check_rounding("sac", 10, 8, 3, DEFAULT_HYPERPARAMS["sac"]) == 24
 
 
