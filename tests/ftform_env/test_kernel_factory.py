@@ -73,3 +73,50 @@ def test_one_kernel_per_function_and_substeps_honoured():
     out = np.empty_like(x)
     compiled_rk4(point_rhs)(x, np.zeros_like(u), dst, P0, h, substeps, out)
     np.testing.assert_allclose(out, 0.5 * 0.2**2, rtol=1e-12)  # ∫ t dt, exact for RK4
+
+
+_LOAD = """
+import json, sys, time
+import numpy as np
+t0 = time.perf_counter()
+from ftform_env.kernel_factory import compiled_rk4
+from tests.ftform_env.bicycle_model import bicycle_rhs
+k = compiled_rk4(bicycle_rhs)
+x = np.ones((2, 3, 4)); out = np.empty_like(x)
+k(x, np.ones((2, 3, 2)), np.zeros((3, 2, 3, 2)), np.array([0.3]), 0.1, 1, out)
+print(json.dumps(dict(seconds=time.perf_counter() - t0, hits=sum(k.stats.cache_hits.values()),
+                      misses=sum(k.stats.cache_misses.values()), out=out.tolist())))
+"""
+
+
+def test_a_second_process_loads_the_generated_integrator_from_disk(tmp_path):
+    import json
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    env = dict(os.environ, FTFORM_KERNEL_CACHE=str(tmp_path), PYTHONPATH=str(pathlib.Path(__file__).parents[2]))
+    runs = [json.loads(subprocess.run([sys.executable, "-c", _LOAD], env=env, capture_output=True, text=True,
+                                      check=True).stdout.splitlines()[-1]) for _ in range(2)]
+    first, second = runs
+    assert (first["misses"], first["hits"]) == (1, 0)  # compiled, then written to the cache
+    assert (second["misses"], second["hits"]) == (1 - 1, 1)  # loaded, not compiled
+    assert first["out"] == second["out"] and list(tmp_path.glob("ftform_rk4_*.py"))
+    print(f"generated integrator: first process {first['seconds']:.2f} s, second {second['seconds']:.2f} s")
+
+
+def test_a_closure_is_compiled_in_memory(tmp_path, monkeypatch):
+    from ftform_env import kernel_factory
+
+    monkeypatch.setenv("FTFORM_KERNEL_CACHE", str(tmp_path))
+    gain = np.float64(2.0)  # not a module or a Python number: no module of its own
+
+    def rhs(x, u, d, out):
+        out[0] = gain * u[0]
+
+    assert kernel_factory._module_source(rhs) is None
+    out = np.empty((1, 1, 1))
+    compiled_rk4(rhs)(np.zeros((1, 1, 1)), np.ones((1, 1, 1)), np.zeros((3, 1, 1, 1)), P0, 0.5, 1, out)
+    np.testing.assert_allclose(out, 1.0, rtol=1e-14)
+    assert not list(tmp_path.glob("*.py"))
