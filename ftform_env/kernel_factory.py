@@ -18,8 +18,9 @@ Disk cache: a right-hand side whose source ``inspect`` can read, with no closure
 globals are modules or numbers, is written with the integrator into a real module,
 ``<cache>/rk4_<hash>.py`` (the hash of its source, the template and the numba version;
 ``<cache>`` is ``$FTFORM_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/ftform/kernels``, else
-``~/.cache/ftform/kernels``), compiled with ``numba.njit(cache=True)``: a later process
-loads the machine code instead of compiling it.  Any other right-hand side is compiled in
+``~/.cache/ftform/kernels``; ``FTFORM_KERNEL_CACHE=off`` turns the disk cache off),
+compiled with ``numba.njit(cache=True)``: a later process loads the machine code instead
+of compiling it.  Any other right-hand side is compiled in
 memory for each process (the generic kernel below, the ``rhs`` a dispatcher argument).
 Only public numba APIs are used.
 """
@@ -136,9 +137,11 @@ def integrate(x, u, dst, p, h, substeps, out):
 '''
 
 
-def cache_dir() -> str:
-    """The directory of the generated, cached integrator modules."""
+def cache_dir() -> Optional[str]:
+    """The directory of the generated, cached integrator modules (None: turned off)."""
     d = os.environ.get("FTFORM_KERNEL_CACHE")
+    if d is not None and d.strip().lower() in ("off", "0", "none", "false"):
+        return None
     if not d:
         base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         d = os.path.join(base, "ftform", "kernels")
@@ -170,14 +173,14 @@ def _module_source(fn: Callable) -> Optional[str]:
 def _cached_module(fn: Callable):
     """The generated module of ``fn`` from the disk cache (written there first if absent);
     None where ``fn`` cannot be generated or the cache directory cannot be written."""
-    src = _module_source(fn)
+    d = cache_dir()
+    src = None if d is None else _module_source(fn)
     if src is None:
         return None
     import numba
 
     key = hashlib.sha256((src + numba.__version__).encode()).hexdigest()[:20]
     name = f"ftform_rk4_{key}"
-    d = cache_dir()
     path = os.path.join(d, name + ".py")
     try:
         if not os.path.exists(path):

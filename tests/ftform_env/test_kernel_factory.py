@@ -120,3 +120,12 @@ def test_a_closure_is_compiled_in_memory(tmp_path, monkeypatch):
     compiled_rk4(rhs)(np.zeros((1, 1, 1)), np.ones((1, 1, 1)), np.zeros((3, 1, 1, 1)), P0, 0.5, 1, out)
     np.testing.assert_allclose(out, 1.0, rtol=1e-14)
     assert not list(tmp_path.glob("*.py"))
+
+
+def test_the_disk_cache_turns_off(monkeypatch):
+    from ftform_env import kernel_factory
+
+    monkeypatch.setenv("FTFORM_KERNEL_CACHE", "off")
+    assert kernel_factory.cache_dir() is None and kernel_factory._cached_module(point_rhs) is None
+    monkeypatch.setenv("FTFORM_KERNEL_CACHE", "/some/dir")
+    assert kernel_factory.cache_dir() == "/some/dir"
