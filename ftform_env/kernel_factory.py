@@ -20,8 +20,8 @@ globals are modules or numbers, is written with the integrator into a real modul
 ``<cache>`` is ``$FTFORM_KERNEL_CACHE``, else ``$XDG_CACHE_HOME/ftform/kernels``, else
 ``~/.cache/ftform/kernels``; ``FTFORM_KERNEL_CACHE=off`` turns the disk cache off),
 compiled with ``numba.njit(cache=True)``: a later process loads the machine code instead
-of compiling it.  Any other right-hand side is compiled in
-memory for each process (the generic kernel below, the ``rhs`` a dispatcher argument).
+of compiling it.  Any other right-hand side gets the same integrator compiled in memory in
+each process.
 Only public numba APIs are used.
 """
 from __future__ import annotations
@@ -38,51 +38,6 @@ from typing import Callable, Dict, Optional
 __all__ = ["compiled_rk4", "takes_parameters", "cache_dir"]
 
 _KERNELS: Dict[Callable, Callable] = {}
-_RK4 = None
-
-
-def _generic_rk4():
-    """The generic kernel, specialised by numba on the type of the ``rhs`` it is given."""
-    global _RK4
-    if _RK4 is None:
-        import numpy as np
-        from numba import njit
-
-        @njit(nogil=True)
-        def rk4(rhs, x, u, dst, p, h, substeps, out):
-            B, N, S = x.shape
-            y0 = np.empty(S)
-            y = np.empty(S)
-            k1 = np.empty(S)
-            k2 = np.empty(S)
-            k3 = np.empty(S)
-            k4 = np.empty(S)
-            hh = 0.5 * h
-            h6 = h / 6.0
-            for b in range(B):
-                for i in range(N):
-                    ub = u[b, i]
-                    for c in range(S):
-                        y0[c] = x[b, i, c]
-                    for s in range(substeps):
-                        j = 2 * s
-                        rhs(y0, ub, dst[j, b, i], p, k1)
-                        for c in range(S):
-                            y[c] = y0[c] + hh * k1[c]
-                        rhs(y, ub, dst[j + 1, b, i], p, k2)
-                        for c in range(S):
-                            y[c] = y0[c] + hh * k2[c]
-                        rhs(y, ub, dst[j + 1, b, i], p, k3)
-                        for c in range(S):
-                            y[c] = y0[c] + h * k3[c]
-                        rhs(y, ub, dst[j + 2, b, i], p, k4)
-                        for c in range(S):
-                            y0[c] = y0[c] + h6 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
-                    for c in range(S):
-                        out[b, i, c] = y0[c]
-
-        _RK4 = rk4
-    return _RK4
 
 
 def takes_parameters(agent_rhs: Callable) -> bool:
@@ -100,9 +55,11 @@ from numba import njit
 {source}
 
 rhs = njit(inline="always", cache=True)({name})
+'''
 
-
-@njit(nogil=True, cache=True)
+# the RK4 loop of every generated integrator; ``rhs`` is a global jitted function
+_KERNEL = '''
+@njit(nogil=True, cache={cache})
 def integrate(x, u, dst, p, h, substeps, out):
     B, N, S = x.shape
     y0 = np.empty(S)
@@ -166,8 +123,8 @@ def _module_source(fn: Callable) -> Optional[str]:
             imports.append(f"{k} = {v!r}")
         else:
             return None
-    return _TEMPLATE.format(name=fn.__name__, imports="\n".join(dict.fromkeys(imports)), source=src.rstrip(),
-                            p="p, " if takes_parameters(fn) else "")
+    head = _TEMPLATE.format(name=fn.__name__, imports="\n".join(dict.fromkeys(imports)), source=src.rstrip())
+    return head + "\n" + _KERNEL.format(cache=True, p="p, " if takes_parameters(fn) else "")
 
 
 def _cached_module(fn: Callable):
@@ -224,21 +181,10 @@ def compiled_rk4(agent_rhs: Callable) -> Callable:
         if mod is not None:
             _KERNELS[agent_rhs] = fn = mod.integrate
             return fn
+        import numpy as np
         from numba import njit
 
-        if takes_parameters(agent_rhs):
-            rhs = njit(inline="always")(agent_rhs)
-        else:
-            inner = njit(inline="always")(agent_rhs)
-
-            @njit(inline="always")
-            def rhs(x, u, d, p, out):
-                inner(x, u, d, out)
-
-        rk4 = _generic_rk4()
-
-        def fn(x, u, dst, p, h, substeps, out):
-            rk4(rhs, x, u, dst, p, h, substeps, out)
-
-        _KERNELS[agent_rhs] = fn
+        ns = dict(np=np, njit=njit, rhs=njit(inline="always")(agent_rhs))
+        exec(_KERNEL.format(cache=False, p="p, " if takes_parameters(agent_rhs) else ""), ns)  # noqa: S102 (our template)
+        _KERNELS[agent_rhs] = fn = ns["integrate"]
     return fn
