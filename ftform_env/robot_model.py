@@ -14,6 +14,12 @@ attributes the model's :meth:`RobotModel.setup` puts on the core (state arrays s
 reachable on the core as well (``core.tracking_error()`` calls
 ``model.tracking_error(core)``).
 
+A model writes only what is its own: declared sizes (``inputs``, ``state_name``,
+``state_size``, ``own_dim``, ``leader_packet_dim``, ``dist_channels``,
+``observation_blocks``), ``agent_rhs`` with its ``parameters``, ``divergence_error`` and
+``formation_error`` give the default ``setup``, ``reset``, ``integrate``, ``cost``,
+``infos`` and ``state``; a model overrides any of them where it needs more.
+
 Adding a model is one module holding a subclass and one call of
 :func:`ftform_env.model_registry.register_model`; ``docs/extending.md`` walks through it.
 """
