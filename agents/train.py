@@ -64,7 +64,7 @@ TRAIN_RESULTS = ("config.json", "eval.json", "best", "last", "tb", "best.zip", "
 #: Proposed hyperparameters for a ≤ 30 min run on 2 CPU cores (see docs/agents.md).  PPO's
 #: are the recipe that does not drift from a tuned baseline (docs/drift.md): Monte-Carlo
 #: advantages over whole-episode rollouts (λ = 1, n_steps 2048 > the 2000-step episode) and
-#: a narrow clip range 0.05.
+#: a narrow clip range 0.05 (residual mode; pure RL keeps PPO_V0_HYPERPARAMS).
 DEFAULT_HYPERPARAMS: Dict[str, Dict[str, Any]] = {
     "ppo": dict(learning_rate=3e-4, n_steps=2048, batch_size=2048, n_epochs=5, gamma=0.995, gae_lambda=1.0,
                 clip_range=0.05, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, target_kl=0.03,
@@ -232,7 +232,8 @@ def _check_hp(k: str, v: Any) -> None:
 
 def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
     """The algorithm's JSON-able hyperparameters (defaults + overrides), each override
-    checked against its range (``ValueError`` naming it)."""
+    checked against its range (``ValueError`` naming it); PPO in pure mode starts from
+    :data:`PPO_V0_HYPERPARAMS`."""
     if algo not in DEFAULT_HYPERPARAMS:
         raise ValueError(f"algo must be one of {sorted(DEFAULT_HYPERPARAMS)}, got {algo!r}")
     if algo == "recurrent_ppo":
@@ -241,6 +242,8 @@ def hyperparameters(algo: str, mode: str, overrides: Optional[Mapping[str, Any]]
     if algo == "sac":
         hp["learning_starts"] = SAC_LEARNING_STARTS[mode]
     hp["log_std_init"] = initial_log_std(mode)
+    if algo == "ppo" and mode == "pure":  # the recipe is for a residual on a baseline; pure RL was not measured with it
+        hp.update(PPO_V0_HYPERPARAMS)
     for k, v in dict(overrides or {}).items():
         if k not in hp and k not in ("use_sde", "sde_sample_freq", "learning_starts", "target_entropy", "policy_delay",
                                      *(("normalize_advantage",) if algo in ON_POLICY else ())):

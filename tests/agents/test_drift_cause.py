@@ -126,6 +126,8 @@ def test_recipe_variants(tmp_path):
     # ftform train's PPO default is the recipe measured as mc_clip_0.05 (docs/drift.md)
     assert hyperparameters("ppo", "residual") == hyperparameters(
         "ppo", "residual", {**PPO_V0_HYPERPARAMS, **mod.VARIANTS["mc_clip_0.05"]["hp"]})
+    pure = hyperparameters("ppo", "pure")  # pure RL keeps the earlier settings
+    assert {k: pure[k] for k in PPO_V0_HYPERPARAMS} == PPO_V0_HYPERPARAMS
     # one rollout of 2048 steps × 1 team × 3 agents
     r = mod.run_variant("mc_target_kl_0.001", tmp_path, 6144, 6144, 0, 1, 100, 1, False)
     cfg = json.loads((tmp_path / "mc_target_kl_0.001" / "config.json").read_text())
