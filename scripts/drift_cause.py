@@ -40,6 +40,12 @@ from one episode window); ``lambda_1``; ``mc_episode`` (λ = 1 over whole-episod
 anchor of the residual towards 0: the residual head's weights shrunk by 10 % before each
 update).  ``frozen_actor`` and ``frozen_actor_n2048`` are measurements: the actor is never
 updated, so every rollout's gradient is taken at the baseline itself (:func:`baseline_gradient`).
+Recipe candidates, each ``mc_episode`` plus one factor: ``mc_lr_1e-4``, ``mc_lr_3e-5``,
+``mc_target_kl_0.001``, ``mc_epochs_1``, ``mc_clip_0.05`` (the recipe, now ``ftform
+train``'s PPO default in residual mode), ``mc_clip_0.02``, ``mc_batch_8192``; and
+validation-based early stopping (``train(patience=K)``, ``last`` = the stopped policy):
+``mc_episode_patience_K``, ``mc_target_kl_0.001_patience_K``, ``mc_lr_3e-5_patience_K``,
+``mc_clip_0.05_patience_K`` for K = 1, 2.
 
 Each run's ``best`` and ``last`` checkpoints are then run on ``--heldout`` seeds
 (``agents.common.HELDOUT_SEED_BASE`` + i, never used in training or checkpoint selection)
@@ -54,7 +60,9 @@ Usage::
 
 The runs go to ``--work`` (default ``out/drift_cause``; a variant whose run is complete there
 is not retrained).  ``--out`` receives ``drift_cause.json``, ``drift_cause.md`` and
-``drift_cause.png`` (refused if present, unless ``--overwrite``).
+``drift_cause.png`` (refused if present, unless ``--overwrite``).  ``--collect DIR`` trains
+nothing and writes ``DIR/recipe.md``, the table over ``DIR/<task>_seed<k>/drift_cause.json``
+(:func:`collect`).
 """
 from __future__ import annotations
 
