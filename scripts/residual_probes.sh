@@ -11,7 +11,10 @@ set -euo pipefail
 OUT=${1:-docs/results/probes}
 FTFORM=${FTFORM:-ftform}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-T="--baseline-params tuned --divergence-penalty hold --timesteps 3000000 --eval-every 300000 --seed 0 --no-progress"
+# the probes were run with the PPO settings before the no-drift recipe became the default
+# (docs/drift.md; agents.train.PPO_V0_HYPERPARAMS): pinned here so that a rerun reproduces them
+V0="--hp n_steps=256 --hp gae_lambda=0.95 --hp clip_range=0.2"
+T="--baseline-params tuned --divergence-penalty hold --timesteps 3000000 --eval-every 300000 --seed 0 --no-progress $V0"
 P="--pure-rl --divergence-penalty hold --seed 0 --no-progress"
 # name | flags
 PROBES=(

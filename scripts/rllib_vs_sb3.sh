@@ -25,8 +25,9 @@ for seed in $SEEDS; do
       --timesteps "$TS" --eval-every "$EVERY" --seed "$seed" > "$OUT/rllib_seed$seed.log" 2>&1
   echo "rllib seed $seed: $(python3 -c "import json,sys; c=json.load(open(sys.argv[1])); print(round(c.get('wall_time_s', float('nan')), 1), 's')" "$OUT/rllib_seed$seed/config.json")"
   # shellcheck disable=SC2086
+  # the PPO settings of the committed comparison (before the no-drift recipe became the default, docs/drift.md)
   train_run "$OUT/sb3_seed$seed" $FTFORM train --algo ppo --scenario ideal --timesteps "$TS" --eval-every "$EVERY" \
-      --seed "$seed" > "$OUT/sb3_seed$seed.log" 2>&1
+      --hp n_steps=256 --hp gae_lambda=0.95 --hp clip_range=0.2 --seed "$seed" > "$OUT/sb3_seed$seed.log" 2>&1
   echo "sb3 seed $seed done"
 done
 best=()

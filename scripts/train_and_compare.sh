@@ -24,12 +24,15 @@ mkdir -p "$OUT"
 # name scenario timesteps eval_every extra flags...
 # The residual on the tuned baseline (docs/results.md: with PPO's defaults it drifts away from
 # the tuned optimum; Monte-Carlo returns and a small exploration noise keep it near it).
-NEAR_OPT="--hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
+# The committed runs were trained before ftform train's PPO defaults became the no-drift recipe
+# (docs/drift.md): V0 pins the PPO settings they used (agents.train.PPO_V0_HYPERPARAMS).
+V0="--hp n_steps=256 --hp gae_lambda=0.95 --hp clip_range=0.2"
+NEAR_OPT="$V0 --hp learning_rate=1e-4 --hp log_std_init=-3 --hp gae_lambda=1.0"
 CONFIGS=(
   "ppo_residual_tuned_realistic qbot_realistic 3000000 300000 --algo ppo --baseline-params tuned --divergence-penalty hold $NEAR_OPT"
   "ppo_residual_tuned_ideal ideal 3000000 300000 --algo ppo --baseline-params tuned --divergence-penalty hold $NEAR_OPT"
   # the residual on the default (untuned) baseline, PPO's defaults
-  "ppo_residual_default_realistic qbot_realistic 4000000 400000 --algo ppo --divergence-penalty hold"
+  "ppo_residual_default_realistic qbot_realistic 4000000 400000 --algo ppo --divergence-penalty hold $V0"
   # pure RL (the network's action is the whole input; evaluated often: in the probes its
   # only improvement came early, docs/results/probes)
   "ppo_pure_ideal ideal 2000000 100000 --algo ppo --pure-rl --divergence-penalty hold"
