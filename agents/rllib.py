@@ -51,7 +51,8 @@ __all__ = ["RLLIB_DEFAULTS", "RLLIB_TO_SB3", "ENV_NAME", "MODULE_ID", "CostShape
 ENV_NAME = "ftform_residual"
 MODULE_ID = "shared_follower"
 
-#: PPO settings, chosen to match ``ftform train --algo ppo`` (agents.train.DEFAULT_HYPERPARAMS):
+#: PPO settings, chosen to match SB3 PPO under ``agents.train.PPO_V0_HYPERPARAMS`` (the settings of
+#: the committed RLlib-vs-SB3 comparison; ``ftform train``'s default residual recipe differs):
 #: 4096 team steps per iteration (SB3: n_steps 256 × 16 teams), minibatches of 2048 agent
 #: transitions, 5 epochs, clip 0.2, GAE 0.95, γ 0.995, no entropy bonus, no KL penalty and
 #: no value clipping (SB3 has neither; its target_kl early stop has no RLlib counterpart).
