@@ -29,18 +29,15 @@ actions, the agent: :class:`PolicyLoadError`, :class:`PolicyConventionError`,
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import inspect
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, Optional
 
 import numpy as np
 
-from baselines.io import UsageError
+from baselines.io import UsageError, import_user_module
 from ftform_env.benchmarks import NotApplicable
 
 __all__ = ["REFERENCE", "BenchmarkPolicyError", "PolicyLoadError", "PolicyConventionError", "PolicyOutputError", "PolicyCallError",
@@ -158,19 +155,9 @@ def _import_factory(text: str) -> Callable:
     if not mod_name or not attr:
         raise PolicyLoadError(f"POLICY {text!r}: expected module:factory")
     try:
-        if mod_name.endswith(".py"):
-            path = Path(mod_name).expanduser()
-            if not path.is_file():
-                raise PolicyLoadError(f"POLICY {text!r}: no file {path}")
-            name = f"ftform_benchmark_user_{abs(hash(os.fspath(path.resolve())))}"
-            spec = importlib.util.spec_from_file_location(name, path)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module
-            spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(mod_name)
-    except PolicyLoadError:
-        raise
+        module = import_user_module(mod_name, "ftform_benchmark_user")
+    except FileNotFoundError:
+        raise PolicyLoadError(f"POLICY {text!r}: no file {Path(mod_name).expanduser()}") from None
     except Exception as e:  # the user's module failed to import: say how, without a traceback
         raise PolicyLoadError(f"POLICY {text!r}: importing {mod_name!r} failed: {type(e).__name__}: {e}") from None
     obj: Any = module

@@ -30,6 +30,7 @@ __all__ = [
     "UsageError",
     "OutputExistsError",
     "require",
+    "import_user_module",
     "default_mode",
     "write_text",
     "write_bytes",
@@ -71,6 +72,28 @@ def require(module: str, extra: str, needed_for: str) -> None:
 
 
 # --------------------------------------------------------------------------- atomic writes
+def import_user_module(item: str, prefix: str):
+    """The module a user names on the command line: a ``.py`` file path (imported under a
+    private name ``<prefix>_<stem>_<hash>``, registered in ``sys.modules``) or a dotted
+    module name.  ``FileNotFoundError`` for a ``.py`` path that is not a file; whatever the
+    module raises while importing propagates (the callers word their own errors)."""
+    import importlib
+    import importlib.util
+    import sys
+
+    if not item.endswith(".py"):
+        return importlib.import_module(item)
+    path = os.path.abspath(os.path.expanduser(item))
+    if not os.path.isfile(path):
+        raise FileNotFoundError(path)
+    name = f"{prefix}_{os.path.splitext(os.path.basename(path))[0]}_{abs(hash(path))}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def default_mode(directory: bool = False) -> int:
     """The permission bits a plain ``open`` / ``mkdir`` would give (umask applied);
     temporary files and folders start private and get these before the rename."""

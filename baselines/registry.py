@@ -54,9 +54,7 @@ registered ones.  The scripted laws behind the built-in entries are themselves a
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import os
-import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterator, Mapping, Optional, Tuple
 
@@ -65,7 +63,7 @@ import numpy as np
 from ftform_env.benchmarks import NotApplicable
 
 from .interface import dispatch
-from .io import UsageError
+from .io import UsageError, import_user_module
 
 __all__ = ["LAWS", "BUILTIN_LAWS", "named_params_families", "Controller", "Baseline", "ZeroPolicy",
            "UnknownBaselineError", "BASELINES", "SHIPPED", "register", "make", "names", "get", "laws", "register_law",
@@ -404,19 +402,9 @@ class PluginError(UsageError):
 
 def _import_plugin(item: str) -> None:
     try:
-        if item.endswith(".py"):
-            path = os.path.abspath(os.path.expanduser(item))
-            if not os.path.isfile(path):
-                raise PluginError(f"{PLUGINS_VARIABLE}: no file {item}")
-            name = f"ftform_controllers_{os.path.splitext(os.path.basename(path))[0]}_{abs(hash(path))}"
-            spec = importlib.util.spec_from_file_location(name, path)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module
-            spec.loader.exec_module(module)
-        else:
-            importlib.import_module(item)
-    except PluginError:
-        raise
+        import_user_module(item, "ftform_controllers")
+    except FileNotFoundError:
+        raise PluginError(f"{PLUGINS_VARIABLE}: no file {item}") from None
     except Exception as e:  # the user's module failed: say which and how, without a traceback
         raise PluginError(f"{PLUGINS_VARIABLE}: importing {item!r} failed: {type(e).__name__}: {e}") from None
 
