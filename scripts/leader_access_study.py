@@ -363,21 +363,34 @@ def observer_study(seeds):
     return out
 
 
-def _observer_md(o) -> list:
-    L = ["", "## Pinned access: the fixed-time distributed leader observer (`mode=\"observer\"`) vs the broadcast law", "",
-         "| scenario | team | settling broadcast / observer [s] | ratio | residual broadcast / observer [m] | ratio "
-         "| J broadcast / observer | settled (observer) |",
+def _topology_md(title, rows, law) -> list:
+    """The table of a law under pinned access against the broadcast law on the same teams."""
+    L = ["", f"## Pinned access: {title}", "",
+         f"| scenario | team | settling broadcast / {law} [s] | ratio | residual broadcast / {law} [m] | ratio "
+         f"| J broadcast / {law} | settled ({law}) |",
          "|---|---|---|---|---|---|---|---|"]
-    for r in o["topologies"]:
-        b, d = r["broadcast"], r["observer"]
+    for r in rows:
+        b, d = r["broadcast"], r[law]
         L.append(f"| {r['scenario']} | {r['team']} | {b['settling_time_s']:.2f} / {d['settling_time_s']:.2f} | "
                  f"{r['settling_ratio']:.3f} | {b['residual_error_m']:.2e} / {d['residual_error_m']:.2e} | "
                  f"{r['residual_ratio']:.3f} | {b['cost']:.4f} / {d['cost']:.4f} | {d['settled']:.2f} |")
-    L += ["", "## Graph depth under pinned access (6 followers, observer)", "",
-          "| scenario | reference | graph | depth | J (95 % CI) | settling [s] |", "|---|---|---|---|---|---|"]
-    for r in o["depth"]:
-        L.append(f"| {r['scenario']} | {r['reference']} | {r['graph']} | {r['depth']} | "
+    return L
+
+
+def _depth_md(law, rows) -> list:
+    """The table of J against the graph's depth under pinned access."""
+    L = ["", f"## Graph depth under pinned access (6 followers, {law})", "",
+         "| scenario | reference | graph | depth | J (95 % CI) | settling [s] |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r['scenario']} | {r.get('reference', 'circle')} | {r['graph']} | {r['depth']} | "
                  f"{r['cost']:.4f} ± {r['cost_ci95']:.4f} | {r['settling_time_s']:.2f} |")
+    return L
+
+
+def _observer_md(o) -> list:
+    L = _topology_md("the fixed-time distributed leader observer (`mode=\"observer\"`) vs the broadcast law",
+                     o["topologies"], "observer")
+    L += _depth_md("observer", o["depth"])
     if "zero_init" in o:
         L += ["", "## Observer from a common wrong prior (`initial_estimate=\"zero\"`), 6 followers, ideal, circle", "",
               "| graph | depth | settling broadcast / observer [s] | ratio | residual ratio | J broadcast / observer |",
@@ -419,22 +432,9 @@ def _md(res) -> str:
     for r in res["delay_cost"]:
         L.append(f"| {r['leader_link']} | {'on' if r['leader_prediction'] else 'off'} | {r['cost']:.4f} ± "
                  f"{r['cost_ci95']:.4f} | {r['settled']:.2f} |")
-    L += ["", f"## Pinned access: distributed law vs broadcast law on the same team ({res['seeds']['graphs']} "
-          "held-out seeds, 20 s, default gains)", "",
-          "| scenario | team | settling broadcast / distributed [s] | ratio | residual broadcast / distributed [m] | ratio "
-          "| J broadcast / distributed | settled (distributed) |",
-          "|---|---|---|---|---|---|---|---|"]
-    for r in res["topologies"]:
-        b, d = r["broadcast"], r["distributed"]
-        L.append(f"| {r['scenario']} | {r['team']} | {b['settling_time_s']:.2f} / {d['settling_time_s']:.2f} | "
-                 f"{r['settling_ratio']:.3f} | {b['residual_error_m']:.2e} / {d['residual_error_m']:.2e} | "
-                 f"{r['residual_ratio']:.3f} | {b['cost']:.4f} / {d['cost']:.4f} | {d['settled']:.2f} |")
-    L += ["", "## Graph depth under pinned access (6 followers, distributed law)", "",
-          "| scenario | reference | graph | depth | J (95 % CI) | settling [s] |", "|---|---|---|---|---|---|"]
-    for r in res["depth"]:
-        L.append(f"| {r['scenario']} | {r.get('reference', 'circle')} | {r['graph']} | {r['depth']} | "
-                 f"{r['cost']:.4f} ± {r['cost_ci95']:.4f} | "
-                 f"{r['settling_time_s']:.2f} |")
+    L += _topology_md(f"distributed law vs broadcast law on the same team ({res['seeds']['graphs']} held-out seeds, "
+                      "20 s, default gains)", res["topologies"], "distributed")
+    L += _depth_md("distributed law", res["depth"])
     s = res["links"]
     L += ["", "## Links: 12 robots, pinned access, 1–3-step delays and 5 % loss on every link", "",
           f"settled {s['settled']:.2f} of the seeds, settling mean {s['settling_time_s']:.2f} s, max "
